@@ -1,0 +1,124 @@
+"""From terramechanics to carpet parameters.
+
+Users think in Bekker ``(k_c, k_φ, n)``, Mohr–Coulomb ``(c, φ)`` and Janosi
+``K`` (see Wong, *Theory of Ground Vehicles*, 4th ed., §2). The carpet maps
+them onto its links (DESIGN §2.6):
+
+- ``k_φ, n`` -> hardening of the compression anchors: under a uniform load
+  the plastic threshold ``k_φ S^n`` is Bekker's ``k_φ zⁿ``;
+- ``k_c`` -> yield of the neighbour links' vertical shear: at a plate's edge
+  they carry ``k_c zⁿ / 2`` per unit perimeter into the soil around it,
+  which over the area of a strip of width ``b`` (or a disc of radius ``b``)
+  is ``(k_c / b) zⁿ``;
+- ``c, φ`` -> Mohr–Coulomb cap of the tangential anchors; ``K`` -> their
+  stiffness, so that the bilinear law reaches ``τ_max`` at ``j = K``
+  (where Janosi's curve is at 63 %) under the reference pressure;
+- elastic stiffnesses are chosen stiff enough that sinkage is plastic
+  (elastic share below ``1/ELASTIC_RATIO`` of the total over the range).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _validate as v
+from .params import SoilParams
+
+#: sinkage range [m] over which presets are calibrated and checked
+Z_RANGE = (0.005, 0.05)
+#: k_vert is this many times the largest secant modulus p/z of the Bekker curve
+ELASTIC_RATIO = 30.0
+#: the edge links reach their yield at this fraction of the edge offset ...
+EDGE_YIELD_FRACTION = 0.2
+#: ... for this cell size [m] at the small end of the range
+EDGE_REF_CELL = 0.02
+#: reference normal pressure [Pa] for the Janosi slope
+SIGMA_REF = 1.0e4
+
+
+@dataclass(frozen=True)
+class BekkerSoil:
+    """A soil in terramechanics units (SI).
+
+    ``n`` [-], ``k_c`` [N/m^(n+1)], ``k_phi`` [N/m^(n+2)], ``cohesion`` [Pa],
+    ``friction_angle`` [deg], ``janosi_k`` [m], ``density`` [kg/m³].
+    """
+
+    name: str
+    n: float
+    k_c: float
+    k_phi: float
+    cohesion: float
+    friction_angle: float
+    janosi_k: float = 0.025
+    density: float = 1600.0
+    source: str = ""
+
+    def __post_init__(self):
+        v.in_range("n", self.n, 0.0, 3.0, lo_open=True)
+        v.nonnegative("k_c", self.k_c, "N/m^(n+1)")
+        v.positive("k_phi", self.k_phi, "N/m^(n+2)")
+        v.nonnegative("cohesion", self.cohesion, "Pa")
+        v.in_range("friction_angle", self.friction_angle, 0.0, 90.0, "deg", hi_open=True)
+        v.positive("janosi_k", self.janosi_k, "m")
+        v.positive("density", self.density, "kg/m^3")
+
+    def pressure(self, z, b):
+        """Bekker plate pressure ``(k_c/b + k_φ) zⁿ`` [Pa] at sinkage ``z`` [m]
+        for a plate of smaller dimension ``b`` [m] (radius for a disc)."""
+        z = np.asarray(z, float)
+        return (self.k_c / b + self.k_phi) * np.maximum(z, 0.0) ** self.n
+
+    def shear_strength(self, sigma):
+        """Mohr–Coulomb ``c + σ tan φ`` [Pa]."""
+        return self.cohesion + np.asarray(sigma, float) * math.tan(math.radians(self.friction_angle))
+
+    def wheel_sinkage(self, load, diameter, width):
+        """Static sinkage [m] of a rigid wheel (Bekker):
+        ``z0 = [3 W / ((3 - n)(k_c + b k_φ) √D)]^(2/(2n+1))``."""
+        n = self.n
+        return (3 * load / ((3 - n) * (self.k_c + width * self.k_phi) * math.sqrt(diameter))) \
+            ** (2 / (2 * n + 1))
+
+
+def calibrate(soil: BekkerSoil, *, layer_thickness: float = 0.05, dig: float = 0.05,
+              contact_friction: float | None = None, z_range=Z_RANGE) -> SoilParams:
+    """Carpet parameters that reproduce ``soil``'s plate and shear curves."""
+    zlo, zhi = (v.positive("z_range[0]", z_range[0], "m"), v.positive("z_range[1]", z_range[1], "m"))
+    if zhi <= zlo:
+        raise ValueError(f"z_range = {z_range!r} is invalid: need z_min < z_max")
+    n = soil.n
+    # largest secant modulus k_φ z^(n-1) over the range: at z_min for n < 1, z_max otherwise
+    secant = soil.k_phi * max(zlo ** (n - 1), zhi ** (n - 1))
+    k_vert = ELASTIC_RATIO * secant
+    # edge links: yield force per unit length k_c zⁿ/2 (times π/4 on a grid) reached
+    # after an offset EDGE_YIELD_FRACTION·z at z_min with EDGE_REF_CELL cells
+    g_shear = (math.pi / 4 * 0.5 * soil.k_c * EDGE_REF_CELL * max(zlo ** (n - 1), zhi ** (n - 1))
+               / EDGE_YIELD_FRACTION)
+    tan_phi = math.tan(math.radians(soil.friction_angle))
+    k_horiz = (soil.cohesion + SIGMA_REF * tan_phi) / soil.janosi_k
+    mu = contact_friction if contact_friction is not None else max(0.8, 1.2 * tan_phi)
+    return SoilParams(
+        name=soil.name, bulk_density=soil.density, layer_thickness=layer_thickness,
+        k_vert=k_vert, hardening="power", k_phi=soil.k_phi, n=n, k_c=soil.k_c,
+        g_shear=g_shear, tension=soil.cohesion, k_horiz=k_horiz, cohesion=soil.cohesion,
+        friction_angle=soil.friction_angle, janosi_k=soil.janosi_k, k_plane=g_shear,
+        dig=dig, contact_friction=mu)
+
+
+def fit_bekker(b1: float, z1, p1, b2: float, z2, p2):
+    """Bekker ``(n, k_c, k_φ)`` from two plate tests (widths ``b1 < b2`` [m],
+    sinkage [m] and pressure [Pa] arrays), as in the reference: ``n`` from the
+    log–log slope, then ``k_c = (k1 - k2) b1 b2/(b2 - b1)``,
+    ``k_φ = (k2 b2 - k1 b1)/(b2 - b1)`` with ``k_i = p_i/zⁿ``."""
+    z1, p1, z2, p2 = (np.asarray(a, float) for a in (z1, p1, z2, p2))
+    n1 = np.polyfit(np.log(z1), np.log(p1), 1)[0]
+    n2 = np.polyfit(np.log(z2), np.log(p2), 1)[0]
+    n = 0.5 * (n1 + n2)
+    k1 = np.exp(np.mean(np.log(p1) - n * np.log(z1)))
+    k2 = np.exp(np.mean(np.log(p2) - n * np.log(z2)))
+    k_c = (k1 - k2) * b1 * b2 / (b2 - b1)
+    k_phi = (k2 * b2 - k1 * b1) / (b2 - b1)
+    return float(n), float(k_c), float(k_phi)

@@ -1,0 +1,387 @@
+"""The plastic carpet (paper §5.2): one layer of point masses over a rigid
+substratum, in 2D (a chain in the x–z plane) or 3D (a grid).
+
+:class:`CarpetModel` is static (topology, masses, limits, derived per-node
+constants); :class:`CarpetState` holds what changes (positions, velocities,
+plastic state); :class:`Carpet` owns both, validates input and calls the
+kernel in :mod:`mjsoil._carpet_kernel`.
+
+Per-node values follow from per-area parameters (:class:`SoilParams`) and the
+cell size, so that results converge as the grid is refined.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _validate as v
+from . import _carpet_kernel as K
+from .params import SoilParams
+from . import terrain as _terrain
+
+#: speed [m/s] above which a soil mass is declared diverged
+V_DIVERGED = 200.0
+#: fraction of the stability bound used when the carpet picks its own substeps
+SAFETY = 0.9
+
+
+class SoilDivergenceError(RuntimeError):
+    """The soil integration went unstable; the message says where and why."""
+
+
+@dataclass(frozen=True, eq=False)
+class CarpetModel:
+    """Static part of a carpet. Arrays are read-only.
+
+    Grid: ``nx`` columns along x at ``x[i]`` [m], ``ny`` rows along y at
+    ``y[j]`` [m] (``ny == 1`` for the 2D chain, whose strip has width ``dy``);
+    ``nl`` stratified layers (1 = the paper's single layer, Fig. 6b).
+    """
+
+    params: SoilParams
+    dims: int
+    x: np.ndarray              # (nx,) node x [m]
+    y: np.ndarray              # (ny,) node y [m]
+    dx: float                  # [m]
+    dy: float                  # [m] (2D: strip width)
+    rest_z: np.ndarray         # (nl, ny, nx) rest height of each node [m]
+    substratum: np.ndarray     # (ny, nx) rigid substratum height [m]
+    normal: np.ndarray         # (3, ny, nx) rest surface normal
+    capacity: np.ndarray       # (nl, ny, nx) compaction capacity of each parent link [m]
+    floor: np.ndarray          # (nl, ny, nx) lowest uz [m] (node at the substratum)
+    const: np.ndarray          # packed kernel constants, see _carpet_kernel.C_*
+    kv_l: np.ndarray           # (nl,) compression stiffness per node [N/m]
+    kphia_l: np.ndarray        # (nl,) hardening coefficient per node [N/m^n or N]
+    preload_l: np.ndarray      # (nl,) weight carried by each parent link [N]
+    gravity: float             # [m/s²]
+    terrain: object = None
+
+    @property
+    def nx(self) -> int: return self.x.shape[0]
+    @property
+    def ny(self) -> int: return self.y.shape[0]
+    @property
+    def nl(self) -> int: return self.rest_z.shape[0]
+    @property
+    def n_masses(self) -> int: return self.nl * self.nx * self.ny
+    @property
+    def cell_area(self) -> float: return self.dx * self.dy
+    @property
+    def node_mass(self) -> float: return float(self.const[K.C_MASS])
+    @property
+    def extent(self) -> tuple:
+        """(xmin, xmax, ymin, ymax) of the nodes [m]; 2D: y is the strip's edges."""
+        if self.dims == 2:
+            return (self.x[0], self.x[-1], self.y[0] - self.dy / 2, self.y[0] + self.dy / 2)
+        return (self.x[0], self.x[-1], self.y[0], self.y[-1])
+
+    def omega_max(self, extra_stiffness_per_area: float = 0.0) -> float:
+        """Highest angular frequency of the linearised carpet [rad/s] (the
+        grid Laplacian's eigenvalues lie in [0, 4) per axis); an extra
+        stiffness per area [Pa/m] (e.g. a contact) adds to the anchors'."""
+        c = self.const
+        a = self.cell_area
+        kvf = 1.0 if self.nl == 1 else 4.0        # a chain of layers doubles twice
+        w2v = (kvf * self.kv_l.max() + 4 * c[K.C_GX] + 4 * c[K.C_GY]
+               + extra_stiffness_per_area * a) / c[K.C_MASS]
+        w2h = (kvf * c[K.C_KH] + 4 * c[K.C_KPX] + 4 * c[K.C_KPY]) / c[K.C_MASS]
+        return math.sqrt(max(w2v, w2h))
+
+    def stable_dt(self, extra_stiffness_per_area: float = 0.0) -> float:
+        """Largest stable step [s] of the symplectic-Euler scheme: ``ω² h² +
+        2 γ h < 4`` with ``γ`` the explicit (neighbour-link) damping rate;
+        the anchor viscosities are implicit and do not limit it."""
+        w = self.omega_max(extra_stiffness_per_area)
+        c = self.const
+        gam = (4 * c[K.C_DX] + 4 * c[K.C_DY]) / c[K.C_MASS]
+        return (-gam + math.sqrt(gam * gam + 4 * w * w)) / (w * w)
+
+
+class CarpetState:
+    """Changing part of a carpet: arrays of shape (nl, ny, nx) unless noted.
+
+    ``u`` (3, nl, ny, nx) displacement from rest [m]; ``vel`` (3, nl, ny, nx)
+    [m/s]; ``S`` plastic compaction [m]; ``H`` its hardening variable
+    (``S^n`` or ``exp(S/s0)-1``); ``E`` excavation by shear slip [m]; ``slip``
+    accumulated plastic shear slip [m]; ``px, py`` plastic offsets of the
+    vertical neighbour links, ``hx, hy`` of the in-plane ones [m]; ``time`` [s].
+    """
+
+    FIELDS = ("u", "vel", "S", "H", "E", "slip", "px", "py", "hx", "hy")
+
+    def __init__(self, shape, dtype=np.float64):
+        nl, ny, nx = shape
+        self.u = np.zeros((3, nl, ny, nx), dtype)
+        self.vel = np.zeros((3, nl, ny, nx), dtype)
+        for name in self.FIELDS[2:]:
+            setattr(self, name, np.zeros((nl, ny, nx), dtype))
+        self.time = 0.0
+
+    def copy(self) -> "CarpetState":
+        new = CarpetState.__new__(CarpetState)
+        for name in self.FIELDS:
+            setattr(new, name, getattr(self, name).copy())
+        new.time = self.time
+        return new
+
+    def copy_into(self, other: "CarpetState") -> None:
+        for name in self.FIELDS:
+            np.copyto(getattr(other, name), getattr(self, name))
+        other.time = self.time
+
+    def nbytes(self) -> int:
+        return sum(getattr(self, n).nbytes for n in self.FIELDS)
+
+
+def build_model(params: SoilParams, terrain=None, *, extent=(-1.0, 1.0, -1.0, 1.0),
+                cell: float = 0.02, dims: int = 3, width: float = 0.5,
+                layers: int = 1, gravity: float = 9.81) -> CarpetModel:
+    """Lay a carpet over ``terrain`` (default flat, surface z = 0, 0.3 m deep).
+
+    ``extent`` (xmin, xmax, ymin, ymax) [m] in 3D or (xmin, xmax) in 2D;
+    nodes are spaced exactly ``cell`` [m] from xmin (and ymin), and the grid
+    covers the extent (its last node may lie up to one cell past it).
+    ``width`` [m]: the 2D strip's width across y (centred on y = 0).
+    """
+    if not isinstance(params, SoilParams):
+        raise ValueError(f"params must be a SoilParams, got {type(params).__name__}")
+    cell = v.positive("cell", cell, "m")
+    gravity = v.positive("gravity", gravity, "m/s^2")
+    layers = v.positive_int("layers", layers)
+    if dims not in (2, 3):
+        raise ValueError(f"dims = {dims!r} is invalid: valid values are 2 (chain) and 3 (grid)")
+    terrain = _terrain.flat() if terrain is None else _terrain.get(terrain)
+    ext = tuple(v.finite("extent", e) for e in extent)
+    if dims == 3 and len(ext) != 4 or dims == 2 and len(ext) not in (2, 4):
+        raise ValueError(f"extent must be (xmin, xmax, ymin, ymax) in 3D or (xmin, xmax) in 2D, got {extent!r}")
+    if ext[1] <= ext[0] or (dims == 3 and ext[3] <= ext[2]):
+        raise ValueError(f"extent {extent!r} is invalid: need xmin < xmax and ymin < ymax")
+
+    def axis(lo, hi):
+        n = int(math.ceil((hi - lo) / cell - 1e-9)) + 1
+        return lo + cell * np.arange(max(n, 2))
+
+    x = axis(ext[0], ext[1])
+    if dims == 3:
+        y = axis(ext[2], ext[3])
+        dy = cell
+    else:
+        dy = v.positive("width", width, "m")
+        y = np.array([0.0])
+    dx = cell
+    xx, yy = np.meshgrid(x, y)
+    surf, depth = terrain.sample(xx, yy)
+    surf = np.asarray(surf, float); depth = np.asarray(depth, float)
+    sub = surf - depth
+
+    # rest normal of the terrain from central differences of the surface
+    gzx = np.gradient(surf, dx, axis=1) if x.size > 1 else np.zeros_like(surf)
+    gzy = np.gradient(surf, dy, axis=0) if dims == 3 else np.zeros_like(surf)
+    nrm = np.stack([-gzx, -gzy, np.ones_like(surf)])
+    nrm /= np.linalg.norm(nrm, axis=0)
+
+    p = params
+    nl = layers
+    frac = (np.arange(nl) + 1.0) / nl
+    rest_z = sub[None] + depth[None] * frac[:, None, None]
+    capacity = np.broadcast_to(depth / nl, (nl,) + depth.shape).copy()
+    floor = sub[None] - rest_z                       # uz at which a node touches rock
+
+    area = dx * dy
+    mass = p.areal_density * area
+    kv = p.k_vert * area * nl                        # layers in series keep k_vert
+    if p.hardening == "power":
+        kphia = p.k_phi * area * nl ** p.n           # each layer takes 1/nl of the sinkage
+        s0 = 1.0
+    else:
+        kphia = p.p0 * area
+        s0 = p.s0 / nl
+    iso = math.pi / 4 if dims == 3 else 1.0          # mean staircase/true edge length on a grid
+    gxl = p.g_shear * dy / dx
+    gyl = p.g_shear * dx / dy if dims == 3 else 0.0
+    kpx = p.k_plane * dy / dx
+    kpy = p.k_plane * dx / dy if dims == 3 else 0.0
+    c = np.zeros(K.N_CONST)
+    c[K.C_MASS] = mass
+    c[K.C_AREA] = area
+    c[K.C_G] = gravity
+    c[K.C_KH] = p.k_horiz * area
+    c[K.C_COHA] = p.cohesion * area
+    c[K.C_TANPHI] = p.tan_phi
+    c[K.C_TENSA] = p.tension * area
+    c[K.C_GX] = gxl
+    c[K.C_GY] = gyl
+    c[K.C_CAPX] = iso * 0.5 * p.k_c * dy
+    c[K.C_CAPY] = iso * 0.5 * p.k_c * dx if dims == 3 else 0.0
+    c[K.C_DX] = 2 * p.zeta_link * math.sqrt(gxl * mass)
+    c[K.C_DY] = 2 * p.zeta_link * math.sqrt(gyl * mass)
+    c[K.C_KPX] = kpx
+    c[K.C_KPY] = kpy
+    c[K.C_HCAPX] = p.cohesion * p.layer_thickness * dy
+    c[K.C_HCAPY] = p.cohesion * p.layer_thickness * dx if dims == 3 else 0.0
+    c[K.C_GAMV] = 2 * p.zeta_vert * math.sqrt(kv / mass)
+    c[K.C_GAMH] = 2 * p.zeta_horiz * math.sqrt(p.k_horiz * area / mass)
+    c[K.C_DIG] = p.dig
+    c[K.C_N] = p.n
+    c[K.C_S0] = s0
+    c[K.C_EXPO] = 1.0 if p.hardening == "exponential" else 0.0
+    c[K.C_VMAX] = V_DIVERGED
+    preload = mass * gravity * (nl - np.arange(nl, dtype=float))
+    arrs = dict(x=x, y=y, rest_z=rest_z, substratum=sub, normal=nrm, capacity=capacity,
+                floor=floor, const=c, kv_l=np.full(nl, kv), kphia_l=np.full(nl, kphia),
+                preload_l=preload)
+    for a in arrs.values():
+        a.setflags(write=False)
+    return CarpetModel(params=p, dims=dims, dx=dx, dy=dy, gravity=gravity, terrain=terrain, **arrs)
+
+
+class Carpet:
+    """A plastic carpet you can press, drive on and query.
+
+    >>> soil = Carpet("dry_sand", extent=(-1, 1, -1, 1), cell=0.02)
+    >>> soil.f_ext[2, 50, 50] = -100.0      # push one surface mass down [N]
+    >>> soil.step(0.01)                      # substeps chosen from the bound
+
+    ``params``: a preset name or :class:`SoilParams`. ``terrain``: a
+    :class:`mjsoil.terrain.Terrain` or name. See :func:`build_model` for the
+    grid arguments. ``f_ext`` (3, ny, nx) [N] is the external force on the
+    surface masses; it persists between steps (like MuJoCo's
+    ``xfrc_applied``): overwrite it.
+    """
+
+    def __init__(self, params="dry_sand", terrain=None, *, extent=(-1.0, 1.0, -1.0, 1.0),
+                 cell=0.02, dims=3, width=0.5, layers=1, gravity=9.81):
+        if isinstance(params, str):
+            from . import presets
+            params = presets.get(params)
+        self.model = build_model(params, terrain, extent=extent, cell=cell, dims=dims,
+                                 width=width, layers=layers, gravity=gravity)
+        m = self.model
+        self.state = CarpetState((m.nl, m.ny, m.nx))
+        self._pristine = self.state.copy()
+        self.f_ext = np.zeros((3, m.ny, m.nx))
+        self.world_force = np.zeros(3)   # force of anchors/substratum on the soil, last step [N]
+        # implicit contacts of the surface masses (see carpet_step): written by
+        # whoever presses the soil (a plate, the MuJoCo coupler)
+        shp = (m.ny, m.nx)
+        self.contact = dict(n=np.zeros((3,) + shp), k=np.zeros(shp), c=np.zeros(shp),
+                            pen=np.zeros(shp), vn=np.zeros(shp), f=np.zeros(shp))
+        self._bufc = np.zeros((5, m.nl, m.nx))
+        self._bufn = np.zeros((5, m.nl, m.nx))
+        self._lf = np.zeros((2, m.nx + 1))
+        self._dt_stable = m.stable_dt()
+
+    # -- time stepping ---------------------------------------------------
+    @property
+    def dt_stable(self) -> float:
+        """Stability bound of the carpet alone [s]."""
+        return self._dt_stable
+
+    def substeps_for(self, dt: float, extra_stiffness_per_area: float = 0.0) -> int:
+        """Number of equal substeps the carpet takes for a step ``dt`` [s]."""
+        bound = self.model.stable_dt(extra_stiffness_per_area)
+        return max(1, int(math.ceil(dt / (SAFETY * bound) - 1e-12)))
+
+    def step(self, dt: float, substeps: int | None = None) -> None:
+        """Advance by ``dt`` [s] in ``substeps`` equal steps (default: the
+        fewest the stability bound allows). Forcing too few substeps is an
+        error, not a silent change."""
+        dt = v.positive("dt", dt, "s")
+        if substeps is None:
+            substeps = self.substeps_for(dt)
+        substeps = v.positive_int("substeps", substeps)
+        h = dt / substeps
+        if h > self._dt_stable:
+            raise ValueError(
+                f"dt/substeps = {h:.4g} s exceeds the carpet's stability bound "
+                f"{self._dt_stable:.4g} s (omega_max = {self.model.omega_max():.4g} rad/s); "
+                f"use substeps >= {int(math.ceil(dt / self._dt_stable))}, or leave substeps=None")
+        self.world_force[:] = 0.0
+        for _ in range(substeps):
+            self._substep(h)
+        self.world_force /= substeps
+
+    def _substep(self, h: float) -> None:
+        m, s = self.model, self.state
+        ct = self.contact
+        diag = np.zeros(3)
+        bad = K.carpet_step(h, m.const, m.kv_l, m.kphia_l, m.preload_l, m.normal,
+                            m.capacity, m.floor,
+                            s.u[0], s.u[1], s.u[2], s.vel[0], s.vel[1], s.vel[2],
+                            s.S, s.H, s.E, s.slip, s.px, s.py, s.hx, s.hy,
+                            self.f_ext, ct["n"], ct["k"], ct["c"], ct["pen"], ct["vn"], ct["f"],
+                            self._bufc, self._bufn, self._lf, diag)
+        self.world_force += diag
+        s.time += h
+        if bad >= 0:
+            self._diverged(bad, h)
+
+    def _diverged(self, flat: int, h: float):
+        m = self.model
+        l, rem = divmod(flat, m.ny * m.nx)
+        j, i = divmod(rem, m.nx)
+        sp = float(np.abs(self.state.vel[:, l, j, i]).sum())
+        raise SoilDivergenceError(
+            f"soil diverged at t = {self.state.time:.4f} s: mass (layer {l}, row {j}, col {i}) at "
+            f"x = {m.x[i]:.3f} m, y = {m.y[j]:.3f} m moves at {sp:.3g} m/s (limit {V_DIVERGED} m/s). "
+            f"Step {h:.3g} s vs stability bound {self._dt_stable:.3g} s of the soil alone; "
+            f"an external force (|f_ext| max {np.abs(self.f_ext).max():.3g} N) may be too stiff "
+            f"for this step: lower the time step, the contact stiffness or k_vert")
+
+    # -- state -----------------------------------------------------------
+    def reset(self) -> None:
+        """Back to the pristine, unmarked soil (external forces cleared)."""
+        self._pristine.copy_into(self.state)
+        self.f_ext[:] = 0.0
+        for a in self.contact.values():
+            a[...] = 0.0
+
+    def snapshot(self) -> CarpetState:
+        """A copy of the whole state (restore it with :meth:`restore`)."""
+        return self.state.copy()
+
+    def restore(self, snap: CarpetState) -> None:
+        snap.copy_into(self.state)
+
+    # -- queries ---------------------------------------------------------
+    def surface(self) -> np.ndarray:
+        """Current surface height of the top masses, (ny, nx) [m] (a copy)."""
+        return self.model.rest_z[-1] + self.state.u[2, -1]
+
+    def sinkage(self) -> np.ndarray:
+        """Rest surface minus current surface, (ny, nx) [m]; > 0 where sunk."""
+        return -self.state.u[2, -1].copy() if self.model.nl == 1 else \
+            self.model.rest_z[-1] - self.surface()
+
+    def plastic_deformation(self) -> np.ndarray:
+        """Permanent lowering of the surface along the normal, (ny, nx) [m]:
+        compaction plus excavation, summed over the layers."""
+        s = self.state
+        return (s.S + s.E).sum(axis=0)
+
+    def height(self, x, y=None) -> np.ndarray:
+        """Surface height [m] at points (x, y) [m], bilinear between masses
+        (2D: along x only; ``y`` is ignored)."""
+        m = self.model
+        z = self.surface()
+        x = np.asarray(x, float)
+        fx = np.clip((x - m.x[0]) / m.dx, 0.0, m.nx - 1.000001)
+        i0 = fx.astype(int); tx = fx - i0
+        if m.dims == 2:
+            row = z[0]
+            return row[i0] * (1 - tx) + row[i0 + 1] * tx
+        y = np.asarray(y, float)
+        fy = np.clip((y - m.y[0]) / m.dy, 0.0, m.ny - 1.000001)
+        j0 = fy.astype(int); ty = fy - j0
+        return ((z[j0, i0] * (1 - tx) + z[j0, i0 + 1] * tx) * (1 - ty)
+                + (z[j0 + 1, i0] * (1 - tx) + z[j0 + 1, i0 + 1] * tx) * ty)
+
+    def momentum(self) -> np.ndarray:
+        """Total linear momentum of the soil masses [kg m/s]."""
+        return self.model.node_mass * self.state.vel.reshape(3, -1).sum(axis=1)
+
+    def kinetic_energy(self) -> float:
+        return 0.5 * self.model.node_mass * float((self.state.vel ** 2).sum())

@@ -1,0 +1,361 @@
+"""Scripted controllers for the rovers.
+
+A controller is a small object called once per physics step::
+
+    ctrl = controller(t, model, data)   # float64 array, shape [model.nu], clipped
+    data.ctrl[:] = ctrl
+
+It finds its actuators by name and by what they drive (through
+:func:`mjsoil.rovers.info`), never by hard-coded index, so it works for every
+bundled rover, every option of :func:`mjsoil.rovers.load_model`, and user
+rovers that follow the naming conventions (``drive_*`` motors on wheel spin
+joints, ``seg_ext_*`` / ``seg_pitch_*`` body-joint servos). It binds to a model
+on its first call (or through :func:`make`); ``reset()`` clears its state
+(brake anchors, gait phase) for a new episode.
+
+Units: ``ctrl`` is normalised to the actuators' ctrlrange ([-1, 1] on the
+bundled rovers). Gains given in physical units (N m/rad, N m s/rad) are divided
+by the motor's gear to become controls.
+
+Body-joint servos that a controller does not use are held at 0 (straight,
+mid-stroke body).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from . import rovers
+
+__all__ = ["Controller", "ConstantDrive", "Brake", "FullTorque", "SpinInPlace",
+           "WheelsOnly", "PeristalticGait", "make", "names"]
+
+
+@dataclass(frozen=True)
+class _Binding:
+    info: rovers.RoverInfo
+    lo: np.ndarray            # ctrl lower bounds [nu]
+    hi: np.ndarray            # ctrl upper bounds [nu]
+    act: np.ndarray           # drive actuator id per driven wheel
+    qadr: np.ndarray          # qpos address of its spin joint
+    vadr: np.ndarray          # dof address of its spin joint
+    gear: np.ndarray          # N m per unit ctrl
+    damping: np.ndarray       # spin-joint damping = back-EMF slope [N m s/rad]
+    side: np.ndarray          # +1 left, -1 right, 0 centre
+    xpos: np.ndarray          # wheel x in the root frame [m]
+    ext: np.ndarray           # seg_ext_* actuator ids, front coupling first
+    pitch: np.ndarray         # seg_pitch_* actuator ids, front coupling first
+
+
+def _bind(model: mujoco.MjModel) -> _Binding:
+    inf = rovers.info(model)
+    lo = np.full(model.nu, -np.inf)
+    hi = np.full(model.nu, np.inf)
+    lim = model.actuator_ctrllimited.astype(bool)
+    lo[lim] = model.actuator_ctrlrange[lim, 0]
+    hi[lim] = model.actuator_ctrlrange[lim, 1]
+    driven = [k for k, a in enumerate(inf.drive_actuator_ids) if a >= 0]
+    if not driven:
+        raise ValueError("model has no drive actuator on any wheel spin joint")
+    act = np.array([inf.drive_actuator_ids[k] for k in driven], int)
+    jid = np.array([inf.wheel_joint_ids[k] for k in driven], int)
+
+    # body-joint servos, ordered front to back by their joint's position
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    R = data.xmat[inf.root_body_id].reshape(3, 3)
+    p0 = data.xpos[inf.root_body_id]
+
+    def by_x(ids):
+        def key(a):
+            j = int(model.actuator_trnid[a, 0])
+            return -(R.T @ (data.xanchor[j] - p0))[0]
+        return np.array(sorted(ids, key=key), int)
+
+    names = {a: mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or ""
+             for a in inf.joint_actuator_ids}
+    ext = by_x([a for a, n in names.items() if "ext" in n and model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT])
+    pitch = by_x([a for a, n in names.items() if "pitch" in n and model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT])
+    return _Binding(
+        info=inf, lo=lo, hi=hi, act=act,
+        qadr=model.jnt_qposadr[jid].astype(int), vadr=model.jnt_dofadr[jid].astype(int),
+        gear=model.actuator_gear[act, 0].astype(float),
+        damping=model.dof_damping[model.jnt_dofadr[jid]].astype(float),
+        side=np.array([inf.wheel_side[k] for k in driven], float),
+        xpos=np.array([inf.wheel_pos[k][0] for k in driven], float),
+        ext=ext, pitch=pitch)
+
+
+class Controller:
+    """Base class: binds to a model, fills a control vector, clips it."""
+
+    def __init__(self) -> None:
+        self._model: mujoco.MjModel | None = None
+        self._b: _Binding | None = None
+
+    def bind(self, model: mujoco.MjModel) -> "Controller":
+        if model is not self._model:
+            self._b = _bind(model)
+            self._model = model
+            self._check(self._b)
+            self.reset()
+        return self
+
+    def reset(self) -> None:
+        """Forget episode state (brake anchors, gait phase)."""
+
+    def __call__(self, t: float, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+        self.bind(model)
+        u = np.zeros(model.nu, dtype=np.float64)
+        self._fill(float(t), model, data, u, self._b)
+        return np.clip(u, self._b.lo, self._b.hi)
+
+    # subclass hooks
+    def _check(self, b: _Binding) -> None:
+        pass
+
+    def _fill(self, t, model, data, u, b) -> None:
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in vars(self).items() if not k.startswith("_"))
+        return f"{type(self).__name__}({args})"
+
+
+def _finite(name, v):
+    v = float(v)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {v!r}")
+    return v
+
+
+def _unit(name, v):
+    v = _finite(name, v)
+    if not -1.0 <= v <= 1.0:
+        raise ValueError(f"{name} = {v!r} is invalid: valid range is [-1, 1]")
+    return v
+
+
+class ConstantDrive(Controller):
+    """Constant throttle with skid steering.
+
+    Left wheels get ``throttle - steer``, right wheels ``throttle + steer``
+    (``steer > 0`` turns left, counter-clockwise seen from above); wheels on
+    the centre line (planar rovers) get ``throttle``. Body joints held at 0.
+    """
+
+    def __init__(self, throttle: float = 1.0, steer: float = 0.0) -> None:
+        super().__init__()
+        self.throttle = _unit("throttle", throttle)
+        self.steer = _unit("steer", steer)
+
+    def _fill(self, t, model, data, u, b):
+        u[b.act] = self.throttle - self.steer * b.side
+
+
+class WheelsOnly(ConstantDrive):
+    """Marsokhod rolling on its six wheels, body held straight (no inching)."""
+
+    def __init__(self, throttle: float = 1.0, steer: float = 0.0) -> None:
+        super().__init__(throttle, steer)
+
+
+class FullTorque(Controller):
+    """Every wheel motor at +1 (stall torque): wheels spin in place and dig
+    when traction runs out. Body joints held at 0."""
+
+    def _fill(self, t, model, data, u, b):
+        u[b.act] = 1.0
+
+
+SpinInPlace = FullTorque
+
+
+def _hold(q, qd, q_lock, kp, kd, gear):
+    """P-D hold of wheel angles, as motor commands: tau = -kp (q - q_lock) - kd qd."""
+    return (-kp * (q - q_lock) - kd * qd) / gear
+
+
+class Brake(Controller):
+    """Wheels held with the motors (a motor cannot add damping, so this is a P-D
+    servo toward zero wheel speed about the angle at which braking began):
+    ``tau = -kp (q - q_lock) - kd qdot``, saturating at the motor's stall torque.
+
+    kp [N m/rad], kd [N m s/rad]."""
+
+    def __init__(self, kp: float = 200.0, kd: float = 8.0) -> None:
+        super().__init__()
+        self.kp = _finite("kp", kp)
+        self.kd = _finite("kd", kd)
+        if self.kp < 0 or self.kd < 0:
+            raise ValueError("kp and kd must be >= 0")
+        self._lock = None
+
+    def reset(self) -> None:
+        self._lock = None
+
+    def _fill(self, t, model, data, u, b):
+        q = data.qpos[b.qadr]
+        if self._lock is None:
+            self._lock = q.copy()
+        u[b.act] = _hold(q, data.qvel[b.vadr], self._lock, self.kp, self.kd, b.gear)
+
+
+def _smooth(s: float) -> float:
+    """0 -> 1 with zero slope at both ends (cosine ramp)."""
+    s = min(max(s, 0.0), 1.0)
+    return 0.5 - 0.5 * math.cos(math.pi * s)
+
+
+class PeristalticGait(Controller):
+    """Inch-worm (peristaltic) locomotion for segmented rovers (marsokhod,
+    climber2d): the body joints move the vehicle, the wheels only anchor or roll.
+
+    The wheels are grouped by axle position (front to rear) and the
+    ``seg_ext_*`` servos change the distance between neighbouring groups.
+
+    ``pattern="inchworm"`` (default), two phases per ``period`` [s]:
+
+    1. *Contract.* The front wheels are locked (P-D hold with the motors, as
+       :class:`Brake`); every other wheel is free; all couplings contract from
+       +stroke to -stroke, pulling the middle and rear segments forward.
+    2. *Extend.* The rear wheels are locked, the others free; all couplings
+       extend, pushing the middle and front segments forward.
+
+    Each segment moves by the sum of the couplings' strokes behind it (phase 1)
+    or ahead of it (phase 2), so every cycle moves the whole vehicle by
+    ``2 * stroke * range`` per coupling: 0.29 m for marsokhod at the default
+    ``stroke=0.9`` (two couplings of +-0.08 m, 0.144 m/s at ``period=2``) and
+    0.144 m for climber2d, with no wheel slip: locked wheels do not turn and
+    free wheels roll. Phase changes fall at the ends of the stroke, where the
+    servo targets (a cosine) are at rest, so the anchors are switched at zero
+    body speed. ``stroke < 1`` keeps the servos off the joint limits.
+
+    ``pattern="wave"``: a travelling wave with N phases for N wheel groups:
+    only one group moves at a time and all others anchor it (front first,
+    then middle, then rear). Slower (one stroke per cycle) but with two
+    thirds of the weight on the anchors, better on weak soil.
+
+    A *free* wheel is not simply unpowered: its motor cancels its own back-EMF
+    (``tau = damping * omega``), so it spins as freely as a bearing.
+
+    ``lift`` in [-1, 1] (normalised pitch) raises the front segment during the
+    phases in which it moves (a bump ``lift * sin``), to put it onto a step,
+    the paper's Fig. 9 climbing. Pitch servos are otherwise held at 0.
+    The first half period ramps the stroke in smoothly from mid-stroke.
+    """
+
+    def __init__(self, period: float = 2.0, stroke: float = 0.9, pattern: str = "inchworm",
+                 lift: float = 0.0, kp: float = 200.0, kd: float = 8.0) -> None:
+        super().__init__()
+        self.period = _finite("period", period)
+        if self.period <= 0:
+            raise ValueError(f"period = {period!r} s is invalid: valid range is (0, inf)")
+        self.stroke = _finite("stroke", stroke)
+        if not 0.0 < self.stroke <= 1.0:
+            raise ValueError(f"stroke = {stroke!r} is invalid: valid range is (0, 1]")
+        if pattern not in ("inchworm", "wave"):
+            raise ValueError(f"pattern = {pattern!r} is invalid; valid: inchworm, wave")
+        self.pattern = pattern
+        self.lift = _unit("lift", lift)
+        self.kp = _finite("kp", kp)
+        self.kd = _finite("kd", kd)
+        self._phase = None
+        self._lock = None
+        self._groups = None
+
+    def _check(self, b: _Binding) -> None:
+        if len(b.ext) == 0:
+            raise ValueError(f"PeristalticGait needs seg_ext_* actuators; rover {b.info.name!r} has none")
+        # wheel groups by axle x (front first), clustered within 5 cm
+        order = np.argsort(-b.xpos)
+        groups: list[list[int]] = []
+        for k in order:
+            if groups and abs(b.xpos[groups[-1][0]] - b.xpos[k]) < 0.05:
+                groups[-1].append(int(k))
+            else:
+                groups.append([int(k)])
+        if len(groups) < 2:
+            raise ValueError("PeristalticGait needs at least two wheel groups along x")
+        if self.pattern == "wave" and len(groups) != len(b.ext) + 1:
+            raise ValueError(f"pattern='wave' needs one seg_ext_* per gap between wheel groups: "
+                             f"{len(groups)} groups, {len(b.ext)} couplings")
+        self._groups = [np.array(g, int) for g in groups]
+
+    def reset(self) -> None:
+        self._phase = None
+        self._lock = None
+
+    def _targets(self, t):
+        """(phase index, moving group ids, ext targets in [-1, 1], front moving?)."""
+        b = self._b
+        ng = len(self._groups)
+        ramp = _smooth(t / (0.5 * self.period))
+        if self.pattern == "inchworm":
+            c = t / self.period
+            phase = int(math.floor(2 * c)) % 2
+            e = ramp * math.cos(2 * math.pi * c)
+            ext = np.full(len(b.ext), e)
+            moving = list(range(1, ng)) if phase == 0 else list(range(0, ng - 1))
+            s = (2 * c) % 1.0
+            return phase, moving, ext, phase == 1, s
+        c = t / self.period
+        phase = int(math.floor(ng * c)) % ng
+        s = (ng * c) % 1.0
+        ext = np.full(len(b.ext), -1.0)
+        if phase < len(b.ext):
+            ext[phase] = -math.cos(math.pi * s)
+        if phase >= 1:
+            ext[phase - 1] = math.cos(math.pi * s)
+        return phase, [phase], ramp * ext, phase == 0, s
+
+    def _fill(self, t, model, data, u, b):
+        phase, moving, ext, front_moves, s = self._targets(t)
+        q = data.qpos[b.qadr]
+        qd = data.qvel[b.vadr]
+        if phase != self._phase or self._lock is None:
+            self._phase = phase
+            self._lock = q.copy()          # anchors hold where they are now
+        free = np.zeros(len(b.act), bool)
+        for gi in moving:
+            free[self._groups[gi]] = True
+        hold = _hold(q, qd, self._lock, self.kp, self.kd, b.gear)
+        spin = b.damping * qd / b.gear    # cancel back-EMF: a free wheel
+        u[b.act] = np.where(free, spin, hold)
+        # keep the anchors' lock angles current for the free wheels
+        self._lock[free] = q[free]
+        u[b.ext] = self.stroke * ext
+        if len(b.pitch):
+            u[b.pitch] = 0.0
+            if self.lift and front_moves:
+                u[b.pitch[0]] = self.lift * math.sin(math.pi * s)
+
+
+_REGISTRY = {
+    "constant_drive": ConstantDrive,
+    "brake": Brake,
+    "full_torque": FullTorque,
+    "spin_in_place": SpinInPlace,
+    "wheels_only": WheelsOnly,
+    "peristaltic": PeristalticGait,
+}
+
+
+def names() -> list[str]:
+    """Names accepted by :func:`make`."""
+    return list(_REGISTRY)
+
+
+def make(name: str, model: mujoco.MjModel, **kw) -> Controller:
+    """Build controller ``name`` with keyword arguments ``kw`` and bind it to ``model``
+    (which checks that the rover has the actuators it needs)."""
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown controller {name!r}; valid: {', '.join(_REGISTRY)}")
+    try:
+        ctl = _REGISTRY[name](**kw)
+    except TypeError as e:
+        raise ValueError(f"controller {name!r}: {e}") from None
+    return ctl.bind(model)
