@@ -49,7 +49,7 @@ def _hvar(s, n, s0, expo):
     return s ** n
 
 
-@njit
+@njit(fastmath={"nsz", "arcp", "contract", "afn", "reassoc"})
 def carpet_step(h, c, kv_l, kphia_l, preload_l,
                 nrm, cap, floor,
                 ux, uy, uz, vx, vy, vz, S, H, E, slip, px, py, hx, hy,

@@ -247,20 +247,24 @@ class Carpet:
 
     ``params``: a preset name or :class:`SoilParams`. ``terrain``: a
     :class:`mjsoil.terrain.Terrain` or name. See :func:`build_model` for the
-    grid arguments. ``f_ext`` (3, ny, nx) [N] is the external force on the
+    grid arguments; ``dtype`` float64 (default) or float32 for the state
+    (half the memory traffic, ~1e-7 relative round-off). ``f_ext`` (3, ny, nx) [N] is the external force on the
     surface masses; it persists between steps (like MuJoCo's
     ``xfrc_applied``): overwrite it.
     """
 
     def __init__(self, params="dry_sand", terrain=None, *, extent=(-1.0, 1.0, -1.0, 1.0),
-                 cell=0.02, dims=3, width=0.5, layers=1, gravity=9.81):
+                 cell=0.02, dims=3, width=0.5, layers=1, gravity=9.81, dtype=np.float64):
+        if np.dtype(dtype) not in (np.dtype(np.float64), np.dtype(np.float32)):
+            raise ValueError(f"dtype = {dtype!r} is invalid: valid are float64 and float32")
         if isinstance(params, str):
             from . import presets
             params = presets.get(params)
         self.model = build_model(params, terrain, extent=extent, cell=cell, dims=dims,
                                  width=width, layers=layers, gravity=gravity)
         m = self.model
-        self.state = CarpetState((m.nl, m.ny, m.nx))
+        self.dtype = np.dtype(dtype)
+        self.state = CarpetState((m.nl, m.ny, m.nx), self.dtype)
         self._pristine = self.state.copy()
         self.f_ext = np.zeros((3, m.ny, m.nx))
         self.world_force = np.zeros(3)   # force of anchors/substratum on the soil, last step [N]
@@ -318,6 +322,31 @@ class Carpet:
         s.time += h
         if bad >= 0:
             self._diverged(bad, h)
+
+    def substep_region(self, h: float, j0: int, j1: int, i0: int, i1: int) -> None:
+        """One step of ``h`` seconds of the masses in rows ``j0:j1``, columns
+        ``i0:i1`` only (an active domain); the rest of the soil sleeps. The
+        domain's border is a free edge: keep it a few cells away from any
+        load. The caller is responsible for ``h`` being stable."""
+        m, s = self.model, self.state
+        ct = self.contact
+        sl = (slice(None), slice(j0, j1), slice(i0, i1))
+        s2 = (slice(j0, j1), slice(i0, i1))
+        diag = np.zeros(3)
+        bad = K.carpet_step(h, m.const, m.kv_l, m.kphia_l, m.preload_l, m.normal[sl],
+                            m.capacity[sl], m.floor[sl],
+                            s.u[0][sl], s.u[1][sl], s.u[2][sl], s.vel[0][sl], s.vel[1][sl],
+                            s.vel[2][sl], s.S[sl], s.H[sl], s.E[sl], s.slip[sl], s.px[sl],
+                            s.py[sl], s.hx[sl], s.hy[sl],
+                            self.f_ext[sl], ct["n"][sl], ct["k"][s2], ct["c"][s2],
+                            ct["pen"][s2], ct["vn"][s2], ct["f"][s2],
+                            self._bufc, self._bufn, self._lf, diag)
+        self.world_force += diag
+        if bad >= 0:
+            nl_, ny_, nx_ = s.S[sl].shape
+            l, rem = divmod(bad, ny_ * nx_)
+            j, i = divmod(rem, nx_)
+            self._diverged(((l * m.ny) + j + j0) * m.nx + i + i0, h)
 
     def _diverged(self, flat: int, h: float):
         m = self.model

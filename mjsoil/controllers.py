@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from . import _validate as _v
 from . import rovers
 
 __all__ = ["Controller", "ConstantDrive", "Brake", "FullTorque", "SpinInPlace",
@@ -100,7 +101,11 @@ class Controller:
         if model is not self._model:
             self._b = _bind(model)
             self._model = model
-            self._check(self._b)
+            try:
+                self._check(self._b)
+            except ValueError:
+                self._model = self._b = None
+                raise
             self.reset()
         return self
 
@@ -125,18 +130,8 @@ class Controller:
         return f"{type(self).__name__}({args})"
 
 
-def _finite(name, v):
-    v = float(v)
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {v!r}")
-    return v
-
-
 def _unit(name, v):
-    v = _finite(name, v)
-    if not -1.0 <= v <= 1.0:
-        raise ValueError(f"{name} = {v!r} is invalid: valid range is [-1, 1]")
-    return v
+    return _v.in_range(name, v, -1.0, 1.0)
 
 
 class ConstantDrive(Controller):
@@ -188,10 +183,8 @@ class Brake(Controller):
 
     def __init__(self, kp: float = 200.0, kd: float = 8.0) -> None:
         super().__init__()
-        self.kp = _finite("kp", kp)
-        self.kd = _finite("kd", kd)
-        if self.kp < 0 or self.kd < 0:
-            raise ValueError("kp and kd must be >= 0")
+        self.kp = _v.nonnegative("kp", kp, "N m/rad")
+        self.kd = _v.nonnegative("kd", kd, "N m s/rad")
         self._lock = None
 
     def reset(self) -> None:
@@ -214,8 +207,9 @@ class PeristalticGait(Controller):
     """Inch-worm (peristaltic) locomotion for segmented rovers (marsokhod,
     climber2d): the body joints move the vehicle, the wheels only anchor or roll.
 
-    The wheels are grouped by axle position (front to rear) and the
-    ``seg_ext_*`` servos change the distance between neighbouring groups.
+    The wheels are grouped by body segment (the rigid parts between the
+    ``seg_ext_*`` joints), front to rear, and the ``seg_ext_*`` servos change
+    the distance between neighbouring segments.
 
     ``pattern="inchworm"`` (default), two phases per ``period`` [s]:
 
@@ -241,28 +235,31 @@ class PeristalticGait(Controller):
 
     A *free* wheel is not simply unpowered: its motor cancels its own back-EMF
     (``tau = damping * omega``), so it spins as freely as a bearing.
+    ``assist`` in [-1, 1] adds that throttle to the free wheels (rolling and
+    inching at once, e.g. to get the middle axle over an edge); 0 by default,
+    so that the body joints alone move the vehicle.
 
     ``lift`` in [-1, 1] (normalised pitch) raises the front segment during the
-    phases in which it moves (a bump ``lift * sin``), to put it onto a step,
-    the paper's Fig. 9 climbing. Pitch servos are otherwise held at 0.
+    phases in which it moves (a bump ``lift * sin``), to put the front wheel
+    onto a step or a ridge of soil (the paper's Fig. 9 climber). Pitch servos
+    are otherwise held at 0. On rigid ground the gait alone does not climb a
+    step of more than a few cm: the middle axle stalls at the edge, because
+    the one anchored front wheel cannot resist the pull needed to lift it
+    (driving, e.g. :class:`ConstantDrive`, takes climber2d up a 15 cm step).
     The first half period ramps the stroke in smoothly from mid-stroke.
     """
 
     def __init__(self, period: float = 2.0, stroke: float = 0.9, pattern: str = "inchworm",
-                 lift: float = 0.0, kp: float = 200.0, kd: float = 8.0) -> None:
+                 lift: float = 0.0, assist: float = 0.0, kp: float = 200.0,
+                 kd: float = 8.0) -> None:
         super().__init__()
-        self.period = _finite("period", period)
-        if self.period <= 0:
-            raise ValueError(f"period = {period!r} s is invalid: valid range is (0, inf)")
-        self.stroke = _finite("stroke", stroke)
-        if not 0.0 < self.stroke <= 1.0:
-            raise ValueError(f"stroke = {stroke!r} is invalid: valid range is (0, 1]")
-        if pattern not in ("inchworm", "wave"):
-            raise ValueError(f"pattern = {pattern!r} is invalid; valid: inchworm, wave")
-        self.pattern = pattern
+        self.period = _v.positive("period", period, "s")
+        self.stroke = _v.in_range("stroke", stroke, 0.0, 1.0, lo_open=True)
+        self.pattern = _v.choice("pattern", pattern, ("inchworm", "wave"))
         self.lift = _unit("lift", lift)
-        self.kp = _finite("kp", kp)
-        self.kd = _finite("kd", kd)
+        self.assist = _unit("assist", assist)
+        self.kp = _v.nonnegative("kp", kp, "N m/rad")
+        self.kd = _v.nonnegative("kd", kd, "N m s/rad")
         self._phase = None
         self._lock = None
         self._groups = None
@@ -270,14 +267,22 @@ class PeristalticGait(Controller):
     def _check(self, b: _Binding) -> None:
         if len(b.ext) == 0:
             raise ValueError(f"PeristalticGait needs seg_ext_* actuators; rover {b.info.name!r} has none")
-        # wheel groups by axle x (front first), clustered within 5 cm
-        order = np.argsort(-b.xpos)
-        groups: list[list[int]] = []
-        for k in order:
-            if groups and abs(b.xpos[groups[-1][0]] - b.xpos[k]) < 0.05:
-                groups[-1].append(int(k))
-            else:
-                groups.append([int(k)])
+        # wheel groups = the rigid segments between the seg_ext_* joints: wheels
+        # whose chain to the root crosses the same ext joints ride together
+        m = self._model
+        ext_j = {int(m.actuator_trnid[a, 0]) for a in b.ext}
+        keys = []
+        for k in range(len(b.act)):
+            body = int(m.jnt_bodyid[b.info.wheel_joint_ids[
+                b.info.drive_actuator_ids.index(int(b.act[k]))]])
+            crossed = set()
+            while body > 0:
+                j0, nj = int(m.body_jntadr[body]), int(m.body_jntnum[body])
+                crossed |= ext_j.intersection(range(j0, j0 + nj))
+                body = int(m.body_parentid[body])
+            keys.append(frozenset(crossed))
+        groups = [[k for k in range(len(b.act)) if keys[k] == key] for key in dict.fromkeys(keys)]
+        groups.sort(key=lambda g: -float(np.mean(b.xpos[g])))
         if len(groups) < 2:
             raise ValueError("PeristalticGait needs at least two wheel groups along x")
         if self.pattern == "wave" and len(groups) != len(b.ext) + 1:
@@ -290,7 +295,8 @@ class PeristalticGait(Controller):
         self._lock = None
 
     def _targets(self, t):
-        """(phase index, moving group ids, ext targets in [-1, 1], front moving?)."""
+        """(phase index, moving group indices, ext targets in [-1, 1],
+        front group moving?, progress in the phase in [0, 1))."""
         b = self._b
         ng = len(self._groups)
         ramp = _smooth(t / (0.5 * self.period))
@@ -323,7 +329,7 @@ class PeristalticGait(Controller):
         for gi in moving:
             free[self._groups[gi]] = True
         hold = _hold(q, qd, self._lock, self.kp, self.kd, b.gear)
-        spin = b.damping * qd / b.gear    # cancel back-EMF: a free wheel
+        spin = b.damping * qd / b.gear + self.assist   # cancel back-EMF: a free wheel
         u[b.act] = np.where(free, spin, hold)
         # keep the anchors' lock angles current for the free wheels
         self._lock[free] = q[free]

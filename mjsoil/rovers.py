@@ -3,27 +3,28 @@
 Three vehicles ship in ``mjsoil/assets`` (SI units, ``timestep 0.002``,
 ``implicitfast``, no floor: the soil or a scene builder is the ground):
 
-=========== ======================================= ====== ===================================
-rover       layout                                  mass   actuators
-=========== ======================================= ====== ===================================
-rover4      4 wheels on sprung slide struts          50 kg  drive_fl/fr/rl/rr, gear 30 N m
-            (k 4000 N/m, c 180 N s/m, +-5 cm);              (skid steering)
-            1.02 x 0.70 m, wheelbase 0.70, track
+=========== ========================================= ====== ===================================
+rover       layout                                    mass   actuators (ctrl in [-1, 1])
+=========== ========================================= ====== ===================================
+rover4      4 wheels on sprung slide struts           50 kg  drive_fl/fr/rl/rr, gear 30 N m,
+            (k 4000 N/m, c 180 N s/m, +-5 cm);               no-load 6 rad/s (0.96 m/s);
+            1.02 x 0.70 m, wheelbase 0.70, track             skid steering
             0.60, wheel r 0.16 m, width 0.10 m
-marsokhod   6 wheels on 3 segments (Mars-96          72 kg  drive_fl..rr, gear 20 N m;
-            Marsokhod testbed), couplings =                 seg_ext_1/2 (+-0.08 m),
-            prismatic x + pitch hinge; 1.20 x 0.80          seg_pitch_1/2 (+-0.6 rad):
-            m, wheelbase 0.90, track 0.60, wheel            normalised position servos
-            r 0.15 m, width 0.20 m
-climber2d   planar (slide x, slide z, hinge y root), 29 kg  drive_r/f, gear 25 N m;
-            2 wheels on 2 segments, wheelbase 0.60          seg_ext_1 (+-0.08 m),
-            m, wheel r 0.15 m, width 0.30 m                 seg_pitch_1 (+-0.6 rad)
-=========== ======================================= ====== ===================================
+marsokhod   6 wheels on 3 segments (Mars-96           72 kg  drive_fl..rr, gear 20 N m,
+            Marsokhod testbed), each coupling =              no-load 4 rad/s (0.6 m/s);
+            prismatic x + pitch hinge; 1.20 x 0.80           seg_ext_1/2 (+-0.08 m),
+            m, wheelbase 0.90, track 0.60, wheel             seg_pitch_1/2 (+-0.6 rad):
+            r 0.15 m, width 0.20 m                           normalised position servos
+climber2d   planar (slide x, slide z, hinge y root);  30 kg  drive_r/m/f, gear 20 N m,
+            3 drum wheels, rear segment (2 wheels)           no-load 5 rad/s (0.65 m/s);
+            + front segment (1 wheel), wheelbase             seg_ext_1 (+-0.08 m),
+            0.74 m, wheel r 0.13 m, width 0.30 m             seg_pitch_1 (+-0.6 rad)
+=========== ========================================= ====== ===================================
 
-Every wheel motor is a DC motor: ``ctrl in [-1, 1]`` times ``gear`` is the stall
-torque, and the spin joint's damping (5 N m s/rad on all three) is its back-EMF
-line, which caps the no-load wheel speed at ``gear / damping``. The XML comment
-at the top of each file lists every dimension and mass.
+Every wheel motor is a DC motor: ``ctrl * gear`` is the stall torque, and the
+spin joint's damping (5, 5 and 4 N m s/rad) is its back-EMF line, which caps
+the no-load wheel speed at ``gear / damping``. The XML comment at the top of
+each file lists every dimension and mass and why it was chosen.
 
 Conventions that the soil coupler and the controllers rely on:
 
@@ -45,15 +46,17 @@ tyres, Sec. 5.3); ``floor`` and ``obstacles`` add rigid world geoms.
 """
 from __future__ import annotations
 
-import copy
 import math
 import pathlib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any, Iterable, Mapping, Sequence
 
 import mujoco
 import numpy as np
+
+from . import _validate as _v
 
 __all__ = [
     "ASSETS", "RoverInfo", "names", "path", "load_xml", "load_model", "info",
@@ -66,7 +69,7 @@ _TIRES = ("rigid", "deformable")
 
 # Grousers: steel plates 10 mm tall (proud of the tyre), 5 mm thick, embedded
 # 5 mm into the tyre, spanning the wheel width; aluminium, 2700 kg/m^3.
-GROUSER = dict(height=0.010, thickness=0.005, embed=0.005, density=2700.0)
+GROUSER = MappingProxyType(dict(height=0.010, thickness=0.005, embed=0.005, density=2700.0))
 
 # Deformable tyre (per wheel): a ring of K tread blocks on radial slides.
 #  thickness    radial thickness of a tread block [m]
@@ -80,8 +83,8 @@ GROUSER = dict(height=0.010, thickness=0.005, embed=0.005, density=2700.0)
 #  damping_ratio of each tread's spring-mass oscillator
 #  hub_fraction share of the tyre mass kept on the hub (rim + hub); the rest is
 #               shared by the treads
-TYRE = dict(thickness=0.020, travel=0.030, rebound=0.010, stiffness=8000.0,
-            damping_ratio=0.3, hub_fraction=0.4)
+TYRE = MappingProxyType(dict(thickness=0.020, travel=0.030, rebound=0.010, stiffness=8000.0,
+                             damping_ratio=0.3, hub_fraction=0.4))
 
 
 # --------------------------------------------------------------------------- files
@@ -466,14 +469,6 @@ def _add_world(root: ET.Element, floor: bool, obstacles: Sequence[Mapping[str, A
 
 
 # ------------------------------------------------------------------------ loading
-def _check_int(name: str, value: Any, lo: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
-    if value < lo:
-        raise ValueError(f"{name} = {value!r} is invalid: valid range is [{lo}, inf)")
-    return int(value)
-
-
 def load_xml(name_or_path: str | pathlib.Path, grousers: bool = False, tires: str = "rigid",
              n_grousers: int = 12, n_treads: int = 14, floor: bool = False,
              obstacles: Iterable[Mapping[str, Any]] = ()) -> str:
@@ -495,10 +490,9 @@ def load_xml(name_or_path: str | pathlib.Path, grousers: bool = False, tires: st
         "pos": (x, y, z), "size": (...), ["euler"|"quat": ..., "rgba": ...,
         "friction": ...]}``, added as static world geoms ``obstacle_<i>``.
     """
-    if tires not in _TIRES:
-        raise ValueError(f"tires = {tires!r} is invalid; valid: {', '.join(_TIRES)}")
-    n_grousers = _check_int("n_grousers", n_grousers, 0)
-    n_treads = _check_int("n_treads", n_treads, 6)
+    _v.choice("tires", tires, _TIRES)
+    n_grousers = _v.positive_int("n_grousers", n_grousers, minimum=0)
+    n_treads = _v.positive_int("n_treads", n_treads, minimum=6)
     if isinstance(obstacles, Mapping):
         raise ValueError("obstacles must be a sequence of dicts, not a single dict")
     obstacles = list(obstacles)

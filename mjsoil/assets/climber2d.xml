@@ -1,33 +1,40 @@
 <mujoco model="climber2d">
   <!--
-  climber2d: a planar two-wheel, two-segment climbing vehicle for 2-D soils
+  climber2d: a planar three-wheel, two-segment climbing vehicle for 2-D soils
   (the paper's Fig. 9: a climber propelled by a peristaltic movement). SI units.
   The root moves only in the x-z plane: slide root_x, slide root_z, hinge
   root_pitch (about y) instead of a freejoint. Every body and wheel is
-  symmetric about y = 0 and the wheels span the vehicle's whole width, so a 2-D
-  (x-z) soil sees one wheel per axle.
+  symmetric about y = 0 and the wheels are drums spanning the vehicle's whole
+  width, so a 2-D (x-z) soil sees one wheel per axle.
 
-    segments         rear 12.0 kg and front 10.0 kg boxes 0.26 x 0.20 x 0.10 m,
-                     linked by a 1.0 kg telescoping coupling
-    coupling         ext_1    slide along x, range -0.08 .. +0.08 m (+ = longer)
-                     pitch_1  hinge about y at the coupling, range -0.6 .. +0.6 rad
+    rear segment     15.5 kg (batteries), box 0.44 x 0.20 x 0.08 m, carries the
+                     rear and middle wheels (axles 0.36 m apart): a stable base
+    front segment    6.0 kg, box 0.22 x 0.20 x 0.08 m, carries the front wheel
+                     0.24 m ahead of the coupling
+    coupling         1.0 kg telescoping beam, 0.50 m ahead of the rear axle:
+                     ext_1    slide along x, range -0.08 .. +0.08 m (+ = longer)
+                     pitch_1  hinge about y, range -0.6 .. +0.6 rad
                               (+ = lift the front segment)
-    wheelbase        0.60 m at mid stroke (0.52 .. 0.68 m)
-    overall length   0.90 m (wheelbase + one wheel diameter), width 0.30 m
-    wheels           2 x rigid cylinder, radius 0.15 m, width 0.30 m, 3.0 kg each
-    total mass       29.0 kg (12 + 10 + 1 + 2 x 3)
-    drive            drive_r, drive_f torque motors, ctrlrange [-1, 1], gear 25 ->
-                     25 N m per wheel; spin damping 5 N m s/rad (back-EMF) so the
-                     no-load speed is 5 rad/s = 0.75 m/s; armature 0.02 kg m^2
-    body actuators   seg_ext_1   normalised position servo, kp 4000 N/m, kv 250 N s/m,
-                                 |F| <= 300 N
+    wheelbase        0.74 m rear-to-front axle at mid stroke (0.66 .. 0.82 m)
+    overall length   1.00 m (wheelbase + one wheel diameter), width 0.30 m
+    wheels           3 x rigid drum, radius 0.13 m, width 0.30 m, 2.5 kg each
+    total mass       30.0 kg (15.5 + 6 + 1 + 3 x 2.5); the centre of mass lies
+                     0.33 m ahead of the rear axle, behind the middle wheel, so the
+                     rear segment stays standing when pitch_1 lifts the front wheel
+                     onto a step (climbing, Fig. 9)
+    drive            drive_r, drive_m, drive_f torque motors, ctrlrange [-1, 1],
+                     gear 20 -> 20 N m per wheel; spin damping 4 N m s/rad
+                     (back-EMF) so the no-load speed is 5 rad/s = 0.65 m/s;
+                     armature 0.02 kg m^2
+    body actuators   seg_ext_1   normalised position servo, kp 6000 N/m,
+                                 kv 400 N s/m, |F| <= 300 N
                      seg_pitch_1 normalised position servo, kp 600 N m/rad,
                                  kv 40 N m s/rad, |tau| <= 120 N m
 
-  Conventions: wheel bodies wheel_r, wheel_f, wheel geoms <body>_geom in class
-  "wheel" (group 1); segments group 0, coupling and rims group 2. Rover geoms
-  have contype 2 / conaffinity 1. Lowest wheel point 2 mm above z = 0 at qpos0.
-  No floor: the soil or a scene builder provides the ground.
+  Conventions: wheel bodies wheel_r, wheel_m, wheel_f, wheel geoms <body>_geom
+  in class "wheel" (group 1); segments group 0, coupling and rims group 2.
+  Rover geoms have contype 2 / conaffinity 1. Lowest wheel point 2 mm above
+  z = 0 at qpos0. No floor: the soil or a scene builder provides the ground.
   -->
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.002" integrator="implicitfast" gravity="0 0 -9.81"/>
@@ -39,7 +46,7 @@
 
   <custom>
     <text name="mjsoil/rover" data="climber2d"/>
-    <text name="mjsoil/wheels" data="wheel_r wheel_f"/>
+    <text name="mjsoil/wheels" data="wheel_r wheel_m wheel_f"/>
   </custom>
 
   <asset>
@@ -64,12 +71,12 @@
         <joint armature="0" damping="0" limited="false"/>
       </default>
       <default class="spin">
-        <joint type="hinge" axis="0 1 0" damping="5" armature="0.02"/>
+        <joint type="hinge" axis="0 1 0" damping="4" armature="0.02"/>
       </default>
       <default class="ext">
         <joint type="slide" range="-0.08 0.08" damping="2" armature="0.05"/>
         <general ctrlrange="-1 1" gaintype="fixed" biastype="affine"
-                 gainprm="320" biasprm="0 -4000 -250" forcerange="-300 300"/>
+                 gainprm="480" biasprm="0 -6000 -400" forcerange="-300 300"/>
       </default>
       <default class="pitch">
         <joint type="hinge" range="-0.6 0.6" damping="1" armature="0.05"/>
@@ -77,46 +84,55 @@
                  gainprm="360" biasprm="0 -600 -40" forcerange="-120 120"/>
       </default>
       <default class="drive">
-        <motor ctrlrange="-1 1" gear="25"/>
+        <motor ctrlrange="-1 1" gear="20"/>
       </default>
     </default>
   </default>
 
   <worldbody>
-    <body name="seg_rear" pos="0 0 0.152" childclass="rover">
+    <body name="seg_rear" pos="0 0 0.132" childclass="rover">
       <joint name="root_x" class="planar_root" type="slide" axis="1 0 0"/>
       <joint name="root_z" class="planar_root" type="slide" axis="0 0 1"/>
       <joint name="root_pitch" class="planar_root" type="hinge" axis="0 1 0"/>
-      <camera name="track" mode="trackcom" pos="-1.4 0 0.85" xyaxes="0 -1 0 0.5 0 1"/>
-      <camera name="side" mode="trackcom" pos="0.3 -1.9 0.35" xyaxes="1 0 0 0 0.15 1"/>
+      <camera name="track" mode="trackcom" pos="-1.5 0 0.9" xyaxes="0 -1 0 0.5 0 1"/>
+      <camera name="side" mode="trackcom" pos="0.35 -2.0 0.35" xyaxes="1 0 0 0 0.15 1"/>
       <light name="rover_light" mode="trackcom" pos="0.3 -0.5 4" dir="0 0 -1"
              diffuse="0.6 0.6 0.6" castshadow="true"/>
-      <geom name="seg_rear_geom" type="box" pos="0.15 0 0.04" size="0.13 0.10 0.05"
-            mass="12" material="rover_body"/>
-      <body name="wheel_r">
+      <geom name="seg_rear_geom" type="box" pos="0.2 0 0.06" size="0.22 0.10 0.04"
+            mass="15.5" material="rover_body"/>
+      <body name="wheel_r" pos="0 0 0">
         <joint name="spin_r" class="spin"/>
         <geom name="wheel_r_geom" class="wheel" type="cylinder" zaxis="0 1 0"
-              size="0.15 0.15" mass="3"/>
+              size="0.13 0.15" mass="2.5"/>
         <geom name="rim_r" class="rover_visual" type="cylinder" zaxis="0 1 0"
-              size="0.07 0.152" material="rover_rim" mass="0"/>
-        <geom name="spoke_r" class="rover_visual" type="box" size="0.13 0.153 0.01"
+              size="0.06 0.152" material="rover_rim" mass="0"/>
+        <geom name="spoke_r" class="rover_visual" type="box" size="0.11 0.153 0.01"
               material="rover_rim" mass="0"/>
       </body>
-      <body name="link_1" pos="0.30 0 0.04">
+      <body name="wheel_m" pos="0.36 0 0">
+        <joint name="spin_m" class="spin"/>
+        <geom name="wheel_m_geom" class="wheel" type="cylinder" zaxis="0 1 0"
+              size="0.13 0.15" mass="2.5"/>
+        <geom name="rim_m" class="rover_visual" type="cylinder" zaxis="0 1 0"
+              size="0.06 0.152" material="rover_rim" mass="0"/>
+        <geom name="spoke_m" class="rover_visual" type="box" size="0.11 0.153 0.01"
+              material="rover_rim" mass="0"/>
+      </body>
+      <body name="link_1" pos="0.50 0 0.06">
         <joint name="ext_1" class="ext" axis="1 0 0"/>
         <geom name="link_1_geom" class="rover_visual" type="box" pos="-0.04 0 0"
-              size="0.08 0.05 0.03" mass="1"/>
+              size="0.1 0.05 0.025" mass="1"/>
         <body name="seg_front">
           <joint name="pitch_1" class="pitch" axis="0 -1 0"/>
-          <geom name="seg_front_geom" type="box" pos="0.15 0 0" size="0.13 0.10 0.05"
-                mass="10" material="rover_body"/>
-          <body name="wheel_f" pos="0.30 0 -0.04">
+          <geom name="seg_front_geom" type="box" pos="0.11 0 0" size="0.11 0.10 0.04"
+                mass="6" material="rover_body"/>
+          <body name="wheel_f" pos="0.24 0 -0.06">
             <joint name="spin_f" class="spin"/>
             <geom name="wheel_f_geom" class="wheel" type="cylinder" zaxis="0 1 0"
-                  size="0.15 0.15" mass="3"/>
+                  size="0.13 0.15" mass="2.5"/>
             <geom name="rim_f" class="rover_visual" type="cylinder" zaxis="0 1 0"
-                  size="0.07 0.152" material="rover_rim" mass="0"/>
-            <geom name="spoke_f" class="rover_visual" type="box" size="0.13 0.153 0.01"
+                  size="0.06 0.152" material="rover_rim" mass="0"/>
+            <geom name="spoke_f" class="rover_visual" type="box" size="0.11 0.153 0.01"
                   material="rover_rim" mass="0"/>
           </body>
         </body>
@@ -126,6 +142,7 @@
 
   <actuator>
     <motor name="drive_r" class="drive" joint="spin_r"/>
+    <motor name="drive_m" class="drive" joint="spin_m"/>
     <motor name="drive_f" class="drive" joint="spin_f"/>
     <general name="seg_ext_1" class="ext" joint="ext_1"/>
     <general name="seg_pitch_1" class="pitch" joint="pitch_1"/>
