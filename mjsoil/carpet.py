@@ -175,6 +175,10 @@ def build_model(params: SoilParams, terrain=None, *, extent=(-1.0, 1.0, -1.0, 1.
     xx, yy = np.meshgrid(x, y)
     surf, depth = terrain.sample(xx, yy)
     surf = np.asarray(surf, float); depth = np.asarray(depth, float)
+    if not np.all(np.isfinite(surf)):
+        j, i = np.argwhere(~np.isfinite(surf))[0]
+        raise ValueError(f"terrain {terrain.name!r} surface height is not finite at "
+                         f"x = {x[i]:.4g} m, y = {y[j]:.4g} m: {surf[j, i]!r}")
     sub = surf - depth
 
     # rest normal of the terrain from central differences of the surface

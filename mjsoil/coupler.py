@@ -546,8 +546,8 @@ def attach(model, data, preset=None, terrain=None, *, cell=None, extent=None, di
     # the soil is the ground: world planes and height fields stop colliding
     disabled = []
     for g in range(model.ngeom):
-        if model.geom_bodyid[g] == 0 and model.geom_type[g] in (mujoco.mjtGeom.mjGEOM_PLANE,
-                                                                mujoco.mjtGeom.mjGEOM_HFIELD):
+        if model.geom_bodyid[g] == 0 and int(model.geom_type[g]) in (
+                int(mujoco.mjtGeom.mjGEOM_PLANE), int(mujoco.mjtGeom.mjGEOM_HFIELD)):
             if model.geom_contype[g] or model.geom_conaffinity[g]:
                 model.geom_contype[g] = 0
                 model.geom_conaffinity[g] = 0

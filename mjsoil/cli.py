@@ -1,0 +1,281 @@
+"""Command line: ``mjsoil <command> ...`` (or ``python -m mjsoil``).
+
+Commands:
+
+``rollout``
+    a rover driven on the soil for some seconds, headless; writes
+    ``metrics.json``, ``rut_depth.png``, ``rut_section.png`` and
+    ``rollout.mp4`` into ``--out`` (see :mod:`mjsoil.rollout`).
+``plate``
+    the soil alone: simulated plate-sinkage tests at two plate sizes against
+    Bekker's ``p = (k_c/b + k_phi) z^n``; writes ``plate.png`` and ``plate.json``.
+``presets``
+    the table of soil presets (Bekker n, k_c, k_phi, cohesion, friction angle,
+    source).
+``modes``
+    present when :mod:`mjsoil.modes` exists and has ``add_parser(subparsers)``.
+
+Exit status: 0 on success, 2 on a bad command line or an unknown name (the
+message lists the valid ones), 1 when a simulation fails.
+
+Subcommands register ``func`` with ``set_defaults``; ``func(args)`` returns
+the exit status (None for 0).
+"""
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import pathlib
+import sys
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+__all__ = ["main", "build_parser"]
+
+
+def _err(prog: str, msg: str) -> int:
+    print(f"{prog}: error: {msg}", file=sys.stderr)
+    return 2
+
+
+# ------------------------------------------------------------------- rollout
+def _cmd_rollout(args) -> int:
+    from . import rollout
+    from .carpet import SoilDivergenceError
+
+    try:
+        m = rollout.run_rollout(
+            rover=args.rover, soil=args.soil, terrain=args.terrain, drive=args.drive,
+            seconds=args.seconds, out=args.out, cell=args.cell, video=not args.no_video,
+            fps=args.fps, width=args.width, height=args.height, grousers=args.grousers,
+            tires=args.tires, seed=args.seed, progress=not args.quiet)
+    except ValueError as e:
+        return _err("mjsoil rollout", str(e))
+    except SoilDivergenceError as e:
+        print(f"mjsoil rollout: simulation failed: {e}", file=sys.stderr)
+        return 1
+    except RuntimeError as e:              # e.g. no OpenGL context for the video
+        print(f"mjsoil rollout: error: {e}", file=sys.stderr)
+        return 1
+    out = pathlib.Path(args.out)
+    slip = m.get("slip_mean")
+    print(f"{m['rover']} on {m['soil']} ({m['terrain']}), {m['drive']}, {m['sim_s']:.2f} s "
+          f"simulated in {m['wall_s']:.1f} s wall ({m['wall_over_sim']:.2f} s wall per s, "
+          f"physics alone {m['wall_physics_over_sim']:.2f})")
+    print(f"  distance {m['distance_m']:.3f} m, mean speed {m['mean_speed_mps']:.3f} m/s, "
+          f"slip {'n/a' if slip is None else f'{slip:.3f}'}, sinkage {m['sinkage_mean_m'] * 1e3:.1f} mm "
+          f"(max {m['sinkage_max_m'] * 1e3:.1f} mm), drive energy {m['drive_energy_J']:.0f} J")
+    if m.get("stopped_early"):
+        print(f"  stopped early: {m['stopped_early']}")
+    print(f"  wrote {', '.join(str(out / f) for f in m['files'])}")
+    return 0
+
+
+# --------------------------------------------------------------------- plate
+def _bekker_curve(bk, b, z):
+    import numpy as np
+    return (bk.k_c / b + bk.k_phi) * np.power(np.maximum(z, 0.0), bk.n)
+
+
+def _cmd_plate(args) -> int:
+    import numpy as np
+    from . import presets
+    from .plate import plate_test
+
+    try:
+        params = presets.get(args.soil)
+    except ValueError as e:
+        return _err("mjsoil plate", str(e))
+    widths = args.widths
+    if len(widths) != 2 or any(not (b > 0) for b in widths):
+        return _err("mjsoil plate", f"--widths needs two sizes > 0 m, got {widths}")
+    bk = presets.bekker(args.soil)
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(7.0, 4.5), dpi=110)
+    ax = fig.subplots()
+    res = dict(soil=params.name, shape=args.shape, cell=args.cell, z_max=args.z_max,
+               speed=args.speed, source=bk.source if bk else None, plates=[])
+    try:
+        for k, b in enumerate(widths):
+            c = plate_test(params, b, shape=args.shape, cell=args.cell, z_max=args.z_max,
+                           speed=args.speed)
+            entry = dict(b=b, z_m=c.z.tolist(), p_sim_Pa=c.p.tolist())
+            ax.plot(c.z * 1e3, c.p / 1e3, "o-", ms=3, color=f"C{k}", label=f"simulated, b = {b:g} m")
+            if bk is not None:
+                pb = _bekker_curve(bk, b, c.z)
+                zz = np.linspace(0.0, args.z_max, 200)
+                ax.plot(zz * 1e3, _bekker_curve(bk, b, zz) / 1e3, "--", color=f"C{k}",
+                        label=f"Bekker, b = {b:g} m")
+                sel = c.z > 0.2 * args.z_max
+                err = float(np.sqrt(np.mean(((c.p[sel] - pb[sel]) / pb[sel]) ** 2))) if sel.any() else None
+                entry.update(p_bekker_Pa=pb.tolist(), rms_relative_error=err)
+            res["plates"].append(entry)
+    except ValueError as e:
+        return _err("mjsoil plate", str(e))
+    ax.set_xlabel("sinkage z [mm]")
+    ax.set_ylabel("pressure p [kPa]")
+    size = "radius" if args.shape == "disc" else "width"
+    ax.set_title(f"plate sinkage test, {params.name} ({args.shape}, b = plate {size})", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "plate.png")
+    (out / "plate.json").write_text(json.dumps(res, indent=2) + "\n")
+    for e in res["plates"]:
+        tail = f", rms error vs Bekker {e['rms_relative_error']:.1%}" \
+            if e.get("rms_relative_error") is not None else ""
+        print(f"b = {e['b']:g} m: p = {e['p_sim_Pa'][-1] / 1e3:.1f} kPa at z = "
+              f"{e['z_m'][-1] * 1e3:.1f} mm{tail}")
+    print(f"wrote {out / 'plate.png'}, {out / 'plate.json'}")
+    return 0
+
+
+# ------------------------------------------------------------------- presets
+def preset_rows():
+    """(name, n, k_c, k_phi, c, phi, source) of every preset, SI units."""
+    from . import presets
+    rows = []
+    for name in presets.names():
+        bk = presets.bekker(name)
+        if bk is not None:
+            rows.append((name, bk.n, bk.k_c, bk.k_phi, bk.cohesion, bk.friction_angle, bk.source))
+        else:
+            p = presets.get(name)
+            rows.append((name, None, None, None, p.cohesion, p.friction_angle,
+                         f"paper §4.2 pulverulent soil: exponential hardening "
+                         f"p = {p.p0 / 1e3:g} kPa (exp(z/{p.s0:g} m) - 1), no Bekker fit"))
+    return rows
+
+
+def _cmd_presets(args) -> int:
+    from . import presets
+    rows = preset_rows()
+    if args.json:
+        keys = ("name", "n", "k_c", "k_phi", "cohesion", "friction_angle", "source")
+        print(json.dumps([dict(zip(keys, r)) for r in rows], indent=2))
+        return 0
+
+    def f(v, fmt):
+        return "-" if v is None else format(v, fmt)
+
+    head = ("name", "n", "k_c [kN/m^(n+1)]", "k_phi [kN/m^(n+2)]", "c [kPa]", "phi [deg]", "source")
+    table = [(r[0], f(r[1], ".2f"), f(None if r[2] is None else r[2] / 1e3, ".2f"),
+              f(None if r[3] is None else r[3] / 1e3, ".1f"), f(r[4] / 1e3, ".2f"),
+              f(r[5], ".1f"), r[6]) for r in rows]
+    w = [max(len(str(x[i])) for x in table + [head]) for i in range(6)]
+    line = lambda r: "  ".join(str(r[i]).ljust(w[i]) if i == 0 else str(r[i]).rjust(w[i])
+                               for i in range(6)) + "  " + str(r[6])
+    print(line(head))
+    for r in table:
+        print(line(r))
+    print("aliases: " + ", ".join(f"{a} -> {t}" for a, t in presets.ALIASES.items()))
+    return 0
+
+
+# -------------------------------------------------------------------- parser
+def _modes_available() -> bool:
+    try:
+        return importlib.util.find_spec("mjsoil.modes") is not None
+    except (ImportError, ValueError):
+        return False
+
+
+def _add_modes(sub) -> None:
+    try:
+        from . import modes
+    except ImportError as e:
+        print(f"mjsoil: the modes command is unavailable ({e})", file=sys.stderr)
+        return
+    if hasattr(modes, "add_parser"):
+        modes.add_parser(sub)
+
+
+def build_parser(with_modes: bool = True) -> argparse.ArgumentParser:
+    from . import __version__
+    p = argparse.ArgumentParser(prog="mjsoil", description=(
+        "Loose soil that remembers, for MuJoCo: a plastic-carpet soil co-simulated "
+        "with rigid rovers."))
+    p.add_argument("--version", action="version", version=f"mjsoil {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="command")
+    sub.required = True
+
+    r = sub.add_parser("rollout", help="drive a rover on the soil, headless; write metrics, "
+                                       "rut pictures and a video",
+                       description="Drive a rover on the soil and write metrics.json, "
+                                   "rut_depth.png, rut_section.png and rollout.mp4 into --out.")
+    r.add_argument("--rover", default="rover4",
+                   help="rover4, marsokhod, climber2d, or an MJCF file (default rover4)")
+    r.add_argument("--soil", default="dry_sand", help="soil preset (see `mjsoil presets`)")
+    r.add_argument("--terrain", default="flat",
+                   help="flat, slope:15, step:0.1, ridges:0.05, bumps:0.05, random[:seed] ...")
+    r.add_argument("--drive", default="constant_drive",
+                   help="controller: constant_drive, brake, full_torque, spin_in_place, "
+                        "wheels_only, peristaltic")
+    r.add_argument("--seconds", type=float, default=10.0, help="simulated time [s] (default 10)")
+    r.add_argument("--out", default="out", help="output folder (default out)")
+    r.add_argument("--cell", type=float, default=0.02, help="soil cell size [m] (default 0.02)")
+    r.add_argument("--no-video", action="store_true", help="skip rollout.mp4")
+    r.add_argument("--fps", type=float, default=30.0, help="video frame rate (default 30)")
+    r.add_argument("--width", type=int, default=640, help="video width [px] (default 640)")
+    r.add_argument("--height", type=int, default=480, help="video height [px] (default 480)")
+    r.add_argument("--grousers", action="store_true", help="add grousers to the wheels")
+    r.add_argument("--tires", default="rigid", choices=("rigid", "deformable"),
+                   help="rigid or deformable tyres (default rigid)")
+    r.add_argument("--seed", type=int, default=0, help="random seed (numpy, terrain random)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=_cmd_rollout)
+
+    pl = sub.add_parser("plate", help="soil-only plate sinkage test vs Bekker",
+                        description="Simulated plate sinkage tests at two plate sizes, "
+                                    "against Bekker's p = (k_c/b + k_phi) z^n; writes "
+                                    "plate.png and plate.json into --out.")
+    pl.add_argument("--soil", default="dry_sand", help="soil preset (default dry_sand)")
+    pl.add_argument("--widths", type=float, nargs=2, default=(0.05, 0.10), metavar="B",
+                    help="two plate sizes [m]: disc radius or strip width (default 0.05 0.10)")
+    pl.add_argument("--shape", default="disc", choices=("disc", "strip"))
+    pl.add_argument("--cell", type=float, default=0.01, help="soil cell [m] (default 0.01)")
+    pl.add_argument("--z-max", type=float, default=0.05, help="final sinkage [m] (default 0.05)")
+    pl.add_argument("--speed", type=float, default=0.01, help="plate speed [m/s] (default 0.01)")
+    pl.add_argument("--out", default="out/plate", help="output folder (default out/plate)")
+    pl.set_defaults(func=_cmd_plate)
+
+    ps = sub.add_parser("presets", help="print the soil preset table",
+                        description="The soil presets: Bekker n, k_c, k_phi, cohesion c, "
+                                    "friction angle phi, and the data source.")
+    ps.add_argument("--json", action="store_true", help="as JSON (SI units)")
+    ps.set_defaults(func=_cmd_presets)
+
+    if with_modes and _modes_available():
+        _add_modes(sub)
+    return p
+
+
+def main(argv=None) -> int:
+    """Run the command line; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # mjsoil.modes may be heavy to import: only for its own command or for help
+    first = next((a for a in argv if not a.startswith("-")), None)
+    with_modes = first in (None, "modes") or first not in ("rollout", "plate", "presets")
+    parser = build_parser(with_modes=with_modes)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+    func = getattr(args, "func", None)
+    if func is None:
+        parser.print_usage(sys.stderr)
+        return 2
+    try:
+        rc = func(args)
+    except KeyboardInterrupt:
+        print("mjsoil: interrupted", file=sys.stderr)
+        return 130
+    return 0 if rc is None else int(rc)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,152 @@
+"""The command line and the headless rollout: files written, numbers sane,
+bad names rejected with exit status 2."""
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from mjsoil import cli
+
+ROLLOUT = ["rollout", "--rover", "rover4", "--soil", "dry_sand", "--terrain", "flat",
+           "--drive", "constant_drive", "--seconds", "1.0", "--width", "160", "--height", "120",
+           "--fps", "20", "--quiet"]
+
+
+def _finite_numbers(o, path="metrics"):
+    """Every number in a JSON tree is finite (None allowed only where listed)."""
+    if isinstance(o, dict):
+        for k, v in o.items():
+            yield from _finite_numbers(v, f"{path}.{k}")
+    elif isinstance(o, list):
+        for i, v in enumerate(o):
+            yield from _finite_numbers(v, f"{path}[{i}]")
+    elif isinstance(o, (int, float)) and not isinstance(o, bool):
+        yield path, o
+
+
+@pytest.fixture(scope="module")
+def rollout_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rollout")
+    rc = cli.main(ROLLOUT + ["--out", str(out)])
+    assert rc == 0
+    return out
+
+
+def test_rollout_writes_all_files(rollout_dir):
+    for f in ("metrics.json", "rut_depth.png", "rut_section.png", "rollout.mp4"):
+        p = rollout_dir / f
+        assert p.is_file() and p.stat().st_size > 0, f
+
+
+def test_rollout_metrics(rollout_dir):
+    m = json.loads((rollout_dir / "metrics.json").read_text())
+    assert (m["rover"], m["soil"], m["terrain"], m["drive"]) == ("rover4", "dry_sand", "flat",
+                                                                 "constant_drive")
+    assert m["status"] == "ok"
+    assert m["seconds"] == 1.0 and m["sim_s"] == pytest.approx(1.0, abs=0.005)
+    for path, v in _finite_numbers(m):
+        assert math.isfinite(v), path
+    # it drives: the no-load speed is 0.96 m/s; it settles and accelerates in 1 s
+    assert 0.2 < m["distance_m"] < 1.0
+    assert m["mean_speed_mps"] == pytest.approx(m["distance_m"] / m["sim_s"], rel=1e-6)
+    assert abs(m["end"][1]) < 0.02                       # straight ahead
+    assert len(m["wheels"]) == 4
+    for name, w in m["wheels"].items():
+        assert w["slip"] is not None and -0.2 < w["slip"] < 0.6, name
+        assert 0.0 < w["sinkage_m"] < 0.1, name          # sinks into sand, not through it
+        assert w["sinkage_max_m"] >= w["sinkage_m"] - 1e-12
+    assert m["drive_energy_J"] > 0 and m["motor_energy_J"] >= m["drive_energy_J"] - 1e-9
+    assert m["wall_s"] > 0 and m["wall_over_sim"] > 0 and m["realtime_factor"] > 0
+    sh = m["timer_shares"]
+    assert sum(sh.values()) == pytest.approx(1.0, abs=1e-6)
+    assert m["substeps"] >= 1 and m["soil_report"]["substeps"] == m["substeps"]
+    assert m["soil_report"]["dims"] == 3
+    assert m["video"]["frames"] == 21                    # 20 fps over 1 s, both ends
+
+
+def test_rollout_pictures_and_video(rollout_dir):
+    iio = pytest.importorskip("imageio.v2")
+    for f in ("rut_depth.png", "rut_section.png"):
+        img = iio.imread(rollout_dir / f)
+        assert img.ndim == 3 and img.shape[0] > 100 and img.shape[1] > 100
+        assert img[..., :3].std() > 5                    # not blank
+    frames = [f for f in iio.get_reader(rollout_dir / "rollout.mp4")]
+    assert len(frames) >= 15
+    assert frames[0].shape == (120, 160, 3)
+    assert frames[-1].std() > 5
+    assert np.abs(frames[-1].astype(float) - frames[0].astype(float)).mean() > 0.5
+
+
+def test_hfield_mirrors_soil():
+    """The visual height field is laid out on the soil and holds its surface
+    at true scale (a ray cast onto it hits the carpet's height)."""
+    import mujoco
+    from mjsoil import render, rovers
+    from mjsoil.carpet import Carpet
+    c = Carpet("dry_sand", extent=(-1.0, 2.0, -0.6, 0.6), cell=0.05)
+    xx, yy = np.meshgrid(c.model.x, c.model.y)
+    c.state.u[2, -1] = -0.03 * (np.abs(yy - 0.3) < 0.06) + 0.005 * xx
+    lay = render.layout_for(c.model)
+    model = mujoco.MjModel.from_xml_string(render.scene_xml(rovers.load_xml("rover4"), lay))
+    data = mujoco.MjData(model)
+    g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "soil_visual")
+    assert model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0
+    render.update_hfield(model, c)
+    mujoco.mj_forward(model, data)
+    gid = np.zeros(1, np.int32)
+    for x, y in [(-0.8, 0.3), (1.5, 0.3), (0.8, -0.45), (1.2, 0.0)]:  # off the rover
+        d = mujoco.mj_ray(model, data, np.array([x, y, 1.0]), np.array([0.0, 0.0, -1.0]),
+                          None, 1, -1, gid)
+        assert gid[0] == g
+        assert 1.0 - d == pytest.approx(float(c.height(x, y)), abs=1e-4)
+
+
+def test_plate_command(tmp_path):
+    rc = cli.main(["plate", "--soil", "sandy_loam", "--cell", "0.02", "--z-max", "0.02",
+                   "--widths", "0.1", "0.2", "--out", str(tmp_path)])
+    assert rc == 0
+    res = json.loads((tmp_path / "plate.json").read_text())
+    assert [p["b"] for p in res["plates"]] == [0.1, 0.2]
+    for p in res["plates"]:
+        assert len(p["z_m"]) == len(p["p_sim_Pa"]) == len(p["p_bekker_Pa"]) > 10
+        assert p["p_sim_Pa"][-1] > 0 and math.isfinite(p["rms_relative_error"])
+    assert (tmp_path / "plate.png").stat().st_size > 0
+
+
+def test_presets_command(capsys):
+    assert cli.main(["presets"]) == 0
+    out = capsys.readouterr().out
+    for name in ("dry_sand", "clay", "pulverulent", "Wong"):
+        assert name in out
+
+
+@pytest.mark.parametrize("flag,bad,valid", [
+    ("--rover", "rover9", "rover4"), ("--soil", "quicksand", "dry_sand"),
+    ("--terrain", "lava", "flat"), ("--drive", "teleport", "constant_drive"),
+    ("--tires", "square", "rigid")])
+def test_bad_names_exit_2(tmp_path, capsys, flag, bad, valid):
+    rc = cli.main(["rollout", flag, bad, "--out", str(tmp_path), "--seconds", "0.1"])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert bad in err and valid in err
+    assert not (tmp_path / "metrics.json").exists()
+
+
+def test_plate_bad_soil_and_no_command(capsys):
+    assert cli.main(["plate", "--soil", "quicksand"]) == 2
+    assert "dry_sand" in capsys.readouterr().err
+    assert cli.main([]) == 2
+
+
+def test_module_entry_point(tmp_path):
+    """``python -m mjsoil`` runs the CLI and passes its exit status."""
+    r = subprocess.run([sys.executable, "-m", "mjsoil", "rollout", "--soil", "quicksand",
+                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "valid" in r.stderr

@@ -1,0 +1,85 @@
+"""MuJoCo co-simulation: contract and first phenomena (more in later work)."""
+import mujoco
+import numpy as np
+import pytest
+
+from mjsoil import rovers, terrain
+from mjsoil.coupler import attach
+
+BALL = """
+<mujoco>
+  <option timestep="0.002" integrator="implicitfast"/>
+  <worldbody>
+    <geom name="floor" type="plane" size="5 5 0.1"/>
+    <body name="ball" pos="0 0 0.1">
+      <freejoint/>
+      <geom name="ball" type="sphere" size="0.1" mass="20"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def _ball(**kw):
+    m = mujoco.MjModel.from_xml_string(BALL)
+    d = mujoco.MjData(m)
+    return m, d, attach(m, d, extent=(-0.5, 0.5, -0.5, 0.5), **kw)
+
+
+def test_ball_sinks_settles_and_floor_is_replaced():
+    m, d, soil = _ball(preset="dry_sand")
+    assert soil.report["floor_disabled"] == ["floor"]
+    zs = []
+    for _ in range(5):
+        soil.step(200)
+        zs.append(d.qpos[2])
+    # sinks below the rest contact height (0.1 m) and settles
+    assert zs[-1] < 0.1 - 0.005
+    assert abs(zs[-1] - zs[-2]) < 2e-4
+    assert np.isfinite(d.qpos).all()
+    # the soil carries the weight
+    w = soil.body_wrench("ball")
+    assert w[2] == pytest.approx(20 * 9.81, rel=0.05)
+
+
+def test_action_reaction_exact():
+    m, d, soil = _ball(preset="lete_sand")
+    for _ in range(50):
+        soil.step()
+        # the force on the soil equals minus the force on the bodies
+        total_body = soil.wrench_body[:, :3].sum(axis=0)
+        assert np.allclose(total_body, -soil.soil_force, rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "known bug: at the substratum the surface mass is clamped after the implicit contact, "
+    "so the rock's reaction never reaches the body (contact force limited by the mass's "
+    "inertia, m/h^2 per mass); the ball sinks ~8 mm into 0-depth soil instead of < 2 mm"))
+def test_rock_at_surface_barely_sinks():
+    m, d, soil = _ball(preset="dry_sand", terrain=terrain.flat(depth=0.0))
+    soil.step(500)
+    assert d.qpos[2] > 0.1 - 0.002
+
+
+def test_rover_parks_and_stays():
+    m = rovers.load_model("rover4")
+    d = mujoco.MjData(m)
+    soil = attach(m, d, preset="dry_sand", extent=(-1.0, 1.0, -0.8, 0.8))
+    soil.step(750)
+    x1 = d.qpos[:3].copy()
+    soil.step(500)
+    assert np.linalg.norm(d.qpos[:3] - x1) < 2e-3
+    assert soil.carpet.sinkage().max() > 0.005
+
+
+def test_bad_input():
+    m = mujoco.MjModel.from_xml_string(BALL.replace('integrator="implicitfast"', 'integrator="RK4"'))
+    with pytest.raises(ValueError, match="RK4"):
+        attach(m, mujoco.MjData(m))
+    m = mujoco.MjModel.from_xml_string(BALL)
+    with pytest.raises(ValueError, match="no geom"):
+        attach(m, mujoco.MjData(m), geoms="wheel*")
+    with pytest.raises(ValueError, match="does not lie under"):
+        attach(m, mujoco.MjData(m), extent=(5, 6, 5, 6))
+    with pytest.raises(ValueError, match="unknown soil preset"):
+        attach(m, mujoco.MjData(m), preset="quicksand")

@@ -1,0 +1,765 @@
+"""The refinement surface (paper §6–7) and its modal analysis (§7.2c).
+
+Layers: the step kernel against a slow NumPy reference; the paper's claims
+as analytic oracles (exponential kernel, superposition, modal frequency and
+decay, Laplacian spectrum, characteristic slope, marking); stability;
+action–reaction; bad input.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from mjsoil import geometry as G
+from mjsoil import modes as M
+from mjsoil.carpet import Carpet
+from mjsoil.refinement import (Geoms, PAPER_DT, RefinementParams, RefinementSurface,
+                               default_mass, paper_configuration, stable_dt)
+
+# a wheel rolls along x: cylinder axis on world y (local z -> world -y)
+ROT_Y = np.array([1.0, 0, 0, 0, 0, -1, 0, 1, 0])
+
+
+def wheel(x, y, zb, radius=0.1, half_width=0.3, vz=0.0, vx=0.0, wy=0.0):
+    """A cylinder wheel with its lowest point at height zb [m]."""
+    return Geoms(np.array([G.CYLINDER]), np.array([[radius, half_width, 0.0]]),
+                 np.array([[x, y, zb + radius]]), ROT_Y[None].copy(),
+                 np.array([[vx, 0.0, vz, 0.0, wy, 0.0]]))
+
+
+def chain(length=10.0, cell=0.5):
+    return Carpet("dry_sand", extent=(0.0, length), cell=cell, dims=2)
+
+
+def slope_beyond(surf, x0):
+    """Steepest downhill slope [m/m] of the surface for x >= x0."""
+    z = surf.surface()[0]
+    keep = surf.model.x[:-1] >= x0 - 1e-9
+    return float(np.max(-np.diff(z)[keep]) / surf.model.dx)
+
+
+# -- the kernel against a slow NumPy reference ----------------------------------------
+
+def _bilinear_matrix(surf):
+    """Dense (n m, ny nx) bilinear weights of the carpet under each mass."""
+    md, cm = surf.model, surf.carpet.model
+    n, m = md.shape
+    W = np.zeros((n * m, cm.ny * cm.nx))
+    for j in range(n):
+        fy = 0.0 if cm.ny == 1 else (md.y[j] - cm.y[0]) / cm.dy
+        j0 = min(int(math.floor(fy)), max(cm.ny - 2, 0))
+        ty = fy - j0
+        for i in range(m):
+            fx = (md.x[i] - cm.x[0]) / cm.dx
+            i0 = min(int(math.floor(fx)), cm.nx - 2)
+            tx = min(max(fx - i0, 0.0), 1.0)
+            r = j * m + i
+            for jj, wy in ((j0, 1 - ty), (min(j0 + 1, cm.ny - 1), ty)):
+                for ii, wx in ((i0, 1 - tx), (i0 + 1, tx)):
+                    W[r, jj * cm.nx + ii] += wy * wx
+    return W
+
+
+def _reference_substep(surf, h, geoms):
+    """One substep written the slow, obvious way."""
+    md, p = surf.model, surf.model.params
+    c, s = surf.carpet, surf.state
+    n, m = md.shape
+    W = _bilinear_matrix(surf)
+    soil = (W @ (c.model.rest_z[-1] + c.state.u[2, -1]).ravel()).reshape(n, m) - md.z0
+    soil_v = (W @ c.state.vel[2, -1].ravel()).reshape(n, m)
+    L = M.laplacian((n, m))
+    x, v = s.x.ravel(), s.v.ravel()
+    gap = s.x - soil
+    push = p.k_c * (p.r_c - gap) - p.z_c * (s.v - soil_v)
+    push = np.where(gap < p.r_c, np.maximum(push, 0.0), 0.0)
+    down = np.zeros((len(geoms.type), n, m))
+    for g in range(len(geoms.type)):
+        for j in range(n):
+            for i in range(m):
+                b = G.bottom_z(int(geoms.type[g]), geoms.size[g], geoms.pos[g], geoms.mat[g],
+                               md.x[i], md.y[j])
+                if not np.isfinite(b):
+                    continue
+                gp = b - md.z0[j, i] - s.x[j, i]
+                vg = geoms.vel[g, 2] + geoms.vel[g, 3] * (md.y[j] - geoms.pos[g, 1]) \
+                    - geoms.vel[g, 4] * (md.x[i] - geoms.pos[g, 0])
+                if gp < p.r_c:
+                    down[g, j, i] = max(p.k_c * (p.r_c - gp) - p.z_c * (vg - s.v[j, i]), 0.0)
+    f = (surf.f_ext.ravel() - p.k_p * (L @ x) - p.z_p * (L @ v) - p.k_g * x
+         + push.ravel() - down.sum(axis=0).ravel())
+    v1 = (v + h * f / md.mass) / (1.0 + h * p.z_g / md.mass)
+    x1 = x + h * v1
+    reaction = -(W.T @ push.ravel()).reshape(c.model.ny, c.model.nx)
+    force = np.zeros((len(geoms.type), 3))
+    torque = np.zeros((len(geoms.type), 3))
+    X, Y = np.meshgrid(md.x, md.y)
+    for g in range(len(geoms.type)):
+        force[g, 2] = down[g].sum()
+        torque[g, 0] = ((Y - geoms.pos[g, 1]) * down[g]).sum()
+        torque[g, 1] = -((X - geoms.pos[g, 0]) * down[g]).sum()
+    return x1.reshape(n, m), v1.reshape(n, m), reaction, force, torque, push.sum()
+
+
+@pytest.mark.parametrize("dims", [2, 3])
+def test_step_matches_numpy_reference(dims):
+    rng = np.random.default_rng(1)
+    if dims == 3:
+        c = Carpet("dry_sand", extent=(0.0, 0.6, 0.0, 0.4), cell=0.1)
+        shape = (13, 19)
+    else:
+        c = chain(2.0, 0.25)
+        shape = (1, 33)
+    c.state.u[2, -1] = rng.uniform(-0.004, 0.004, c.state.u[2, -1].shape)
+    c.state.vel[2, -1] = rng.uniform(-0.05, 0.05, c.state.vel[2, -1].shape)
+    p = RefinementParams(k_g=0.7, z_g=0.02, k_p=3.0, z_p=0.05, k_c=40.0, z_c=0.03)
+    s = RefinementSurface(c, shape=shape, params=p, mass=0.004)
+    s.state.x[:] = rng.uniform(-0.006, 0.006, s.shape)
+    s.state.v[:] = rng.uniform(-0.05, 0.05, s.shape)
+    s.f_ext[:] = rng.normal(0.0, 0.01, s.shape)
+    y0 = 0.2 if dims == 3 else 0.0
+    geoms = Geoms(np.array([G.CYLINDER, G.SPHERE, G.BOX]),
+                  np.array([[0.1, 0.3, 0.0], [0.08, 0.0, 0.0], [0.05, 0.04, 0.03]]),
+                  np.array([[0.2, y0, 0.11 + 0.005], [0.45 if dims == 3 else 1.2, y0, 0.09],
+                            [0.35 if dims == 3 else 1.6, y0 + 0.01, 0.04]]),
+                  np.stack([ROT_Y, np.eye(3).ravel(),
+                            np.array([0.9659258, -0.2588190, 0, 0.2588190, 0.9659258, 0, 0, 0, 1])]),
+                  np.array([[0.3, 0, -0.02, 0, 3.0, 0], [0, 0, 0.01, 0.5, -0.2, 0],
+                            [0, 0, 0.0, 0, 0, 0]]))
+    h = 0.9 * s.dt_stable
+    ref = _reference_substep(s, h, geoms)
+    force, torque = s.step(h, geoms, substeps=1)
+    x1, v1, reaction, fref, tref, push = ref
+    assert np.abs(force[:, 2]).max() > 1e-3                   # the geoms do press
+    assert np.abs(reaction).max() > 1e-3                      # and so does the carpet
+    assert np.allclose(s.state.x, x1, rtol=0, atol=1e-14)
+    assert np.allclose(s.state.v, v1, rtol=0, atol=1e-12)
+    assert np.allclose(s.reaction_on_carpet, reaction, rtol=0, atol=1e-13)
+    assert np.allclose(force, fref, rtol=0, atol=1e-13)
+    assert np.allclose(torque, tref, rtol=0, atol=1e-13)
+    assert s.carpet_force == pytest.approx(push, rel=1e-12)
+
+
+# -- §7.1: the static response is an exponential kernel --------------------------------
+
+def _settle(s, dt, t_end):
+    while s.state.time < t_end - 1e-12:
+        s.step(dt)
+
+
+def test_point_load_gives_exponential_kernel():
+    """x_n = x_0 e^{-α|n|}, cosh α = 1 + k_g / 2 k_p, with x_0 = F / (2 k_p sinh α)."""
+    p = RefinementParams(k_g=1.0, z_g=0.2, k_p=3.0, z_p=0.6)  # every mode at least critical
+    s = RefinementSurface(chain(), shape=10, params=p, mass=0.01)
+    n, m = s.shape
+    q, F = m // 2, 0.1                                 # an upward load: clear of the carpet
+    s.f_ext[0, q] = F
+    _settle(s, 0.05, 5.0)
+    x = s.displacement()[0]
+    alpha = math.acosh(1.0 + p.k_g / (2.0 * p.k_p))
+    kernel = F / (2.0 * p.k_p * math.sinh(alpha)) * np.exp(-alpha * np.abs(np.arange(m) - q))
+    assert np.abs(s.state.v).max() < 1e-9               # settled
+    assert np.abs(x - kernel).max() <= 1e-6 * kernel.max()
+    near = kernel > 1e-3 * kernel.max()
+    assert np.allclose(x[near] / kernel[near], 1.0, rtol=1e-6, atol=0)
+    # the same rest state from the static linear system (k_g I + k_p L) x = f
+    K = p.k_g * np.eye(m) + p.k_p * M.laplacian(m)
+    f = np.zeros(m); f[q] = F
+    assert np.abs(x - np.linalg.solve(K, f)).max() <= 1e-6 * kernel.max()
+
+
+def test_load_near_free_edge_matches_static_system():
+    """Near the free edge the kernel is reflected; the rest state is still
+    the solution of the static linear system (3D)."""
+    c = Carpet("dry_sand", extent=(0.0, 0.6, 0.0, 0.5), cell=0.1)
+    p = RefinementParams(k_g=0.5, z_g=0.15, k_p=2.0, z_p=0.6)
+    s = RefinementSurface(c, shape=3, params=p, mass=0.01)
+    n, m = s.shape
+    s.f_ext[1, 2] = 0.05
+    s.f_ext[n - 3, m - 5] = 0.08
+    _settle(s, 0.02, 6.0)
+    K = p.k_g * np.eye(n * m) + p.k_p * M.laplacian((n, m))
+    xs = np.linalg.solve(K, s.f_ext.ravel()).reshape(n, m)
+    assert np.abs(s.state.x - xs).max() <= 1e-6 * xs.max()
+
+
+def _settled_response(loads, params, t_end=5.0):
+    s = RefinementSurface(chain(), shape=10, params=params, mass=0.01)
+    for q, f in loads:
+        s.f_ext[0, q] = f
+    _settle(s, 0.05, t_end)
+    return s.displacement()[0]
+
+
+def test_superposition_with_linear_contacts():
+    """Downward loads press the surface into the carpet everywhere, so every
+    contact stays active (linear): responses add (§7.1, Eq. 2)."""
+    p = RefinementParams(k_g=1.0, z_g=0.2, k_p=3.0, z_p=0.6, k_c=2.0, z_c=0.1)
+    a = _settled_response([(60, -0.05)], p)
+    b = _settled_response([(130, -0.08)], p)
+    ab = _settled_response([(60, -0.05), (130, -0.08)], p)
+    assert np.all(ab < 0.0)                                  # all below the threshold
+    assert np.abs(ab - (a + b)).max() <= 1e-9 * np.abs(ab).max()
+    # and free of contact (upward loads)
+    a = _settled_response([(60, 0.05)], p)
+    b = _settled_response([(130, 0.08)], p)
+    ab = _settled_response([(60, 0.05), (130, 0.08)], p)
+    assert np.abs(ab - (a + b)).max() <= 1e-9 * np.abs(ab).max()
+    # once a contact switches off, superposition fails: the contact is non-linear
+    up = _settled_response([(100, 0.05)], p)
+    down = _settled_response([(100, -0.05)], p)
+    assert np.abs(up + down).max() > 1e-3 * np.abs(up).max()
+
+
+# -- §7.2c: modes ----------------------------------------------------------------------
+
+@pytest.mark.parametrize("shape", [(1, 16), (6, 7), (5, 5), (1, 9)])
+def test_laplacian_spectrum(shape):
+    lam = M.eigenvalues(shape)
+    L = M.laplacian(shape)
+    assert np.allclose(np.sort(lam.ravel()), np.linalg.eigvalsh(L), rtol=0, atol=1e-12)
+    top = 4.0 if shape[0] == 1 else 8.0
+    assert lam.min() == 0.0 and lam.max() < top
+    assert lam.max() == pytest.approx(M.lam_max(shape), abs=1e-13)
+    # the mode shapes are its orthonormal eigenvectors
+    n, m = shape
+    for (p, q) in [(0, 1), (n - 1, m - 1), (n // 2, m // 3)]:
+        phi = M.mode_shape(shape, p, q)
+        assert np.linalg.norm(phi) == pytest.approx(1.0, abs=1e-12)
+        assert np.allclose(L @ phi.ravel(), lam[p, q] * phi.ravel(), atol=1e-12)
+    X = np.random.default_rng(0).normal(size=shape)
+    assert np.allclose(M.reconstruct(M.project(X)), X, atol=1e-12)
+
+
+def _ring(carpet, shape, params, mass, pq, t_end, dt, substeps):
+    s = RefinementSurface(carpet, shape=shape, params=params, mass=mass)
+    carpet.state.u[2, -1] = -1.0                          # free of any contact
+    phi = M.mode_shape(s.shape, *pq)
+    amp = 1e-3 / np.abs(phi).max()
+    s.state.x[:] = amp * phi
+    a = [amp]
+    while s.state.time < t_end:
+        s.step(dt, substeps=substeps)
+        a.append(float((s.state.x * phi).sum()))
+    a = np.array(a)
+    t = dt * np.arange(a.size)
+    lam = M.eigenvalues(s.shape)[pq]
+    return s, a, t, amp, params.k_g + lam * params.k_p, params.z_g + lam * params.z_p
+
+
+@pytest.mark.parametrize("dims, pq", [(2, (0, 5)), (3, (3, 7)), (3, (20, 1))])
+def test_mode_rings_at_predicted_frequency_and_decay(dims, pq):
+    """A mode excited alone is a mass m on a spring k_i with viscosity z_i."""
+    p = RefinementParams(k_g=0.5, z_g=0.01, k_p=3.0, z_p=0.02)
+    mass = 0.002
+    carpet = chain(16.0) if dims == 2 else Carpet("dry_sand", extent=(0, 6.0, 0, 8.0), cell=0.5)
+    s, a, t, amp, k, z = _ring(carpet, 4 if dims == 2 else 2, p, mass, pq, 1.5, 1e-3, 4)
+    # other modes stay silent: the state is the mode's shape at all times
+    phi = M.mode_shape(s.shape, *pq)
+    assert np.abs(s.state.x - a[-1] * phi).max() < 1e-12
+    sig = z / (2 * mass)
+    wd = math.sqrt(k / mass - sig ** 2)
+    assert 0.05 < z / (2 * math.sqrt(k * mass)) < 0.5       # it rings
+    pk = np.where((a[1:-1] > a[:-2]) & (a[1:-1] >= a[2:]) & (a[1:-1] > 1e-6 * amp))[0] + 1
+    assert pk.size >= 3
+    # peak times and heights, refined with a parabola through three samples
+    d = 0.5 * (a[pk - 1] - a[pk + 1]) / (a[pk - 1] - 2 * a[pk] + a[pk + 1])
+    tp = t[pk] + d * (t[1] - t[0])
+    ap = a[pk] - 0.25 * (a[pk - 1] - a[pk + 1]) * d
+    freq = 2 * math.pi / np.diff(tp).mean()
+    decay = -np.polyfit(tp, np.log(ap), 1)[0]
+    assert freq == pytest.approx(wd, rel=0.02)
+    assert decay == pytest.approx(sig, rel=0.02)
+    exact = amp * np.exp(-sig * t) * (np.cos(wd * t) + sig / wd * np.sin(wd * t))
+    assert np.abs(a - exact).max() < 0.02 * amp
+
+
+def test_overdamped_mode_creeps_with_predicted_time_constants():
+    """The paper's set (k_g = 0): a low mode is over-damped and creeps with
+    its two time constants."""
+    p = RefinementParams()
+    mass = 0.00332
+    s, a, t, amp, k, z = _ring(chain(16.0), 4, p, mass, (0, 1), 3.0, 2e-3, 2)
+    an = M.analyse(s.shape, p, mass)
+    assert an.zeta[0, 1] > 2.0
+    r1, r2 = -1 / an.tau_fast[0, 1], -1 / an.tau_slow[0, 1]
+    # x(0) = amp, x'(0) = 0
+    exact = amp * (r1 * np.exp(r2 * t) - r2 * np.exp(r1 * t)) / (r1 - r2)
+    assert np.abs(a - exact).max() < 0.02 * amp
+    assert a[-1] / amp == pytest.approx(exact[-1] / amp, rel=0.02)
+
+
+def test_top_mode_critical_as_sampled_at_150_hz():
+    """The default mass makes the highest mode's sampled oscillator a double
+    root at the paper's 150 Hz: the top mode decays without ringing."""
+    c = chain(16.0)
+    s = RefinementSurface(c, shape=4)                    # the paper's set, default mass
+    n, m = s.shape
+    p = s.model.params
+    lm = M.lam_max(s.shape)
+    assert s.model.mass == pytest.approx(M.critical_mass(p, s.shape, dt=PAPER_DT))
+    zd = M.discrete_zeta(p.k_g + lm * p.k_p, lm * p.z_p, p.z_g, s.model.mass, PAPER_DT)
+    assert zd == pytest.approx(1.0, abs=1e-6)
+    c.state.u[2, -1] = -1.0
+    phi = M.mode_shape(s.shape, 0, m - 1)
+    s.state.x[:] = 1e-3 * phi / np.abs(phi).max()
+    a = [float((s.state.x * phi).sum())]
+    for _ in range(40):
+        s.step(PAPER_DT, substeps=1)
+        a.append(float((s.state.x * phi).sum()))
+    a = np.array(a)
+    assert np.all(a > 0) and np.all(np.diff(a) < 0)        # monotone: no oscillation
+    assert a[10] < 1e-2 * a[0]                             # and fast: 67 ms
+
+
+# -- §7.2b: the characteristic slope ---------------------------------------------------
+
+L_SUB = 1.0          # the rest level (rigid substratum) 1 m below the soil
+
+
+@pytest.mark.parametrize("cliff", [-1.5, -3.0])
+def test_abrupt_edge_gives_characteristic_slope(cliff):
+    """Over an abrupt edge the surface drops freely as e^{-α n} from the soil
+    level L above the rest level: a slope of α L per mass spacing, whatever
+    the edge's own steepness (§7.2b, Fig. 12a)."""
+    p = RefinementParams(k_g=3e-3, z_g=0.0045, k_p=3.0, z_p=0.05, k_c=300.0, z_c=0.05)
+    alpha = math.acosh(1 + p.k_g / (2 * p.k_p))
+    out = []
+    for H in (0.05, 0.1):
+        c = Carpet("dry_sand", extent=(0.0, 6.0), cell=0.1, dims=2)
+        c.state.u[2, -1] = np.where(c.model.x <= 1.0 + 1e-9, H, cliff)
+        s = RefinementSurface(c, shape=10, params=p, rest_level=-L_SUB)
+        _settle(s, PAPER_DT, 4.0)
+        top = L_SUB + H + p.r_c                           # resting level above the rest level
+        char = top * (1 - math.exp(-alpha)) / s.model.dx  # [m/m]
+        got = slope_beyond(s, 1.0)
+        soil = (H - cliff) / c.model.dx
+        assert got == pytest.approx(char, rel=0.005)
+        assert got < 0.3 * soil                           # far gentler than the edge
+        out.append(got)
+    # characteristic: α L per spacing to within H/L, whatever the step height
+    assert out[1] / out[0] == pytest.approx((L_SUB + 0.1) / (L_SUB + 0.05), rel=0.005)
+    assert out[0] == pytest.approx(alpha * L_SUB / s.model.dx, rel=0.06)
+
+
+def test_wheel_steepens_the_slope_and_it_relaxes_back():
+    """On a step onto lower soil the surface drapes with a slope below the
+    characteristic one; a wheel pressing it against the soil at the foot
+    steepens it (Fig. 12b); once the wheel has gone it relaxes back."""
+    H = 0.2
+    p = RefinementParams(k_g=3e-4, z_g=0.005, k_p=3.0, z_p=0.05, k_c=300.0, z_c=0.05)
+    alpha = math.acosh(1 + p.k_g / (2 * p.k_p))
+    c = Carpet("dry_sand", extent=(0.0, 4.0), cell=0.1, dims=2)
+    c.state.u[2, -1] = np.where(c.model.x <= 2.0 + 1e-9, H, 0.0)
+    s = RefinementSurface(c, shape=10, params=p, rest_level=-L_SUB)
+    dt = PAPER_DT
+    _settle(s, dt, 4.0)
+    base = slope_beyond(s, 2.0)
+    lr = L_SUB + p.r_c
+    # the free span between the edge and the lower soil is a catenary
+    # x = lr cosh(α (n_t - n)): slope α sqrt((lr + H)² - lr²) per spacing
+    assert base == pytest.approx(alpha * math.sqrt((lr + H) ** 2 - lr ** 2) / s.model.dx, rel=0.03)
+    assert base < alpha * (L_SUB + H) / s.model.dx          # below the characteristic slope
+    xw, zlow = 2.18, 1.5 * p.r_c                            # clear of the soil's own edge
+    z0 = float(s.height(xw)) + 0.02
+    n_press = 75
+    for k in range(n_press):                                # press down in 0.5 s
+        zb = z0 + (zlow - z0) * (k + 1) / n_press
+        s.step(dt, wheel(xw, 0.0, zb, vz=(zlow - z0) / (n_press * dt)))
+    for _ in range(150):
+        s.step(dt, wheel(xw, 0.0, zlow))
+    pressed = slope_beyond(s, 2.0)
+    assert s.geom_force[0, 2] > 0.0
+    assert pressed > 2.0 * base
+    for k in range(n_press):                                # lift off
+        zb = zlow + 0.5 * (k + 1) / n_press
+        s.step(dt, wheel(xw, 0.0, zb, vz=0.5 / (n_press * dt)))
+    assert s.geom_force[0, 2] == 0.0
+    after = []
+    for _ in range(6):
+        _settle(s, dt, s.state.time + 1.0)
+        after.append(slope_beyond(s, 2.0))
+    assert abs(after[-1] - base) < 0.01 * base
+    assert abs(after[-1] - base) < 0.05 * (pressed - base)
+
+
+# -- §7.2c, Fig. 14: marking ------------------------------------------------------------
+
+def test_marking_high_modes_die_low_modes_stay():
+    """The paper's set: a wheel presses a trace and leaves; the trace's
+    high-order modes die out fast, its low-order shape stays."""
+    c = Carpet("dry_sand", extent=(0.0, 1.2, 0.0, 1.2), cell=0.1)
+    p = RefinementParams()
+    s = RefinementSurface(c, shape=4, params=p)
+    c.state.u[2, -1] = -1.0                         # the surface's own dynamics (Eq. 3)
+    dt = PAPER_DT
+    n_press, depth = 30, 0.01
+    z_touch = 2 * p.r_c                             # the wheel's lowest point just touching
+    for k in range(n_press):
+        zb = z_touch - (depth + p.r_c) * (k + 1) / n_press
+        s.step(dt, wheel(0.6, 0.6, zb, radius=0.15, half_width=0.1,
+                         vz=-(depth + p.r_c) / (n_press * dt)))
+    for _ in range(15):
+        s.step(dt, wheel(0.6, 0.6, zb, radius=0.15, half_width=0.1))
+    assert s.geom_force[0, 2] > 0.0
+    for k in range(8):
+        s.step(dt, wheel(0.6, 0.6, zb + 0.05 * (k + 1) / 8, radius=0.15, half_width=0.1,
+                         vz=0.05 / (8 * dt)))
+    assert s.geom_force[0, 2] == 0.0                # the wheel has left
+    lam = M.eigenvalues(s.shape)
+    k_i = p.k_g + lam * p.k_p
+    mass = s.model.mass
+
+    def modal(st):
+        a, b = M.project(st.x), M.project(st.v)
+        return a, 0.5 * (k_i * a * a + mass * b * b)
+
+    def sharpness(x):
+        return max(np.abs(np.diff(x, axis=0)).max(), np.abs(np.diff(x, axis=1)).max())
+
+    a0, e0 = modal(s.state)
+    sharp0 = sharpness(s.state.x)
+    t0 = s.state.time
+    high = lam > 4.0                                # the upper half of the spectrum
+    low = (lam > 0.0) & (lam < 0.02)                # λ = 0 is the free translation (k_g = 0)
+    _settle(s, dt, t0 + 0.1)
+    a1, e1 = modal(s.state)
+    assert sharpness(s.state.x) < 0.75 * sharp0     # the trace's edges soften
+    assert e1[high].sum() < 0.01 * e0[high].sum()   # measured: 2.6e-4
+    assert np.linalg.norm(a1[low]) == pytest.approx(np.linalg.norm(a0[low]), rel=0.3)
+    # shape, not just size: the low-order part of the trace keeps its direction
+    cos = (a1[low] * a0[low]).sum() / (np.linalg.norm(a1[low]) * np.linalg.norm(a0[low]))
+    assert cos > 0.99
+
+
+# -- stability -------------------------------------------------------------------------
+
+def test_paper_configuration_runs_stably():
+    cfg = paper_configuration()
+    s = cfg.surface
+    assert s.shape == (175, 175)
+    assert (cfg.carpet.model.ny, cfg.carpet.model.nx) == (28, 28)
+    assert cfg.dt == pytest.approx(1 / 150)
+    assert cfg.substeps == 1
+    assert s.model.mass == pytest.approx(3.3174e-3, rel=1e-3)
+    p = s.model.params
+    assert (p.k_g, p.z_g, p.k_p, p.z_p, p.k_c, p.z_c, p.r_c) == (0.0, 0.01, 3.0, 0.05, 1.0, 0.01, 0.01)
+    # a wheel rolls across, pressing 2 cm into the surface, then leaves
+    energy, lowest = [], 0.0
+    for k in range(150):
+        x = 0.3 + 2.0 * k / 150
+        s.step(cfg.dt, wheel(x, 1.35, p.r_c - 0.02, radius=0.15, half_width=0.1, vx=2.0 * 150 / 150,
+                             wy=2.0 / 0.15))
+        energy.append(s.energy())
+        lowest = min(lowest, float(s.state.x.min()))
+    for _ in range(150):
+        s.step(cfg.dt)
+        energy.append(s.energy())
+    energy = np.array(energy)
+    assert np.all(np.isfinite(s.state.x)) and np.all(np.isfinite(energy))
+    assert lowest < -0.005                               # it marked
+    assert np.abs(s.state.v).max() < 1.0
+    assert energy[-1] < energy.max()
+
+
+def test_stiff_set_picks_substeps_and_stays_bounded():
+    c = Carpet("dry_sand", extent=(0.0, 1.2, 0.0, 1.2), cell=0.1)
+    stiff = RefinementParams(k_p=3000.0, z_p=0.05, k_c=1000.0, z_c=0.01)
+    s = RefinementSurface(c, shape=8, params=stiff, mass=3.3e-3)
+    n_sub = s.substeps_for(PAPER_DT)
+    assert n_sub > 5
+    h = PAPER_DT / n_sub
+    assert h <= 0.9 * s.dt_stable + 1e-15
+    rng = np.random.default_rng(3)
+    s.state.x[:] = rng.uniform(-0.005, 0.005, s.shape)
+    e = [s.energy()]
+    for k in range(300):
+        geoms = wheel(0.2 + 0.8 * k / 300, 0.6, 0.0, radius=0.15) if k < 200 else None
+        s.step(PAPER_DT, geoms)
+        assert s.last_substeps == n_sub
+        e.append(s.energy())
+    e = np.array(e)
+    assert np.all(np.isfinite(e))
+    assert e.max() < 10 * e[0]
+    assert e[-1] < e[0]
+
+
+def test_undamped_stiff_set_energy_bounded():
+    """No viscosity at all, just below the bound: the symplectic scheme keeps
+    the energy bounded (no drift)."""
+    c = Carpet("dry_sand", extent=(0.0, 0.8, 0.0, 0.8), cell=0.1)
+    p = RefinementParams(k_g=50.0, z_g=0.0, k_p=3000.0, z_p=0.0, k_c=0.0, z_c=0.0)
+    s = RefinementSurface(c, shape=4, params=p, mass=3.3e-3)
+    c.state.u[2, -1] = -1.0
+    rng = np.random.default_rng(4)
+    s.state.x[:] = rng.uniform(-0.003, 0.003, s.shape)
+    e = [s.energy()]
+    for _ in range(400):
+        s.step(PAPER_DT)
+        e.append(s.energy())
+    e = np.array(e)
+    assert np.all(np.isfinite(e))
+    assert e.max() < 3.0 * e[0] and e.min() > e[0] / 3.0
+    first, last = e[:100].mean(), e[-100:].mean()
+    assert last == pytest.approx(first, rel=0.05)
+
+
+def test_stability_bound_is_the_modes_bound():
+    """Without contacts and ground viscosity the surface's bound is the top
+    mode's exact one: just below it the top mode decays, just above it grows."""
+    c = chain(16.0)
+    p = RefinementParams(k_g=0.2, z_g=0.0, k_p=3.0, z_p=0.05, k_c=0.0, z_c=0.0)
+    s = RefinementSurface(c, shape=4, params=p, mass=2e-3)
+    c.state.u[2, -1] = -1.0
+    an = s.modes()
+    assert s.dt_stable == pytest.approx(an.stable_dt(), rel=1e-12)
+    n, m = s.shape
+    phi = M.mode_shape(s.shape, 0, m - 1)
+    for factor, grows in ((0.99, False), (1.02, True)):
+        s.reset()
+        s.state.x[:] = 1e-4 * phi
+        amp0 = np.abs(s.state.x).max()
+        s._advance(factor * s.dt_stable, 60)
+        assert (np.abs(s.state.x).max() > amp0) == grows
+    with pytest.raises(ValueError, match="stability bound"):
+        s.step(1.02 * s.dt_stable, substeps=1)
+    # the ground viscosity is implicit: it never lowers the bound
+    assert stable_dt(p.replace(z_g=10.0), 2e-3, s.shape) == s.dt_stable
+
+
+# -- action–reaction -------------------------------------------------------------------
+
+@pytest.mark.parametrize("dims", [2, 3])
+def test_action_reaction_exact(dims):
+    rng = np.random.default_rng(7)
+    if dims == 3:
+        c = Carpet("dry_sand", extent=(0.0, 1.0, 0.0, 0.8), cell=0.1)
+        shape, y = 5, 0.4
+    else:
+        c = chain(2.0, 0.1)
+        shape, y = 8, 0.0
+    c.state.u[2, -1] = rng.uniform(-0.003, 0.003, c.state.u[2, -1].shape)
+    c.state.vel[2, -1] = rng.uniform(-0.02, 0.02, c.state.vel[2, -1].shape)
+    # no ground link and no external force: only the carpet and the geoms act
+    p = RefinementParams(k_g=0.0, z_g=0.0, k_p=3.0, z_p=0.05, k_c=20.0, z_c=0.05)
+    s = RefinementSurface(c, shape=shape, params=p, mass=3e-3)
+    s.state.x[:] += rng.uniform(-0.004, 0.004, s.shape)
+    geoms = Geoms(np.array([G.CYLINDER, G.SPHERE, G.CAPSULE, G.ELLIPSOID]),
+                  np.array([[0.1, 0.2, 0], [0.07, 0, 0], [0.04, 0.1, 0], [0.1, 0.06, 0.05]]),
+                  np.array([[0.3, y, 0.11], [0.55, y, 0.08], [0.75, y + 0.02, 0.05],
+                            [0.15, y - 0.01, 0.055]]),
+                  np.stack([ROT_Y, np.eye(3).ravel(), ROT_Y, np.eye(3).ravel()]))
+    total_geom = 0.0
+    for _ in range(20):
+        p0 = s.momentum()
+        force, torque = s.step(0.01, geoms)
+        assert s.last_substeps > 1
+        # the carpet: its reaction sums to minus the push it gave, to round-off
+        assert s.reaction_on_carpet.sum() == pytest.approx(-s.carpet_force, rel=1e-13, abs=1e-15)
+        assert abs(s.carpet_force) > 0.0
+        # the geoms: each force is the sum of its pushes on the masses
+        assert force[:, 2].sum() == pytest.approx(s.force_above.sum(), rel=1e-13)
+        assert np.all(force[:, :2] == 0.0) and np.all(torque[:, 2] == 0.0)
+        # momentum: the links are internal, so the surface's momentum changes
+        # by the impulse of the carpet minus that of the geoms, nothing else
+        dp = s.momentum() - p0
+        impulse = 0.01 * (s.carpet_force - force[:, 2].sum())
+        assert dp == pytest.approx(impulse, rel=1e-9, abs=1e-15)
+        total_geom += force[:, 2].sum()
+    assert total_geom > 0.0
+    # torque about each geom's centre from its pushes (one geom alone)
+    one = Geoms(*(a[:1] for a in geoms[:4]))
+    force, torque = s.step(0.01, one)
+    X, Y = np.meshgrid(s.model.x, s.model.y)
+    f = s.force_above
+    assert torque[0, 0] == pytest.approx(((Y - one.pos[0, 1]) * f).sum(), rel=1e-12, abs=1e-15)
+    assert torque[0, 1] == pytest.approx(-((X - one.pos[0, 0]) * f).sum(), rel=1e-12, abs=1e-15)
+    assert force[0, 2] == pytest.approx(f.sum(), rel=1e-13)
+
+
+def test_reaction_goes_to_the_carpet():
+    """The reaction added to the carpet's f_ext presses the carpet down."""
+    c = Carpet("dry_sand", extent=(0.0, 0.5, 0.0, 0.5), cell=0.1)
+    p = RefinementParams(k_c=50.0)
+    s = RefinementSurface(c, shape=4, params=p)
+    s.f_ext[:] = -0.01                                  # weight on the surface
+    for _ in range(600):
+        s.step(PAPER_DT)
+    assert s.reaction_on_carpet.sum() == pytest.approx(s.f_ext.sum(), rel=1e-3)
+    assert np.all(s.reaction_on_carpet <= 0.0)
+    c.f_ext[2] = s.reaction_on_carpet
+    c.step(PAPER_DT)
+    assert c.state.u[2, -1].min() < 0.0
+
+
+# -- the surface object ----------------------------------------------------------------
+
+def test_geometry_queries_and_state():
+    c = Carpet("dry_sand", extent=(0.0, 2.7, 0.0, 1.0), cell=0.1)
+    s = RefinementSurface(c, shape=(31, 82))
+    md = s.model
+    assert md.x[0] == c.model.x[0] and md.x[-1] == c.model.x[-1]
+    assert md.y[0] == c.model.y[0] and md.y[-1] == c.model.y[-1]
+    # rests on the carpet at the collision threshold
+    assert np.allclose(s.surface(), c.surface().mean() + md.params.r_c)
+    assert np.all(s.state.x == 0.0)
+    assert s.energy() == pytest.approx(0.0, abs=1e-20)
+    s.state.x[:] = np.random.default_rng(0).uniform(0, 0.01, s.shape)
+    X, Y = np.meshgrid(md.x, md.y)
+    assert np.allclose(s.height(X, Y), s.surface(), atol=1e-12)
+    snap = s.snapshot()
+    s.step(0.05)
+    moved = s.surface()
+    s.restore(snap)
+    assert np.array_equal(s.state.x, snap.x)
+    s.step(0.05)
+    assert np.array_equal(s.surface(), moved)
+    s.reset()
+    assert np.all(s.state.x == 0.0) and s.state.time == 0.0
+    # factor: every 3rd mass on a carpet mass
+    s3 = RefinementSurface(c, shape=3)
+    assert s3.shape == (3 * (c.model.ny - 1) + 1, 3 * (c.model.nx - 1) + 1)
+    assert np.allclose(s3.model.x[::3], c.model.x)
+
+
+def test_seat_on_marked_carpet_and_common_rest_level():
+    c = chain(2.0, 0.1)
+    c.state.u[2, -1] = -0.02 * np.exp(-((c.model.x - 1.0) / 0.2) ** 2)
+    p = RefinementParams(k_g=0.5, k_c=2.0)
+    s = RefinementSurface(c, shape=5, params=p, rest_level=-0.5)
+    soil = c.height(s.model.x)
+    # each mass at its own equilibrium: k_c (r_c - gap) = k_g (z + 0.5)
+    z = s.surface()[0]
+    assert np.allclose(p.k_c * (p.r_c - (z - soil)), p.k_g * (z + 0.5), atol=1e-12)
+
+
+def test_2d_surface_over_a_chain():
+    c = chain(3.0, 0.1)
+    s = RefinementSurface(c, shape=(181,))
+    assert s.shape == (1, 181)
+    assert s.reaction_on_carpet.shape == (1, c.model.nx)
+    assert s.height(np.array([0.0, 1.5])).shape == (2,)
+
+
+# -- modes as a design tool ------------------------------------------------------------
+
+def test_critical_masses_of_the_paper_set():
+    p = RefinementParams()
+    lm = M.lam_max((175, 175))
+    assert lm == pytest.approx(8.0 - 4 * 2 * math.sin(math.pi / 350) ** 2, abs=1e-12)
+    mc = M.critical_mass(p, (175, 175))
+    md = M.critical_mass(p, (175, 175), dt=PAPER_DT)
+    assert mc == pytest.approx((p.z_g + lm * p.z_p) ** 2 / (4 * lm * p.k_p))
+    an = M.analyse((175, 175), p, mc)
+    assert an.zeta.flat[np.argmax(an.lam)] == pytest.approx(1.0, abs=1e-12)
+    assert md == pytest.approx(3.3174e-3, rel=1e-4) and mc == pytest.approx(1.7509e-3, rel=1e-4)
+    assert default_mass(p, (175, 175)) == md
+    # the paper's set: lowest modes over-damped, the top one critical as run
+    an = M.analyse((175, 175), p, md)
+    assert np.all(an.zeta[an.lam < 0.002] > 1.0)
+    assert an.discrete_zeta(PAPER_DT).flat[np.argmax(an.lam)] == pytest.approx(1.0, abs=1e-6)
+
+
+def test_propose_follows_the_papers_rule(tmp_path):
+    mass, dt, shape = 3e-3, PAPER_DT, (175, 175)
+    p = M.propose(mass, dt, shape)
+    an = M.analyse(shape, p, mass)
+    top = np.argmax(an.lam)
+    assert p.k_g == 0.0 and p.k_p > 0.0
+    assert an.zeta.flat[top] == pytest.approx(1.0, rel=1e-9)      # high modes critical
+    assert np.all(an.zeta >= 1.0 - 1e-9)                           # nothing rings
+    assert np.all(an.zeta[(an.lam > 0) & (an.lam < 0.5)] > 1.5)    # low modes over-damped
+    # as stiff as one step per sample allows
+    c = Carpet("dry_sand", extent=(0.0, 2.7, 0.0, 2.7), cell=0.1)
+    s = RefinementSurface(c, shape=shape, params=p, mass=mass)
+    assert s.substeps_for(dt) == 1
+    assert dt > 0.75 * s.dt_stable
+    # the paper's flavour: a lighter viscous environment, modes below lam_over over-damped
+    q = M.propose(mass, dt, shape, lam_over=0.01)
+    aq = M.analyse(shape, q, mass)
+    assert q.z_g < p.z_g
+    assert np.all(aq.zeta[(aq.lam > 0) & (aq.lam <= 0.01)] >= 1.0 - 1e-9)
+    assert aq.zeta.flat[np.argmax(aq.lam)] == pytest.approx(1.0, rel=1e-9)
+    assert aq.zeta.min() < 1.0
+    with pytest.raises(ValueError, match="no k_p"):
+        M.propose(mass, dt, shape, k_c=1e7)
+
+
+def test_plot_and_command_line(tmp_path, capsys):
+    out = tmp_path / "modes.png"
+    rc = M.main(["--n", "175", "--m", "175", "--kp", "3", "--zp", "0.05", "--kg", "0",
+                 "--zg", "0.01", "--out", str(out)])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "lambda" in text and "zeta" in text and "substeps at 150 Hz: 1" in text
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert M.main(["--n", "1", "--m", "50", "--mass", "0.002"]) == 0
+    assert M.main(["--kp", "-1"]) == 2
+    assert "k_p" in capsys.readouterr().err
+    import argparse
+    sub = argparse.ArgumentParser().add_subparsers()
+    parser = M.add_parser(sub)
+    args = parser.parse_args(["--n", "10", "--m", "10", "--mass", "0.003"])
+    assert args.func(args) == 0
+
+
+# -- bad input -------------------------------------------------------------------------
+
+@pytest.mark.parametrize("field, value, rng", [
+    ("k_p", -1.0, r"\[0, inf\)"), ("z_p", -0.1, r"\[0, inf\)"), ("k_g", -1.0, r"\[0, inf\)"),
+    ("z_g", -1.0, r"\[0, inf\)"), ("k_c", -2.0, r"\[0, inf\)"), ("z_c", -2.0, r"\[0, inf\)"),
+    ("r_c", 0.0, r"\(0, inf\)"), ("r_c", -0.01, r"\(0, inf\)"), ("k_p", float("nan"), "finite"),
+])
+def test_bad_params(field, value, rng):
+    with pytest.raises(ValueError, match=field) as e:
+        RefinementParams(**{field: value})
+    assert e.match(rng)
+
+
+def test_bad_surface_input():
+    c3 = Carpet("dry_sand", extent=(0.0, 1.0, 0.0, 1.0), cell=0.1)
+    c2 = chain(2.0, 0.1)
+    for mass in (0.0, -1e-3, float("inf")):
+        with pytest.raises(ValueError, match="mass"):
+            RefinementSurface(c3, shape=2, mass=mass)
+    with pytest.raises(ValueError, match="cover the carpet exactly"):
+        RefinementSurface(c3, shape=2, extent=(0.0, 0.9, 0.0, 1.0))
+    with pytest.raises(ValueError, match="cover the carpet exactly"):
+        RefinementSurface(c2, shape=2, extent=(0.1, 2.0))
+    RefinementSurface(c3, shape=2, extent=(0.0, 1.0, 0.0, 1.0))          # exact is fine
+    with pytest.raises(ValueError, match="coarser than the carpet"):
+        RefinementSurface(c3, shape=(5, 30))
+    with pytest.raises(ValueError, match="coarser than the carpet"):
+        RefinementSurface(c3, shape=(30, 5))
+    with pytest.raises(ValueError, match="1 x m along x"):
+        RefinementSurface(c2, shape=(3, 40))
+    with pytest.raises(ValueError, match="refinement factor"):
+        RefinementSurface(c3, shape=0)
+    with pytest.raises(ValueError, match="Carpet"):
+        RefinementSurface("dry_sand")
+    with pytest.raises(ValueError, match="RefinementParams"):
+        RefinementSurface(c3, params={"k_p": 3.0})
+    with pytest.raises(ValueError, match="rest_level"):
+        RefinementSurface(c3, shape=2, rest_level=np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="mass="):
+        RefinementSurface(c3, shape=2, params=RefinementParams(k_p=0.0, k_g=0.0))
+    s = RefinementSurface(c3, shape=2)
+    with pytest.raises(ValueError, match="stability bound"):
+        s.step(1.0, substeps=1)
+    with pytest.raises(ValueError, match="dt"):
+        s.step(0.0)
+    good = wheel(0.5, 0.5, 0.0)
+    with pytest.raises(ValueError, match="geom type 7"):
+        s.step(0.01, Geoms(np.array([7]), *good[1:4]))
+    with pytest.raises(ValueError, match="geoms.pos"):
+        s.step(0.01, Geoms(good.type, good.size, np.zeros((2, 3)), good.mat))
+    with pytest.raises(ValueError, match="geoms.size"):
+        s.step(0.01, Geoms(good.type, np.array([[0.0, 0.1, 0.0]]), good.pos, good.mat))
+    s.step(0.01, (good.type, good.size, good.pos, good.mat.reshape(1, 3, 3)))  # tuple, 3x3 mat
+    s.step(0.01, dict(type=good.type, size=good.size, pos=good.pos, mat=good.mat))
+    with pytest.raises(ValueError, match="mode"):
+        M.mode_shape((4, 4), 4, 0)
+    with pytest.raises(ValueError, match="too big"):
+        M.laplacian((100, 100))
+    with pytest.raises(ValueError, match="unknown RefinementParams field"):
+        RefinementParams().replace(k_q=1.0)
