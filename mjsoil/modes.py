@@ -202,7 +202,7 @@ def critical_mass(params, shape=PAPER_SHAPE, dt: float | None = None) -> float:
     The paper gives no mass; its rule (§7.2c) is that the high-order modes be
     critically damped. For its set on 175 x 175 masses (λ_max = 7.99936),
     ``k = 24.0 N/m`` and ``z = 0.41 N s/m``: 1.751 g in continuous time, and
-    3.318 g when run as the paper ran it, one step per sample at 150 Hz.
+    3.317 g when run as the paper ran it, one step per sample at 150 Hz.
     """
     p = _params(params)
     lm = lam_max(shape)
@@ -229,7 +229,8 @@ def discrete_zeta(k, z_e, z_i, mass, dt):
         s2 = np.log(mu2.astype(complex)) / dt
         zeta = -(s1 + s2).real / (2.0 * np.sqrt(np.abs(s1 * s2)))
     unstable = (np.abs(mu1) >= 1.0) | (np.abs(mu2) >= 1.0)
-    return np.where(unstable & (k > 0), np.nan, zeta)
+    zeta = np.where(unstable, np.nan, zeta)
+    return np.where(k > 0, zeta, np.inf)               # a free mode (k = 0) never oscillates
 
 
 # -- the analysis ---------------------------------------------------------
@@ -301,7 +302,7 @@ class ModalAnalysis:
         hdr = f"{'p':>4} {'q':>4} {'lambda':>10} {'k [N/m]':>10} {'z [Ns/m]':>10} " \
               f"{'zeta':>8} {'f_d [Hz]':>9} {'tau_fast[s]':>11} {'tau_slow[s]':>11}"
         if dt is not None:
-            hdr += f" {'zeta@dt':>8}"
+            hdr += f" {'zeta@h':>8}"
             zd = self.discrete_zeta(dt)
         lines = [hdr]
         for (p, q) in self.pick(count):
@@ -353,7 +354,7 @@ def plot_modes(shape, params, mass: float, path, dt: float | None = None) -> str
     ax[0].semilogx(lc, zeta, "-", color="C0", label="ζ (continuous)")
     if dt is not None:
         ax[0].semilogx(lc, discrete_zeta(k, lc * p.z_p, p.z_g, m, dt), "--", color="C1",
-                       label=f"ζ as run at {1 / dt:.0f} Hz")
+                       label=f"ζ as integrated, h = {dt * 1e3:.3g} ms")
     ax[0].axhline(1.0, color="k", lw=0.8, ls=":")
     ax[0].set_xlabel("λ (Laplacian eigenvalue)")
     ax[0].set_ylabel("damping ratio ζ")
@@ -409,8 +410,11 @@ def propose(m_mass: float, dt: float, shape=PAPER_SHAPE, *, k_g: float = 0.0,
       mode exactly critical and every other mode over-damped (it gives
       ``z_g = λ_max z_p`` when ``k_g = 0``). A smaller ``lam_over`` gives the
       paper's flavour, a light viscous environment ``z_g`` and a band of
-      lightly oscillating middle modes (the paper's own set has the top mode
-      critical and modes below λ ~ 0.005 over-damped, see :func:`analyse`).
+      lightly oscillating middle modes. The paper's own set, with the
+      default 3.317 g mass, has the top mode critical as sampled at 150 Hz
+      (ζ = 0.73 in continuous time), the modes below λ ≈ 0.0025 over-damped
+      (8 of 30 625) and the least damped mode ζ = 0.22 at λ = z_g/z_p = 0.2
+      (see :func:`analyse`).
 
     Raises ValueError if no ``k_p > 0`` is stable at ``dt`` (e.g. a contact
     too stiff for that step: add substeps, or lower ``k_c``).
@@ -496,20 +500,22 @@ def _run(args) -> int:
         print(f"mjsoil modes: {e}", file=sys.stderr)
         return 2
     n, m = shape
+    bound = surface_stable_dt(params, mass, shape)
+    nsub = max(1, math.ceil(dt / (0.9 * bound) - 1e-12))
+    h = dt / nsub
     print(f"refinement surface {n} x {m} masses, m = {mass:.6g} kg; "
           f"k_g={params.k_g:g} z_g={params.z_g:g} k_p={params.k_p:g} z_p={params.z_p:g} "
           f"(N/m, N s/m); lambda in [0, {a.lam_max:.6g}]")
-    print(a.table(args.rows, dt=dt))
+    print(f"zeta: continuous; zeta@h: as integrated with substep h = {h * 1e3:.4g} ms")
+    print(a.table(args.rows, dt=h))
     over = a.zeta >= 1.0
     print(f"over-damped or critical modes: {int(over.sum())} of {n * m}; "
           f"highest mode zeta = {a.zeta.flat[np.argmax(a.lam)]:.4g} "
-          f"(as run at {args.rate:g} Hz: {a.discrete_zeta(dt).flat[np.argmax(a.lam)]:.4g})")
-    bound = surface_stable_dt(params, mass, shape)
+          f"(as integrated: {a.discrete_zeta(h).flat[np.argmax(a.lam)]:.4g})")
     print(f"stability bound without contacts {a.stable_dt() * 1e3:.4g} ms, with contacts "
-          f"above and below {bound * 1e3:.4g} ms; substeps at {args.rate:g} Hz: "
-          f"{max(1, math.ceil(dt / (0.9 * bound) - 1e-12))}")
+          f"above and below {bound * 1e3:.4g} ms; substeps at {args.rate:g} Hz: {nsub}")
     if args.out:
-        print(f"wrote {plot_modes(shape, params, mass, args.out, dt=dt)}")
+        print(f"wrote {plot_modes(shape, params, mass, args.out, dt=h)}")
     return 0
 
 

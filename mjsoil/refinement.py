@@ -52,10 +52,13 @@ highest mode critically damped *as the paper ran it*, one step per sample at
 150 Hz: the sampled oscillator of the top mode (``k = k_g + λ_max k_p``,
 ``z = λ_max z_p`` explicit, ``z_g`` implicit) has a double root for
 ``m = ((z + k h - z_g)² + 4 z_g z) / 4k`` (:func:`mjsoil.modes.critical_mass`).
-For the paper's set on 175 x 175 masses that is 3.318 g (the
+For the paper's set on 175 x 175 masses that is 3.317 g (the
 continuous-time critical mass ``(z + z_g)²/4k`` is 1.751 g, and it needs two
 substeps at 150 Hz); with it the paper's configuration runs at 150 Hz in one
-substep per sample, at 56 % of the stability bound.
+substep per sample, at 57 % of the stability bound (11.6 ms, contacts
+included). The paper's set then has its 8 lowest modes (λ < 0.0025)
+over-damped and the least damped one at ζ = 0.22 (λ = z_g/z_p = 0.2); see
+``python -m mjsoil.modes`` for the table and plot.
 
 Rest level. By default ``z0`` is the carpet's rest surface plus ``r_c``: a
 relaxed surface then *rests on* the control surface, touching it at the
@@ -91,11 +94,17 @@ SAFETY = 0.9
 V_DIVERGED = 100.0
 #: refinement masses per carpet cell when ``shape`` is not given
 DEFAULT_FACTOR = 6
+_NO_WRENCH = np.zeros((0, 3))
+_NO_WRENCH.setflags(write=False)
 
 _FM = {"nsz", "arcp", "contract", "reassoc"}
 _GEOM_TYPES = (G.SPHERE, G.CAPSULE, G.ELLIPSOID, G.CYLINDER, G.BOX)
-#: how many of the three size entries each geom type uses (MuJoCo leaves the rest 0)
-_SIZE_USED = {G.SPHERE: 1, G.CAPSULE: 2, G.ELLIPSOID: 3, G.CYLINDER: 2, G.BOX: 3}
+#: how many of the three size entries each geom type uses (MuJoCo leaves the rest 0);
+#: -1 for codes that are not supported
+_SIZE_LUT = np.full(max(_GEOM_TYPES) + 1, -1, np.int64)
+for _t, _u in ((G.SPHERE, 1), (G.CAPSULE, 2), (G.ELLIPSOID, 3), (G.CYLINDER, 2), (G.BOX, 3)):
+    _SIZE_LUT[_t] = _u
+_COLS = np.arange(3)[None, :]
 
 
 # -- parameters -----------------------------------------------------------
@@ -230,28 +239,40 @@ def rows_to_carpet(rr, scale, seg, tx, out):
 
 
 @njit
-def geom_boxes(types, size, pos, mat, x0, dx, nx, y0, dy, ny, ztop, box):
+def geom_boxes(types, size, pos, mat, x0, dx, nx, y0, dy, ny, x, v, z0, reach, box):
     """Footprint of each geom on the refinement grid: ``box[g] = (i0, i1, j0,
     j1, k0)``, columns ``i0 <= i < i1`` and rows ``j0 <= j < j1`` whose points
     lie in the geom's bounding box (``ny == 1``: the chain's row at ``y0``),
-    and the offset ``k0`` of its entries in the flat per-entry buffers. A geom
-    whose lowest point is above ``ztop`` gets an empty box. Returns the total
-    number of entries."""
+    and the offset ``k0`` of its entries in the flat per-entry buffers. A
+    geom whose lowest point stays above every mass of its footprint by more
+    than ``reach`` [m] (plus what the mass can travel, ``|v| * horizon``,
+    folded into ``reach`` by the caller as ``r_c + |v| T`` per mass) gets an
+    empty box. Returns the total number of entries."""
     total = 0
+    r_c, horizon = reach[0], reach[1]
     for g in range(types.shape[0]):
         xmin, xmax, ymin, ymax, zmin, zmax = G.aabb(types[g], size[g], pos[g], mat[g])
-        i0 = 0; i1 = 0; j0 = 0; j1 = 0
-        if zmin <= ztop:
-            i0 = max(0, int(math.ceil((xmin - x0) / dx)))
-            i1 = min(nx, int(math.floor((xmax - x0) / dx)) + 1)
-            if ny == 1:
-                if ymin <= y0 <= ymax:
-                    j1 = 1
-            else:
-                j0 = max(0, int(math.ceil((ymin - y0) / dy)))
-                j1 = min(ny, int(math.floor((ymax - y0) / dy)) + 1)
-            if i1 <= i0 or j1 <= j0:
-                i0 = 0; i1 = 0; j0 = 0; j1 = 0
+        i0 = max(0, int(math.ceil((xmin - x0) / dx)))
+        i1 = min(nx, int(math.floor((xmax - x0) / dx)) + 1)
+        j0 = 0
+        j1 = 0
+        if ny == 1:
+            if ymin <= y0 <= ymax:
+                j1 = 1
+        else:
+            j0 = max(0, int(math.ceil((ymin - y0) / dy)))
+            j1 = min(ny, int(math.floor((ymax - y0) / dy)) + 1)
+        near = False
+        if i1 > i0 and j1 > j0:
+            for j in range(j0, j1):
+                for i in range(i0, i1):
+                    if z0[j, i] + x[j, i] + r_c + abs(v[j, i]) * horizon >= zmin:
+                        near = True
+                        break
+                if near:
+                    break
+        if not near:
+            i0 = 0; i1 = 0; j0 = 0; j1 = 0
         box[g, 0] = i0; box[g, 1] = i1; box[g, 2] = j0; box[g, 3] = j1; box[g, 4] = total
         total += (i1 - i0) * (j1 - j0)
     return total
@@ -412,12 +433,21 @@ def _step_kernel(nsub, h, mass, kp, zp, kg, zg, kc, zc, rc, x, v, xw, vw, z0, rz
 
 
 @njit
+def clear_boxes(box, a):
+    """Zero ``a (n, m)`` over the footprints ``box``."""
+    for g in range(box.shape[0]):
+        for j in range(box[g, 2], box[g, 3]):
+            for i in range(box[g, 0], box[g, 1]):
+                a[j, i] = 0.0
+
+
+@njit
 def geom_wrench(box, facc, scale, xs, ys, pos, force, torque, fabove):
     """Per-geom force and torque about its centre [N, N m] from the summed
     pushes ``facc`` (times ``scale``): each push ``f`` acts down on a mass
-    and up on the geom at that mass's (x, y). ``fabove (n, m)`` receives the
-    total (downward) push on each mass."""
-    fabove[:, :] = 0.0
+    and up on the geom at that mass's (x, y). ``fabove (n, m)``, zero outside
+    the footprints, receives the total (downward) push on each mass."""
+    clear_boxes(box, fabove)
     for g in range(box.shape[0]):
         i0, i1, j0, j1, k0 = box[g, 0], box[g, 1], box[g, 2], box[g, 3], box[g, 4]
         w = i1 - i0
@@ -456,36 +486,47 @@ def _as_geoms(geoms):
         geoms = Geoms(geoms["type"], geoms["size"], geoms["pos"], geoms["mat"], geoms.get("vel"))
     elif not isinstance(geoms, Geoms):
         geoms = Geoms(*geoms)
-    t = np.ascontiguousarray(geoms.type).reshape(-1)
-    if t.size and not np.issubdtype(t.dtype, np.integer):
-        if not np.all(np.asarray(t, float) == np.round(np.asarray(t, float))):
+    t = np.asarray(geoms.type).reshape(-1)
+    if t.dtype.kind != "i":
+        tf = np.asarray(t, float)
+        if not np.all(tf == np.round(tf)):
             raise ValueError(f"geoms.type must hold integer mjtGeom codes, got {t!r}")
-    t = t.astype(np.int64)
+        t = tf
+    t = np.ascontiguousarray(t, dtype=np.int64)
     n = t.shape[0]
-    bad = [int(c) for c in t if int(c) not in _GEOM_TYPES]
-    if bad:
-        raise ValueError(f"geom type {bad[0]} is invalid: valid codes are sphere {G.SPHERE}, "
+    lut_ok = (t >= 0) & (t < _SIZE_LUT.shape[0])
+    used = np.where(lut_ok, _SIZE_LUT[np.where(lut_ok, t, 0)], -1)
+    if np.any(used < 0):
+        bad = int(t[np.argmax(used < 0)])
+        raise ValueError(f"geom type {bad} is invalid: valid codes are sphere {G.SPHERE}, "
                          f"capsule {G.CAPSULE}, ellipsoid {G.ELLIPSOID}, cylinder {G.CYLINDER}, "
                          f"box {G.BOX}")
-    size = np.ascontiguousarray(v.finite_array("geoms.size", geoms.size, (n, 3)))
-    pos = np.ascontiguousarray(v.finite_array("geoms.pos", geoms.pos, (n, 3)))
-    mat = np.asarray(geoms.mat, float)
+    size = _geom_array("geoms.size", geoms.size, (n, 3))
+    pos = _geom_array("geoms.pos", geoms.pos, (n, 3))
+    mat = np.asarray(geoms.mat, dtype=np.float64)
     if mat.shape == (n, 3, 3):
         mat = mat.reshape(n, 9)
-    mat = np.ascontiguousarray(v.finite_array("geoms.mat", mat, (n, 9)))
-    for g in range(n):
-        used = _SIZE_USED[int(t[g])]
-        if np.any(size[g, :used] <= 0.0) or np.any(size[g] < 0.0):
-            raise ValueError(f"geoms.size[{g}] = {size[g].tolist()} is invalid for geom type "
-                             f"{int(t[g])}: its first {used} size(s) must be > 0 m")
+    mat = _geom_array("geoms.mat", mat, (n, 9))
+    bad = ((size <= 0.0) & (_COLS < used[:, None])) | (size < 0.0)
+    if bad.any():
+        g = int(np.argwhere(bad)[0][0])
+        raise ValueError(f"geoms.size[{g}] = {size[g].tolist()} is invalid for geom type "
+                         f"{int(t[g])}: its first {int(used[g])} size(s) must be > 0 m")
     vel = np.zeros((n, 6))
     if geoms.vel is not None:
-        gv = np.asarray(geoms.vel, float)
+        gv = np.asarray(geoms.vel, dtype=np.float64)
         if gv.shape == (n, 3):
-            vel[:, :3] = v.finite_array("geoms.vel", gv, (n, 3))
+            vel[:, :3] = _geom_array("geoms.vel", gv, (n, 3))
         else:
-            vel[:] = v.finite_array("geoms.vel", gv, (n, 6))
+            vel[:] = _geom_array("geoms.vel", gv, (n, 6))
     return t, size, pos, mat, vel
+
+
+def _geom_array(name, a, shape):
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    if a.shape != shape or not np.isfinite(a).all():
+        return np.ascontiguousarray(v.finite_array(name, a, shape))
+    return a
 
 
 # -- model and state ------------------------------------------------------
@@ -498,7 +539,8 @@ class RefinementModel:
     ``x[i]`` [m] (a chain: ``n == 1`` at the carpet's y). ``z0 (n, m)``: the
     rest level [m]. ``ix, tx (m,)``, ``iy, ty (n,)``: lower carpet index and
     bilinear weight of each column and row; ``xseg (nx,)``: columns
-    ``xseg[k] <= i < xseg[k+1]`` lie between carpet columns k and k+1. ``mass`` [kg] of each mass.
+    ``xseg[k] <= i < xseg[k+1]`` lie between carpet columns k and k+1.
+    ``mass`` [kg] of each mass.
     """
 
     params: RefinementParams
@@ -656,8 +698,7 @@ class RefinementSurface:
         self.force_above = np.zeros((n, m))
         self.carpet_force = 0.0
         self.reaction_on_carpet = np.zeros((cm.ny, cm.nx))
-        self.geom_force = np.zeros((0, 3))
-        self.geom_torque = np.zeros((0, 3))
+        self.geom_force = self.geom_torque = _NO_WRENCH
         self.last_substeps = 0
         self._crest = crest
         self._rz = np.empty((cm.ny, m))
@@ -666,8 +707,8 @@ class RefinementSurface:
         self._cb = np.empty(m)
         self._xw = np.empty((n, m))
         self._vw = np.empty((n, m))
-        self._above = False
         self._nobox = np.zeros((0, 5), np.int64)
+        self._last_box = self._nobox
         self._noflt = np.zeros(0)
         self.state = RefinementState(np.zeros((n, m)), np.zeros((n, m)))
         self.seat()
@@ -751,11 +792,10 @@ class RefinementSurface:
             t, size, pos, mat, vel = _as_geoms(geoms)
             ng = t.shape[0]
             box = np.zeros((ng, 5), np.int64)
-            # a geom whose lowest point stays above every mass's reach is skipped
-            ztop = float(np.max(md.z0 + s.x)) + p.r_c
-            ztop += float(np.max(np.abs(s.v))) * h * substeps
+            # a geom whose lowest point stays out of every mass's reach is skipped
+            reach = np.array([p.r_c, h * substeps])
             total = geom_boxes(t, size, pos, mat, md.x[0], md.dx, md.shape[1],
-                               md.y[0], md.dy, md.shape[0], ztop, box)
+                               md.y[0], md.dy, md.shape[0], s.x, s.v, md.z0, reach, box)
             bz = np.empty(total)
             vzg = np.empty(total)
             geom_fill(t, size, pos, mat, vel, box, md.x, md.y, md.z0, bz, vzg)
@@ -776,15 +816,15 @@ class RefinementSurface:
         scale = 1.0 / substeps
         self.carpet_force = ctot * scale
         rows_to_carpet(self._rr, scale, md.xseg, md.tx, self.reaction_on_carpet)
-        self.geom_force = np.zeros((ng, 3))
-        self.geom_torque = np.zeros((ng, 3))
+        clear_boxes(self._last_box, self.force_above)
+        self._last_box = box
         if ng:
+            self.geom_force = np.zeros((ng, 3))
+            self.geom_torque = np.zeros((ng, 3))
             geom_wrench(box, facc, scale, md.x, md.y, pos, self.geom_force, self.geom_torque,
                         self.force_above)
-            self._above = True
-        elif self._above:
-            self.force_above[:] = 0.0
-            self._above = False
+        else:
+            self.geom_force = self.geom_torque = _NO_WRENCH
         s.time += h * substeps
         self.last_substeps = substeps
         if not math.isfinite(ss) or math.sqrt(ss / md.n_masses) > V_DIVERGED:
@@ -902,9 +942,9 @@ class PaperConfiguration:
 def paper_configuration(cell: float = 0.1, preset="dry_sand") -> PaperConfiguration:
     """The paper's set at 150 Hz on 175 x 175 masses over a 28 x 28 carpet
     of ``cell`` [m] (default 0.1 m: a 2.7 m square, refinement spacing
-    15.5 mm). Mass: :func:`default_mass`, 3.318 g (highest mode critically
-    damped as sampled at 150 Hz); the bound is 11.9 ms with both contacts,
-    so it runs in one substep per 6.67 ms sample."""
+    15.5 mm). Mass: :func:`default_mass`, 3.317 g (highest mode critically
+    damped as sampled at 150 Hz); the bound is 11.6 ms with both contacts,
+    so it runs in one substep per 6.67 ms sample (57 % of the bound)."""
     from .carpet import Carpet
     cell = v.positive("cell", cell, "m")
     span = cell * (PAPER_CARPET[0] - 1)
