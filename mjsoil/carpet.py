@@ -20,12 +20,43 @@ import numpy as np
 from . import _validate as v
 from . import _carpet_kernel as K
 from .params import SoilParams
+from ._numba import njit
 from . import terrain as _terrain
 
 #: speed [m/s] above which a soil mass is declared diverged
 V_DIVERGED = 200.0
 #: fraction of the stability bound used when the carpet picks its own substeps
 SAFETY = 0.9
+
+
+@njit
+def carpet_region(h, cs, j0, j1, i0, i1, diag):
+    """Step the masses of rows ``j0:j1``, columns ``i0:i1`` by ``h`` [s]
+    (an active domain; the rest sleeps). ``cs`` is :meth:`Carpet.kernel_args`.
+    Returns -1, or the flat index in the whole grid of a diverged mass."""
+    (c, kv_l, kphia_l, preload_l, nrm, cap, floor, u, vel, S, H, E, slip, px, py, hx, hy,
+     fext, cn, ck, cc, cpen, cvn, fc, bufc, bufn, lf) = cs
+    bad = K.carpet_step(h, c, kv_l, kphia_l, preload_l, nrm[:, j0:j1, i0:i1],
+                        cap[:, j0:j1, i0:i1], floor[:, j0:j1, i0:i1],
+                        u[0][:, j0:j1, i0:i1], u[1][:, j0:j1, i0:i1], u[2][:, j0:j1, i0:i1],
+                        vel[0][:, j0:j1, i0:i1], vel[1][:, j0:j1, i0:i1], vel[2][:, j0:j1, i0:i1],
+                        S[:, j0:j1, i0:i1], H[:, j0:j1, i0:i1], E[:, j0:j1, i0:i1],
+                        slip[:, j0:j1, i0:i1], px[:, j0:j1, i0:i1], py[:, j0:j1, i0:i1],
+                        hx[:, j0:j1, i0:i1], hy[:, j0:j1, i0:i1], fext[:, j0:j1, i0:i1],
+                        cn[:, j0:j1, i0:i1], ck[j0:j1, i0:i1], cc[j0:j1, i0:i1],
+                        cpen[j0:j1, i0:i1], cvn[j0:j1, i0:i1], fc[j0:j1, i0:i1],
+                        bufc, bufn, lf, diag)
+    if bad < 0:
+        return -1
+    ny = S.shape[1]
+    nx = S.shape[2]
+    w = i1 - i0
+    hgt = j1 - j0
+    l = bad // (hgt * w)
+    rem = bad - l * hgt * w
+    j = rem // w
+    i = rem - j * w
+    return (l * ny + j + j0) * nx + i + i0
 
 
 class SoilDivergenceError(RuntimeError):
@@ -327,30 +358,24 @@ class Carpet:
         if bad >= 0:
             self._diverged(bad, h)
 
+    def kernel_args(self) -> tuple:
+        """The arrays :func:`carpet_region` works on (views, not copies)."""
+        m, s, ct = self.model, self.state, self.contact
+        return (m.const, m.kv_l, m.kphia_l, m.preload_l, m.normal, m.capacity, m.floor,
+                s.u, s.vel, s.S, s.H, s.E, s.slip, s.px, s.py, s.hx, s.hy, self.f_ext,
+                ct["n"], ct["k"], ct["c"], ct["pen"], ct["vn"], ct["f"],
+                self._bufc, self._bufn, self._lf)
+
     def substep_region(self, h: float, j0: int, j1: int, i0: int, i1: int) -> None:
         """One step of ``h`` seconds of the masses in rows ``j0:j1``, columns
         ``i0:i1`` only (an active domain); the rest of the soil sleeps. The
         domain's border is a free edge: keep it a few cells away from any
         load. The caller is responsible for ``h`` being stable."""
-        m, s = self.model, self.state
-        ct = self.contact
-        sl = (slice(None), slice(j0, j1), slice(i0, i1))
-        s2 = (slice(j0, j1), slice(i0, i1))
         diag = np.zeros(3)
-        bad = K.carpet_step(h, m.const, m.kv_l, m.kphia_l, m.preload_l, m.normal[sl],
-                            m.capacity[sl], m.floor[sl],
-                            s.u[0][sl], s.u[1][sl], s.u[2][sl], s.vel[0][sl], s.vel[1][sl],
-                            s.vel[2][sl], s.S[sl], s.H[sl], s.E[sl], s.slip[sl], s.px[sl],
-                            s.py[sl], s.hx[sl], s.hy[sl],
-                            self.f_ext[sl], ct["n"][sl], ct["k"][s2], ct["c"][s2],
-                            ct["pen"][s2], ct["vn"][s2], ct["f"][s2],
-                            self._bufc, self._bufn, self._lf, diag)
+        bad = carpet_region(h, self.kernel_args(), j0, j1, i0, i1, diag)
         self.world_force += diag
         if bad >= 0:
-            nl_, ny_, nx_ = s.S[sl].shape
-            l, rem = divmod(bad, ny_ * nx_)
-            j, i = divmod(rem, nx_)
-            self._diverged(((l * m.ny) + j + j0) * m.nx + i + i0, h)
+            self._diverged(bad, h)
 
     def _diverged(self, flat: int, h: float):
         m = self.model

@@ -37,7 +37,7 @@ from . import geometry as G
 from . import presets as _presets
 from . import terrain as _terrain
 from ._numba import njit
-from .carpet import Carpet, SoilDivergenceError, SAFETY
+from .carpet import Carpet, SoilDivergenceError, SAFETY, carpet_region
 
 PRIMITIVES = (G.SPHERE, G.CAPSULE, G.ELLIPSOID, G.CYLINDER, G.BOX)
 #: contact stiffness per area, as a multiple of the soil's elastic k_vert
@@ -49,14 +49,15 @@ TANGENT_STIFFNESS_RATIO = 20.0
 @njit
 def _contact_prepare(rects, nrect, grect, gtype, gsize, gpos, gmat, gvel, gomg, x, y,
                      rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, h,
-                     dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext):
+                     dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias):
     """Contacts of the surface masses inside the active domains with the
     geoms: each geom is tested only on the masses of its own box, and the
     deepest geom wins a mass. Normal law: written into the carpet's
     implicit-contact arrays (``ck, cc, cn, cpen, cvn``). Tangential: an
     elasto-plastic spring ``st`` [m] per mass that follows the relative
     sliding, capped at ``mu`` times the normal force of the last substep;
-    its force goes to ``ft`` and the carpet's ``fext``."""
+    its force goes to ``ft`` and the carpet's ``fext``, plus ``bias`` (ny, nx),
+    a vertical force from elsewhere (the refinement surface's reaction) [N]."""
     for r in range(nrect):
         for j in range(rects[r, 0], rects[r, 1]):
             for i in range(rects[r, 2], rects[r, 3]):
@@ -84,7 +85,7 @@ def _contact_prepare(rects, nrect, grect, gtype, gsize, gpos, gmat, gvel, gomg, 
                     cgeom[j, i] = -1
                     st[0, j, i] = 0.0; st[1, j, i] = 0.0; st[2, j, i] = 0.0
                     ft[0, j, i] = 0.0; ft[1, j, i] = 0.0; ft[2, j, i] = 0.0
-                    fext[0, j, i] = 0.0; fext[1, j, i] = 0.0; fext[2, j, i] = 0.0
+                    fext[0, j, i] = 0.0; fext[1, j, i] = 0.0; fext[2, j, i] = bias[j, i]
                     continue
                 b0 = cn[0, j, i]; b1 = cn[1, j, i]; b2 = cn[2, j, i]
                 px = x[i] + ux[j, i]
@@ -125,7 +126,7 @@ def _contact_prepare(rects, nrect, grect, gtype, gsize, gpos, gmat, gvel, gomg, 
                     tx = -fx / (kt * area); ty = -fy / (kt * area); tz = -fz / (kt * area)
                 st[0, j, i] = tx; st[1, j, i] = ty; st[2, j, i] = tz
                 ft[0, j, i] = fx; ft[1, j, i] = fy; ft[2, j, i] = fz
-                fext[0, j, i] = fx; fext[1, j, i] = fy; fext[2, j, i] = fz
+                fext[0, j, i] = fx; fext[1, j, i] = fy; fext[2, j, i] = fz + bias[j, i]
 
 
 @njit
@@ -203,7 +204,7 @@ def _domains(gtype, gsize, gpos, gmat, gvel, reach_t, x0, y0, dx, dy, nx, ny, ma
 
 
 @njit
-def _clear_stale(old, nold, new, nnew, ck, cgeom, st, ft, fext):
+def _clear_stale(old, nold, new, nnew, ck, cgeom, st, ft, fext, bias):
     """Masses that left every active domain lose their contact state."""
     for r in range(nold):
         for j in range(old[r, 0], old[r, 1]):
@@ -218,6 +219,87 @@ def _clear_stale(old, nold, new, nnew, ck, cgeom, st, ft, fext):
                     cgeom[j, i] = -1
                     for a in range(3):
                         st[a, j, i] = 0.0; ft[a, j, i] = 0.0; fext[a, j, i] = 0.0
+                    fext[2, j, i] = bias[j, i]
+
+
+@njit
+def _geom_state(gids, gbody, rootid, geom_xpos, geom_xmat, cvel, subtree_com,
+                gpos, gmat, gvel, gomg):
+    """Pose and velocity of each soil geom from MuJoCo's arrays after
+    ``mj_step1``: ``cvel`` is the body's spatial velocity (angular, linear) at
+    the centre of mass of its kinematic tree (``subtree_com[root]``)."""
+    for k in range(gids.shape[0]):
+        g = gids[k]; b = gbody[k]; r = rootid[b]
+        for a in range(3):
+            gpos[k, a] = geom_xpos[g, a]
+        for a in range(9):
+            gmat[k, a] = geom_xmat[g, a]
+        wx, wy, wz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
+        rx = gpos[k, 0] - subtree_com[r, 0]
+        ry = gpos[k, 1] - subtree_com[r, 1]
+        rz = gpos[k, 2] - subtree_com[r, 2]
+        gomg[k, 0] = wx; gomg[k, 1] = wy; gomg[k, 2] = wz
+        gvel[k, 0] = cvel[b, 3] + wy * rz - wz * ry
+        gvel[k, 1] = cvel[b, 4] + wz * rx - wx * rz
+        gvel[k, 2] = cvel[b, 5] + wx * ry - wy * rx
+
+
+@njit
+def _coupled_step(cs, x, y, rest_top, gids, gbody, rootid, geom_xpos, geom_xmat, cvel,
+                  subtree_com, xipos, gtype, gsize, gpos, gpos0, gmat, gvel, gomg,
+                  dt, substeps, area, kn, cn_visc, kt, ct_visc, mu, margin, zmax_soil, chain,
+                  grect, rects, old, nold, dbest, cgeom, st, ft, bias,
+                  wrench_body, wrench_geom, soil_force, world_force):
+    """One physics step of the soil under the bodies (DESIGN §3), after
+    ``mj_step1``: geom poses, active domains, then ``substeps`` times
+    contacts -> carpet -> reactions. Wrenches are averaged over the
+    substeps. Returns (number of domains, flat index of a diverged mass or -1)."""
+    u = cs[7]; vel = cs[8]; fext = cs[17]
+    cn = cs[18]; ck = cs[19]; cc = cs[20]; cpen = cs[21]; cvn = cs[22]; fc = cs[23]
+    ux = u[0, -1]; uy = u[1, -1]; uz = u[2, -1]
+    vx = vel[0, -1]; vy = vel[1, -1]; vz = vel[2, -1]
+    _geom_state(gids, gbody, rootid, geom_xpos, geom_xmat, cvel, subtree_com,
+                gpos0, gmat, gvel, gomg)
+    ny = ux.shape[0]; nx = ux.shape[1]
+    dy = y[1] - y[0] if ny > 1 else 1e30
+    nrect = _domains(gtype, gsize, gpos0, gmat, gvel, dt, x[0], y[0], x[1] - x[0], dy,
+                     nx, ny, margin, zmax_soil, grect, rects)
+    if chain:
+        for g in range(grect.shape[0]):
+            if grect[g, 3] > grect[g, 2]:
+                grect[g, 0] = 0; grect[g, 1] = 1
+        for r in range(nrect):
+            rects[r, 0] = 0; rects[r, 1] = 1
+    _clear_stale(old, nold, rects, nrect, ck, cgeom, st, ft, fext, bias)
+    wrench_body[:, :] = 0.0
+    wrench_geom[:, :] = 0.0
+    soil_force[:] = 0.0
+    world_force[:] = 0.0
+    h = dt / substeps
+    bad = -1
+    for k in range(substeps):
+        # the bodies move on during the MuJoCo step: translate their geoms
+        for g in range(gpos.shape[0]):
+            for a in range(3):
+                gpos[g, a] = gpos0[g, a] + gvel[g, a] * (k * h)
+        _contact_prepare(rects, nrect, grect, gtype, gsize, gpos, gmat, gvel, gomg, x, y,
+                         rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, h,
+                         dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias)
+        for r in range(nrect):
+            b = carpet_region(h, cs, rects[r, 0], rects[r, 1], rects[r, 2], rects[r, 3],
+                              world_force)
+            if b >= 0 and bad < 0:
+                bad = b
+        _contact_reaction(rects, nrect, gbody, xipos, x, y, rest_top, ux, uy, uz,
+                          cgeom, cn, fc, ft, wrench_body, wrench_geom, soil_force)
+        if bad >= 0:
+            break
+    inv = 1.0 / substeps
+    wrench_body *= inv
+    wrench_geom *= inv
+    soil_force *= inv
+    world_force *= inv
+    return nrect, bad
 
 
 def _custom(model, key):
@@ -236,29 +318,31 @@ def _custom(model, key):
 
 @dataclass
 class Timers:
-    """Wall time per phase [s], accumulated since the last reset."""
+    """Wall time per phase [s], accumulated since the last reset. ``soil``
+    covers the whole soil step (contacts and carpet run in one compiled
+    call; ``bench/bench_rover.py`` splits them)."""
     mujoco: float = 0.0
-    contact: float = 0.0
     soil: float = 0.0
+    refinement: float = 0.0
     steps: int = 0
 
     def reset(self):
-        self.mujoco = self.contact = self.soil = 0.0
+        self.mujoco = self.soil = self.refinement = 0.0
         self.steps = 0
 
     def as_dict(self):
-        total = self.mujoco + self.contact + self.soil
-        return dict(mujoco_s=self.mujoco, contact_s=self.contact, soil_s=self.soil,
+        total = self.mujoco + self.soil + self.refinement
+        return dict(mujoco_s=self.mujoco, soil_s=self.soil, refinement_s=self.refinement,
                     steps=self.steps, share_mujoco=self.mujoco / total if total else 0.0,
-                    share_contact=self.contact / total if total else 0.0,
-                    share_soil=self.soil / total if total else 0.0)
+                    share_soil=self.soil / total if total else 0.0,
+                    share_refinement=self.refinement / total if total else 0.0)
 
 
 class SoilCoupling:
     """The soil under a MuJoCo model, advanced with it. Made by :func:`attach`."""
 
     def __init__(self, model, data, carpet: Carpet, geom_ids, *, contact_stiffness=None,
-                 margin_cells=4, report=None):
+                 margin_cells=4, report=None, refinement=None):
         self.model = model
         self.data = data
         self.carpet = carpet
@@ -303,7 +387,11 @@ class SoilCoupling:
         bound_t = 2.0 * math.sqrt(p.areal_density / self.kt)
         self.substeps = max(self.substeps, int(math.ceil(dt / (SAFETY * bound_t))))
         self.h = dt / self.substeps
-        self._pristine = None
+        self._cs = carpet.kernel_args()
+        self._gpos0 = np.zeros((ng, 3))
+        self._soil_bodies = np.unique(self.geom_body)
+        self.bias = np.zeros(shp)
+        self.refinement = refinement
 
     # -- stepping --------------------------------------------------------
     def step(self, n: int = 1) -> None:
@@ -321,73 +409,43 @@ class SoilCoupling:
             self.timers.steps += 1
         self._check_bodies()
 
-    def _poses(self):
-        d = self.data
-        gi = self.geom_ids
-        self.gpos[:] = d.geom_xpos[gi]
-        self.gmat[:] = d.geom_xmat[gi]
-        b = self.geom_body
-        root = self.model.body_rootid[b]
-        cvel = d.cvel[b]
-        omg = cvel[:, :3]
-        lin = cvel[:, 3:] + np.cross(omg, self.gpos - d.subtree_com[root])
-        self.gomg[:] = omg
-        self.gvel[:] = lin
-
     def _soil_step(self):
         t0 = time.perf_counter()
         c = self.carpet
         cm = c.model
-        s = c.state
-        self._poses()
+        d = self.data
         self._old[:self.nrect] = self.rects[:self.nrect]
-        nold = self.nrect
-        self.nrect = _domains(self.gtype, self.gsize, self.gpos, self.gmat, self.gvel,
-                              self.model.opt.timestep, cm.x[0], cm.y[0], cm.dx,
-                              cm.dy if cm.dims == 3 else 1e30, cm.nx, cm.ny, self.margin,
-                              self.zmax_soil, self.grect, self.rects)
-        if cm.dims == 2:
-            # the chain is one row: every geom over it touches row 0
-            on = self.grect[:, 3] > self.grect[:, 2]
-            self.grect[on, 0] = 0; self.grect[on, 1] = 1
-            self.rects[:self.nrect, 0] = 0; self.rects[:self.nrect, 1] = 1
-        ct = c.contact
-        _clear_stale(self._old, nold, self.rects, self.nrect, ct["k"], self.cgeom, self.st,
-                     self.ft, c.f_ext)
-        self.wrench_body[:] = 0.0
-        self.wrench_geom[:] = 0.0
-        self.soil_force[:] = 0.0
-        t_soil = 0.0
-        ux, uy, uz = s.u[0, -1], s.u[1, -1], s.u[2, -1]
-        vx, vy, vz = s.vel[0, -1], s.vel[1, -1], s.vel[2, -1]
-        gpos0 = self.gpos.copy()
-        p = cm.params
-        for k in range(self.substeps):
-            # the bodies move on during the MuJoCo step: translate their geoms
-            self.gpos[:] = gpos0 + self.gvel * (k * self.h)
-            _contact_prepare(self.rects, self.nrect, self.grect, self.gtype, self.gsize, self.gpos,
-                             self.gmat, self.gvel, self.gomg, cm.x, cm.y, self.rest_top, ux, uy, uz,
-                             vx, vy, vz, cm.cell_area, self.kn, self.cn_visc, self.kt,
-                             self.ct_visc, self.mu, self.h, self.dbest, ct["k"], ct["c"], ct["n"],
-                             ct["pen"], ct["vn"], self.cgeom, self.st, self.ft, ct["f"], c.f_ext)
-            ts = time.perf_counter()
-            for r in range(self.nrect):
-                j0, j1, i0, i1 = self.rects[r]
-                c.substep_region(self.h, j0, j1, i0, i1)
-            t_soil += time.perf_counter() - ts
-            _contact_reaction(self.rects, self.nrect, self.geom_body, self.data.xipos, cm.x, cm.y,
-                              self.rest_top, ux, uy, uz, self.cgeom, ct["n"], ct["f"], self.ft,
-                              self.wrench_body, self.wrench_geom, self.soil_force)
-        c.state.time += self.model.opt.timestep - self.substeps * self.h
-        inv = 1.0 / self.substeps
-        self.wrench_body *= inv
-        self.wrench_geom *= inv
-        self.soil_force *= inv
-        bodies = np.unique(self.geom_body)
-        self.data.xfrc_applied[bodies] = self.wrench_body[bodies]
+        self.nrect, bad = _coupled_step(
+            self._cs, cm.x, cm.y, self.rest_top, self.geom_ids, self.geom_body,
+            self.model.body_rootid, d.geom_xpos, d.geom_xmat, d.cvel, d.subtree_com, d.xipos,
+            self.gtype, self.gsize, self.gpos, self._gpos0, self.gmat, self.gvel, self.gomg,
+            self.model.opt.timestep, self.substeps, cm.cell_area, self.kn, self.cn_visc,
+            self.kt, self.ct_visc, self.mu, self.margin, self.zmax_soil, cm.dims == 2,
+            self.grect, self.rects, self._old, self.nrect, self.dbest, self.cgeom, self.st,
+            self.ft, self.bias, self.wrench_body, self.wrench_geom, self.soil_force,
+            c.world_force)
+        c.state.time += self.model.opt.timestep
+        if bad >= 0:
+            c._diverged(bad, self.h)
         t1 = time.perf_counter()
-        self.timers.soil += t_soil
-        self.timers.contact += (t1 - t0) - t_soil
+        self.timers.soil += t1 - t0
+        if self.refinement is not None:
+            self._refine()
+            self.timers.refinement += time.perf_counter() - t1
+        d.xfrc_applied[self._soil_bodies] = self.wrench_body[self._soil_bodies]
+
+    def _refine(self):
+        """Advance the refinement surface (paper §6) between the carpet below
+        and the geoms above; its pushes on the geoms join their bodies'
+        wrenches, its reaction on the carpet acts from the next step on."""
+        r = self.refinement
+        f, tq = r.step(self.model.opt.timestep,
+                       geoms=(self.gtype, self.gsize, self._gpos0, self.gmat, self.gvel))
+        xi = self.data.xipos[self.geom_body]
+        tq_b = tq + np.cross(self._gpos0 - xi, f)
+        np.add.at(self.wrench_body, self.geom_body, np.hstack([f, tq_b]))
+        self.wrench_geom += np.hstack([f, tq_b])
+        self.bias[:] = r.reaction_on_carpet
 
     def _check_bodies(self):
         d = self.data
@@ -406,6 +464,9 @@ class SoilCoupling:
         self.st[:] = 0.0
         self.ft[:] = 0.0
         self.nrect = 0
+        self.bias[:] = 0.0
+        if self.refinement is not None:
+            self.refinement.reset()
         self.data.xfrc_applied[:] = 0.0
         self.timers.reset()
 
@@ -454,7 +515,24 @@ class SoilCoupling:
         return float(self.carpet.sinkage()[mask].max())
 
     def height_map(self) -> np.ndarray:
+        """The visible soil surface [m]: the refinement surface when it is on,
+        (n, m) over :meth:`height_grid`; else the carpet's (ny, nx)."""
+        if self.refinement is not None:
+            return self.refinement.surface()
         return self.carpet.surface()
+
+    def height_grid(self) -> tuple[np.ndarray, np.ndarray]:
+        """Node coordinates (x (m,), y (n,)) [m] of :meth:`height_map`."""
+        if self.refinement is not None:
+            md = self.refinement.model
+            return md.x, md.y
+        return self.carpet.model.x, self.carpet.model.y
+
+    def height(self, x, y=None):
+        """Soil surface height [m] at (x, y) [m] (refinement surface if on)."""
+        if self.refinement is not None:
+            return self.refinement.height(x, y)
+        return self.carpet.height(x, y)
 
 
 def _select_geoms(model, rule, group):
@@ -479,7 +557,7 @@ def _select_geoms(model, rule, group):
 
 def attach(model, data, preset=None, terrain=None, *, cell=None, extent=None, dims=None,
            width=None, geoms=None, group=None, layers=1, contact_stiffness=None,
-           margin_cells=4, dtype=np.float64) -> SoilCoupling:
+           margin_cells=4, dtype=np.float64, refinement=None) -> SoilCoupling:
     """Lay a soil under a MuJoCo model and couple them.
 
     Settings may come from the MJCF (``<custom>`` fields ``mjsoil/preset``,
@@ -494,7 +572,10 @@ def attach(model, data, preset=None, terrain=None, *, cell=None, extent=None, di
     geoms that touch the soil, ``group``: geom group(s); by default every
     primitive geom of a moving body. Floor planes and height fields of the
     world stop colliding (the soil is the ground); what was done is in
-    ``soil.report``.
+    ``soil.report``. ``refinement``: None (off), True, or a dict of
+    :class:`mjsoil.refinement.RefinementSurface` arguments (``shape``,
+    ``params``, ``mass``): the paper's fine surface between carpet and geoms
+    (§6), used for rendering and height queries.
     """
     if model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
         raise ValueError("model.opt.integrator is RK4, which cannot be split into mj_step1/"
@@ -555,7 +636,13 @@ def attach(model, data, preset=None, terrain=None, *, cell=None, extent=None, di
     report = dict(preset=params.name, terrain=terrain.name, cell=cell, dims=dims,
                   extent=carpet.model.extent, grid=(carpet.model.ny, carpet.model.nx),
                   soil_geoms=len(ids), floor_disabled=disabled)
+    refine = None
+    if refinement:
+        from .refinement import RefinementSurface
+        kw = dict(refinement) if isinstance(refinement, dict) else {}
+        refine = RefinementSurface(carpet, **kw)
+        report["refinement"] = refine.shape
     soil = SoilCoupling(model, data, carpet, ids, contact_stiffness=contact_stiffness,
-                        margin_cells=margin_cells, report=report)
+                        margin_cells=margin_cells, report=report, refinement=refine)
     report["substeps"] = soil.substeps
     return soil

@@ -115,31 +115,34 @@ class ShearCurve:
 
 def shear_test(params, pressure: float, *, size: float = 0.2, cell: float = 0.02,
                travel: float = 0.1, speed: float = 0.05) -> ShearCurve:
-    """Load a square patch of side ``size`` [m] with ``pressure`` [Pa], then
-    drag it along x at ``speed`` [m/s] through stiff springs (displacement
-    control) for ``travel`` [m]; return the shear stress–displacement curve."""
+    """A shear box: a square of soil of side ``size`` [m] (the whole carpet,
+    so no unsheared soil holds its edges) under ``pressure`` [Pa] is dragged
+    along x at ``speed`` [m/s] for ``travel`` [m] through stiff springs
+    attached to the material (displacement control). The material's
+    displacement is the masses' elastic displacement plus the plastic slip
+    that flowed past them. Returns the shear stress–displacement curve."""
     pressure = v.nonnegative("pressure", pressure, "Pa")
-    soil = Carpet(params, extent=(-size, size, -size, size), cell=cell)
+    size = v.positive("size", size, "m")
+    soil = Carpet(params, extent=(-size / 2, size / 2, -size / 2, size / 2), cell=cell)
     m = soil.model
     p = m.params
-    xx, yy = np.meshgrid(m.x, m.y)
-    patch = (np.abs(xx) < size / 2) & (np.abs(yy) < size / 2)
-    area = patch.sum() * m.cell_area
+    area = m.nx * m.ny * m.cell_area
     k_pull = 50 * p.k_horiz * m.cell_area
     dt = m.stable_dt(50 * p.k_horiz) * 0.9
-    soil.f_ext[2][patch] = -pressure * m.cell_area
+    soil.f_ext[2][:] = -pressure * m.cell_area
     for _ in range(int(0.3 / dt)):           # settle under the normal load
         soil._substep(dt)
+    s = soil.state
     n_steps = int(math.ceil(travel / speed / dt))
     js, taus = [], []
-    x_start = soil.state.u[0, -1][patch].copy()
-    for s in range(1, n_steps + 1):
-        target = x_start + speed * dt * s
-        f = k_pull * (target - soil.state.u[0, -1][patch])
-        soil.f_ext[0][patch] = f
+    x_start = s.u[0, -1] + s.slip[-1]
+    for k in range(1, n_steps + 1):
+        target = x_start + speed * dt * k
+        f = k_pull * (target - (s.u[0, -1] + s.slip[-1]))
+        soil.f_ext[0][:] = f
         soil._substep(dt)
-        if s % max(1, n_steps // 50) == 0:
-            js.append(speed * dt * s)
+        if k % max(1, n_steps // 50) == 0:
+            js.append(speed * dt * k)
             taus.append(f.sum() / area)
     sigma = pressure + p.areal_density * m.gravity
     return ShearCurve(sigma=sigma, j=np.array(js), tau=np.array(taus))
