@@ -342,7 +342,7 @@ class SoilCoupling:
     """The soil under a MuJoCo model, advanced with it. Made by :func:`attach`."""
 
     def __init__(self, model, data, carpet: Carpet, geom_ids, *, contact_stiffness=None,
-                 margin_cells=4, report=None, refinement=None):
+                 margin_cells=4, report=None, refinement=None, refine_every=1):
         self.model = model
         self.data = data
         self.carpet = carpet
@@ -392,6 +392,8 @@ class SoilCoupling:
         self._soil_bodies = np.unique(self.geom_body)
         self.bias = np.zeros(shp)
         self.refinement = refinement
+        self._refine_wrench = np.zeros((ng, 6))
+        self.refine_every = int(refine_every)
 
     # -- stepping --------------------------------------------------------
     def step(self, n: int = 1) -> None:
@@ -430,7 +432,10 @@ class SoilCoupling:
         t1 = time.perf_counter()
         self.timers.soil += t1 - t0
         if self.refinement is not None:
-            self._refine()
+            if self.timers.steps % self.refine_every == 0:
+                self._refine()
+            else:
+                self._add_refinement_pushes()
             self.timers.refinement += time.perf_counter() - t1
         d.xfrc_applied[self._soil_bodies] = self.wrench_body[self._soil_bodies]
 
@@ -439,13 +444,17 @@ class SoilCoupling:
         and the geoms above; its pushes on the geoms join their bodies'
         wrenches, its reaction on the carpet acts from the next step on."""
         r = self.refinement
-        f, tq = r.step(self.model.opt.timestep,
+        f, tq = r.step(self.model.opt.timestep * self.refine_every,
                        geoms=(self.gtype, self.gsize, self._gpos0, self.gmat, self.gvel))
         xi = self.data.xipos[self.geom_body]
-        tq_b = tq + np.cross(self._gpos0 - xi, f)
-        np.add.at(self.wrench_body, self.geom_body, np.hstack([f, tq_b]))
-        self.wrench_geom += np.hstack([f, tq_b])
+        self._refine_wrench = np.hstack([f, tq + np.cross(self._gpos0 - xi, f)])
         self.bias[:] = r.reaction_on_carpet
+        self._add_refinement_pushes()
+
+    def _add_refinement_pushes(self):
+        # held between refinement updates, like the reaction on the carpet
+        np.add.at(self.wrench_body, self.geom_body, self._refine_wrench)
+        self.wrench_geom += self._refine_wrench
 
     def _check_bodies(self):
         d = self.data
@@ -574,8 +583,9 @@ def attach(model, data, preset=None, terrain=None, *, cell=None, extent=None, di
     world stop colliding (the soil is the ground); what was done is in
     ``soil.report``. ``refinement``: None (off), True, or a dict of
     :class:`mjsoil.refinement.RefinementSurface` arguments (``shape``,
-    ``params``, ``mass``): the paper's fine surface between carpet and geoms
-    (§6), used for rendering and height queries.
+    ``params``, ``mass``) plus ``rate`` [Hz], its sampling rate (default:
+    every physics step; the paper ran it at 150 Hz): the paper's fine surface
+    between carpet and geoms (§6), used for rendering and height queries.
     """
     if model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
         raise ValueError("model.opt.integrator is RK4, which cannot be split into mj_step1/"
@@ -640,9 +650,21 @@ def attach(model, data, preset=None, terrain=None, *, cell=None, extent=None, di
     if refinement:
         from .refinement import RefinementSurface
         kw = dict(refinement) if isinstance(refinement, dict) else {}
+        rate = kw.pop("rate", None)
+        every = 1
+        if rate is not None:
+            rate = v.positive("refinement rate", rate, "Hz")
+            every = max(1, int(round(1.0 / (rate * model.opt.timestep))))
+            if abs(every * model.opt.timestep * rate - 1.0) > 1e-6:
+                raise ValueError(
+                    f"refinement rate {rate} Hz is not a whole number of physics steps of "
+                    f"{model.opt.timestep} s: set model.opt.timestep to 1/(k*rate), e.g. "
+                    f"{1.0 / (every * rate):.6g} s")
         refine = RefinementSurface(carpet, **kw)
-        report["refinement"] = refine.shape
+        report["refinement"] = dict(shape=refine.shape, rate_hz=1.0 / (every * model.opt.timestep),
+                                    mass_kg=refine.model.mass)
     soil = SoilCoupling(model, data, carpet, ids, contact_stiffness=contact_stiffness,
-                        margin_cells=margin_cells, report=report, refinement=refine)
+                        margin_cells=margin_cells, report=report, refinement=refine,
+                        refine_every=every if refinement else 1)
     report["substeps"] = soil.substeps
     return soil

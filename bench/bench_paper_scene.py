@@ -1,0 +1,103 @@
+"""The paper's refined scene (§7.2c, Fig. 15), timed (not a test).
+
+rover4 drives across a 28 x 28 carpet (2.7 m square, 0.1 m cells) on dry
+sand; the refinement surface of 175 x 175 masses with the paper's parameters
+samples at 150 Hz (physics step 1/600 s, refinement every 4th step). Prints
+the real-time factor with and without refinement in the same run, the time
+per refinement mass per step, and writes docs/paper_scene.png (shaded relief
+of the marked surface, like the paper's Fig. 15).
+
+    python bench/bench_paper_scene.py [--seconds 4]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+import mujoco  # noqa: E402
+
+from mjsoil import rovers  # noqa: E402
+from mjsoil.controllers import make  # noqa: E402
+from mjsoil.coupler import attach  # noqa: E402
+
+DT = 1.0 / 600.0
+
+
+def run(seconds, refinement):
+    m = rovers.load_model("rover4")
+    m.opt.timestep = DT
+    d = mujoco.MjData(m)
+    d.qpos[0] = -0.8
+    mujoco.mj_forward(m, d)
+    ref = dict(shape=(175, 175), rate=150.0) if refinement else None
+    soil = attach(m, d, preset="dry_sand", extent=(-1.35, 1.35, -1.35, 1.35), cell=0.1,
+                  refinement=ref)
+    ctrl = make("constant_drive", m, throttle=0.6)
+    n = int(round(seconds / DT))
+    settle = int(round(0.5 / DT))
+    soil.step(settle)                       # compile and settle, not timed
+    soil.timers.reset()
+    t0 = time.perf_counter()
+    for _ in range(n):
+        d.ctrl[:] = ctrl(d.time, m, d)
+        soil.step()
+    wall = time.perf_counter() - t0
+    return soil, wall, n
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=3.0)
+    ap.add_argument("--png", default="docs/paper_scene.png")
+    a = ap.parse_args(argv)
+    base, wall0, n = run(a.seconds, False)
+    soil, wall1, _ = run(a.seconds, True)
+    r = soil.refinement
+    ref_steps = n / soil.refine_every
+    per_mass = soil.timers.refinement / ref_steps / r.model.n_masses
+    print(f"paper scene: rover4 on a 28x28 carpet (dry_sand, 0.1 m cells), {a.seconds:.1f} s "
+          f"simulated, physics step {DT * 1e3:.3f} ms")
+    print(f"  without refinement: wall/sim = {wall0 / a.seconds:.3f}  "
+          f"({a.seconds / wall0:.1f}x faster than real time)")
+    print(f"  with 175x175 refinement at {soil.report['refinement']['rate_hz']:.0f} Hz "
+          f"(mass {r.model.mass * 1e3:.3f} g, {r.substeps_for(DT * soil.refine_every)} substep(s)): "
+          f"wall/sim = {wall1 / a.seconds:.3f}  ({a.seconds / wall1:.1f}x faster than real time)")
+    print(f"  refinement alone: {soil.timers.refinement / a.seconds:.3f} s per simulated s "
+          f"({a.seconds / soil.timers.refinement:.0f}x faster than real time), "
+          f"{per_mass * 1e9:.2f} ns per mass per step")
+    print("  paper (SGI Indigo, 1995): 25 s per 150 Hz frame off-line, i.e. wall/sim = 3750")
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        from matplotlib.colors import LightSource
+        z = r.surface()
+        md = r.model
+        ls = LightSource(azdeg=315, altdeg=25)
+        rgb = ls.shade(z, plt.cm.copper, vert_exag=3.0, dx=md.dx, dy=md.dy, blend_mode="soft")
+        fig, ax = plt.subplots(1, 2, figsize=(11, 5))
+        ax[0].imshow(rgb, origin="lower", extent=(md.x[0], md.x[-1], md.y[0], md.y[-1]))
+        ax[0].set_title("refinement surface 175 x 175 (shaded, 3x relief)")
+        c = base.carpet
+        im = ax[1].imshow(c.sinkage() * 1e3, origin="lower", cmap="viridis",
+                          extent=(c.model.x[0], c.model.x[-1], c.model.y[0], c.model.y[-1]))
+        ax[1].set_title("carpet 28 x 28 sinkage [mm] (no refinement)")
+        fig.colorbar(im, ax=ax[1])
+        for x in ax:
+            x.set_xlabel("x [m]"); x.set_ylabel("y [m]")
+        fig.tight_layout()
+        os.makedirs(os.path.dirname(a.png) or ".", exist_ok=True)
+        fig.savefig(a.png, dpi=110)
+        print(f"  wrote {a.png}")
+    except ImportError:
+        pass
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
