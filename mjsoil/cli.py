@@ -62,11 +62,12 @@ def _cmd_rollout(args) -> int:
     out = pathlib.Path(args.out)
     slip = m.get("slip_mean")
     print(f"{m['rover']} on {m['soil']} ({m['terrain']}), {m['drive']}, {m['sim_s']:.2f} s "
-          f"simulated in {m['wall_s']:.1f} s wall ({m['wall_over_sim']:.2f} s wall per s, "
-          f"physics alone {m['wall_physics_over_sim']:.2f})")
+          f"simulated in {m['wall_s']:.1f} s wall; real-time factor (wall / sim) "
+          f"{m['real_time_factor']:.2f} for the physics, {m['real_time_factor_total']:.2f} "
+          f"with recording{' and video' if m.get('video') else ''}")
     print(f"  distance {m['distance_m']:.3f} m, mean speed {m['mean_speed_mps']:.3f} m/s, "
           f"slip {'n/a' if slip is None else f'{slip:.3f}'}, sinkage {m['sinkage_mean_m'] * 1e3:.1f} mm "
-          f"(max {m['sinkage_max_m'] * 1e3:.1f} mm), drive energy {m['drive_energy_J']:.0f} J")
+          f"(max {m['sinkage_max_m'] * 1e3:.1f} mm), drive energy {round(m['drive_energy_J']):d} J")
     if m.get("stopped_early"):
         print(f"  stopped early: {m['stopped_early']}")
     print(f"  wrote {', '.join(str(out / f) for f in m['files'])}")

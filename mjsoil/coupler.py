@@ -509,19 +509,32 @@ class SoilCoupling:
         idx = np.nonzero(sel)[0]
         return np.isin(self.cgeom, idx)
 
+    def _under(self, bodies):
+        """Contacts are only ever inside the active domains: look there only.
+        Yields (mask, sinkage, normal force) per domain."""
+        idx = np.nonzero(np.isin(self.geom_body, np.atleast_1d(bodies)))[0]
+        uz = self.carpet.state.u[2, -1]
+        f = self.carpet.contact["f"]
+        for r in range(self.nrect):
+            j0, j1, i0, i1 = self.rects[r]
+            mask = np.isin(self.cgeom[j0:j1, i0:i1], idx)
+            if mask.any():
+                yield mask, -uz[j0:j1, i0:i1][mask], f[j0:j1, i0:i1][mask]
+
     def contact_pressure(self, bodies) -> float:
         """Mean normal pressure [Pa] under ``bodies`` (0 if not in contact)."""
-        mask = self.contact_mask(bodies)
-        if not mask.any():
-            return 0.0
-        return float(self.carpet.contact["f"][mask].sum() / (mask.sum() * self.carpet.model.cell_area))
+        n, total = 0, 0.0
+        for mask, _, f in self._under(bodies):
+            n += int(mask.sum()); total += float(f.sum())
+        return total / (n * self.carpet.model.cell_area) if n else 0.0
 
     def sinkage_under(self, bodies) -> float:
-        """Deepest soil sinkage [m] under the masses touched by ``bodies``."""
-        mask = self.contact_mask(bodies)
-        if not mask.any():
-            return 0.0
-        return float(self.carpet.sinkage()[mask].max())
+        """Deepest soil sinkage [m] under the masses touched by ``bodies``
+        (sinkage below the rest surface; single-layer carpets)."""
+        best = 0.0
+        for _, s, _ in self._under(bodies):
+            best = max(best, float(s.max()))
+        return best
 
     def height_map(self) -> np.ndarray:
         """The visible soil surface [m]: the refinement surface when it is on,

@@ -457,6 +457,12 @@ def plot_rut_section(path, carpet, x=None, wheel_bands=None, title=None) -> dict
         lo = min(b[0] for b in wheel_bands) - 0.3
         hi = max(b[1] for b in wheel_bands) + 0.3
         ax.set_xlim(max(lo, float(s[0])), min(hi, float(s[-1])))
+        sel = (s >= lo) & (s <= hi)
+        if sel.any():
+            zlo = float(min(before[sel].min(), after[sel].min()))
+            zhi = float(max(before[sel].max(), after[sel].max()))
+            pad = 0.08 * max(zhi - zlo, 1.0)
+            ax.set_ylim(zlo - pad, zhi + pad)
     ax.set_ylabel("surface height [mm]")
     ax.legend(fontsize=7, loc="lower right")
     depth = float(np.max(before - after))

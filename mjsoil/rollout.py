@@ -34,9 +34,15 @@ Definitions in ``metrics.json`` (all SI):
   actuator_velocity · dt (= ctrl · gear · ω · dt for the wheel motors);
   ``drive_energy_J`` the wheel motors only, ``drive_energy_positive_J`` only
   the time they push (no regeneration credit).
-* ``wall_s``: wall time of the whole rollout loop; ``wall_physics_s`` of the
-  physics only; ``wall_over_sim`` = wall_s / sim_s; ``realtime_factor`` =
-  sim_s / wall_s (> 1: faster than real time).
+* ``timers``: ``SoilCoupling.timers.as_dict()`` (wall time per phase);
+  ``timer_shares``: its ``share_*`` entries (phase -> fraction of the
+  coupled step's wall time).
+* ``wall_s``: wall time of the whole rollout loop (physics, recording,
+  video); ``wall_physics_s`` of the physics steps only (controller + model +
+  soil). ``real_time_factor`` = wall_physics_s / sim_s, the project's
+  convention (wall per simulated second: < 1 is faster than real time);
+  ``real_time_factor_total`` = wall_s / sim_s (with the rendering; also
+  ``wall_over_sim``).
 """
 from __future__ import annotations
 
@@ -54,6 +60,7 @@ import numpy as np  # noqa: E402
 
 from . import controllers as _controllers  # noqa: E402
 from . import presets as _presets  # noqa: E402
+from . import render  # noqa: E402
 from . import rovers as _rovers  # noqa: E402
 from . import terrain as _terrain  # noqa: E402
 from .carpet import SoilDivergenceError  # noqa: E402
@@ -150,6 +157,7 @@ class _Recorder:
         self.wj = np.array(info.wheel_joint_ids, int)
         self.dof = model.jnt_dofadr[self.wj].astype(int)
         self.r = float(info.wheel_radius)
+        # the wheels' entries in the coupler's geom list
         self.t, self.pos, self.wpos, self.vf, self.wr, self.sink, self.depth = ([] for _ in range(7))
         self._vel = np.zeros(6)
         cm = soil.carpet.model
@@ -157,9 +165,8 @@ class _Recorder:
 
     def _rest_at(self, x, y):
         cm = self.soil.carpet.model
-        from .render import resample
         ys = np.array([y]) if cm.dims == 3 else np.array([0.0])
-        return float(resample(self._rest, cm.x, cm.y, np.array([x]), ys)[0, 0])
+        return float(render.resample(self._rest, cm.x, cm.y, np.array([x]), ys)[0, 0])
 
     def sample(self, d):
         m = self.m
@@ -185,6 +192,67 @@ class _Recorder:
         return (np.array(self.t), np.array(self.pos).reshape(-1, 3),
                 np.array(self.wpos).reshape(-1, len(self.wb), 3), np.array(self.vf),
                 np.array(self.wr), np.array(self.sink), np.array(self.depth))
+
+
+#: wheel clearance over the rest surface at the start [m] (the bundled rovers'
+#: qpos0 on flat ground)
+START_CLEARANCE = 0.002
+
+
+def place_on_terrain(model, data, terrain, clearance: float = START_CLEARANCE) -> dict:
+    """Set the rover's start pose on ``terrain``: pitched and rolled to the
+    plane through the ground under its wheels, then raised or lowered so
+    that its lowest wheel is ``clearance`` above the rest surface. A no-op on
+    flat ground at z = 0 for the bundled rovers. Handles a free-joint root and
+    a planar root (slide x, slide z, hinge y); returns what was changed."""
+    info = _rovers.info(model)
+    root = info.root_body_id
+    j0, nj = int(model.body_jntadr[root]), int(model.body_jntnum[root])
+    types = [int(model.jnt_type[j]) for j in range(j0, j0 + nj)]
+    mujoco.mj_forward(model, data)
+    wc = np.array([data.xpos[b] for b in info.wheel_body_ids])
+    zs = terrain.surface(wc[:, 0], wc[:, 1])
+    # ground plane under the wheels: z = a + bx x (+ by y)
+    if len(wc) >= 3 and np.ptp(wc[:, 1]) > 1e-6:
+        A = np.c_[np.ones(len(wc)), wc[:, 0], wc[:, 1]]
+        _, bx, by = np.linalg.lstsq(A, zs, rcond=None)[0]
+    elif np.ptp(wc[:, 0]) > 1e-6:
+        bx = np.polyfit(wc[:, 0], zs, 1)[0]
+        by = 0.0
+    else:
+        bx = by = 0.0
+    pitch, roll = math.atan(bx), math.atan(by)   # nose up, left side up
+    if mujoco.mjtJoint.mjJNT_FREE in types:
+        j = j0 + types.index(mujoco.mjtJoint.mjJNT_FREE)
+        qa = int(model.jnt_qposadr[j])
+        if abs(pitch) > 1e-9 or abs(roll) > 1e-9:
+            qp, qr, q = np.zeros(4), np.zeros(4), np.zeros(4)
+            mujoco.mju_axisAngle2Quat(qp, np.array([0.0, 1.0, 0.0]), -pitch)
+            mujoco.mju_axisAngle2Quat(qr, np.array([1.0, 0.0, 0.0]), roll)
+            mujoco.mju_mulQuat(q, qp, qr)
+            q0 = data.qpos[qa + 3:qa + 7].copy()
+            mujoco.mju_mulQuat(data.qpos[qa + 3:qa + 7], q, q0)
+        zadr = qa + 2
+    elif info.planar:
+        zadr = None
+        for j in range(j0, j0 + nj):
+            ax = model.jnt_axis[j]
+            if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE and abs(ax[2]) > 0.99:
+                zadr = int(model.jnt_qposadr[j])
+                zsign = float(np.sign(ax[2]))
+            if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE and abs(pitch) > 1e-9:
+                data.qpos[model.jnt_qposadr[j]] += -pitch * float(np.sign(model.jnt_axis[j][1]))
+        roll = 0.0
+    else:
+        return dict(dz=0.0, pitch_deg=0.0, roll_deg=0.0, placed=False)
+    mujoco.mj_forward(model, data)
+    dz = max(float(terrain.surface(data.xpos[b][0], data.xpos[b][1])) + clearance
+             - _rovers.lowest_point(model, data, gs)
+             for b, gs in zip(info.wheel_body_ids, info.wheel_geom_ids))
+    if zadr is not None and abs(dz) > 1e-12:
+        data.qpos[zadr] += dz if mujoco.mjtJoint.mjJNT_FREE in types else dz * zsign
+    mujoco.mj_forward(model, data)
+    return dict(dz=dz, pitch_deg=math.degrees(pitch), roll_deg=math.degrees(roll), placed=True)
 
 
 def _section_x(wpos, pos):
@@ -233,7 +301,9 @@ def run_rollout(rover="rover4", soil="dry_sand", terrain="flat", drive="constant
     ``drive`` for ``seconds`` [s] and write metrics, pictures and a video into
     ``out`` (see the module docstring). Returns the metrics dict.
 
-    The soil extent covers the start ± :data:`MARGIN` and, ahead, the
+    The rover starts on the terrain (:func:`place_on_terrain`: pitched and
+    rolled to the ground under its wheels, lowest wheel 2 mm above it; a
+    no-op on flat ground). The soil extent covers the start ± :data:`MARGIN` and, ahead, the
     rover's top no-load speed times ``seconds``; planar rovers get a 2D
     chain. The controller is called at every physics step. The run stops
     early (``stopped_early`` in the metrics) if the rover nears the soil's
@@ -241,8 +311,6 @@ def run_rollout(rover="rover4", soil="dry_sand", terrain="flat", drive="constant
     Raises ValueError on unknown names or bad values, SoilDivergenceError
     if the simulation blows up (the metrics so far are written first).
     """
-    from . import render
-
     seconds = float(seconds)
     if not (seconds > 0 and math.isfinite(seconds)):
         raise ValueError(f"seconds = {seconds!r} is invalid: must be > 0")
@@ -271,6 +339,7 @@ def run_rollout(rover="rover4", soil="dry_sand", terrain="flat", drive="constant
         data0 = mujoco.MjData(model0)
         info0 = _rovers.info(model0)
         dims = 2 if info0.planar else 3
+        place_on_terrain(model0, data0, terr)
         extent = plan_extent(model0, data0, seconds, cell)
         probe = attach(model0, data0, preset=soil, terrain=terr, extent=extent, cell=cell, dims=dims)
         cm0 = probe.carpet.model
@@ -283,6 +352,7 @@ def run_rollout(rover="rover4", soil="dry_sand", terrain="flat", drive="constant
             render.scene_xml(xml, layout, width=width, height=height))
         data = mujoco.MjData(model)
         info = _rovers.info(model)
+        placed = place_on_terrain(model, data, terr)
         t_attach = time.perf_counter()
         soil_c = attach(model, data, preset=soil, terrain=terr, extent=extent, cell=cell,
                         dims=dims, width=width_2d)
@@ -349,8 +419,10 @@ def run_rollout(rover="rover4", soil="dry_sand", terrain="flat", drive="constant
                         warnings.warn(f"rollout stopped early: {stopped}", RuntimeWarning)
                         break
             if frames is not None and data.time >= next_frame - 1e-9:
+                t0 = time.perf_counter()
                 writer.append_data(frames.frame(data, soil_c.carpet))
                 n_frames += 1
+                wall_render += time.perf_counter() - t0
         except SoilDivergenceError as e:
             error = str(e)
         finally:
@@ -386,7 +458,7 @@ def run_rollout(rover="rover4", soil="dry_sand", terrain="flat", drive="constant
             stopped_early=stopped, error=error,
             distance_m=distance,
             displacement_m=float(np.linalg.norm(pos[-1, :2] - pos[0, :2])),
-            start=pos[0].tolist(), end=pos[-1].tolist(),
+            start=pos[0].tolist(), end=pos[-1].tolist(), start_placement=placed,
             mean_speed_mps=distance / sim if sim > 0 else 0.0,
             final_speed_mps=float(np.mean(vf[-1])) if len(vf) else 0.0,
             slip_mean=float(np.mean(slips)) if slips else None,
@@ -397,12 +469,13 @@ def run_rollout(rover="rover4", soil="dry_sand", terrain="flat", drive="constant
             energy_per_m_J=e_drive / distance if distance > 1e-6 else None,
             wall_s=wall, wall_physics_s=wall_phys, wall_render_s=wall_render,
             wall_attach_s=t_attach,
+            real_time_factor=wall_phys / sim if sim > 0 else None,
+            real_time_factor_total=wall / sim if sim > 0 else None,
             wall_over_sim=wall / sim if sim > 0 else None,
             wall_physics_over_sim=wall_phys / sim if sim > 0 else None,
-            realtime_factor=sim / wall if wall > 0 else None,
             timers=timers,
-            timer_shares=dict(mujoco=timers["share_mujoco"], contact=timers["share_contact"],
-                              soil=timers["share_soil"]),
+            timer_shares={k[len("share_"):]: v for k, v in timers.items()
+                          if k.startswith("share_")},
             soil_report=soil_c.report, substeps=int(soil_c.substeps),
             soil_grid=[int(soil_c.carpet.model.ny), int(soil_c.carpet.model.nx)],
             video=dict(file="rollout.mp4", frames=n_frames, fps=fps, width=width,

@@ -63,7 +63,9 @@ def test_rollout_metrics(rollout_dir):
         assert 0.0 < w["sinkage_m"] < 0.1, name          # sinks into sand, not through it
         assert w["sinkage_max_m"] >= w["sinkage_m"] - 1e-12
     assert m["drive_energy_J"] > 0 and m["motor_energy_J"] >= m["drive_energy_J"] - 1e-9
-    assert m["wall_s"] > 0 and m["wall_over_sim"] > 0 and m["realtime_factor"] > 0
+    assert m["wall_s"] >= m["wall_physics_s"] > 0
+    assert m["real_time_factor"] == pytest.approx(m["wall_physics_s"] / m["sim_s"])
+    assert m["real_time_factor_total"] == pytest.approx(m["wall_s"] / m["sim_s"])
     sh = m["timer_shares"]
     assert sum(sh.values()) == pytest.approx(1.0, abs=1e-6)
     assert m["substeps"] >= 1 and m["soil_report"]["substeps"] == m["substeps"]
@@ -106,6 +108,26 @@ def test_hfield_mirrors_soil():
                           None, 1, -1, gid)
         assert gid[0] == g
         assert 1.0 - d == pytest.approx(float(c.height(x, y)), abs=1e-4)
+
+
+def test_wheel_sinkage_matches_full_grid():
+    """The coupler's per-wheel sinkage (active domains only) equals the
+    deepest sinkage of the whole grid under that wheel's contacts."""
+    import mujoco
+    from mjsoil import rovers
+    from mjsoil.coupler import attach
+    model = rovers.load_model("rover4")
+    data = mujoco.MjData(model)
+    info = rovers.info(model)
+    soil = attach(model, data, extent=(-1.0, 1.5, -0.8, 0.8))
+    data.ctrl[:] = 0.5
+    soil.step(150)
+    for gs, b in zip(info.wheel_geom_ids, info.wheel_body_ids):
+        bodies = sorted({int(model.geom_bodyid[g]) for g in gs} | {int(b)})
+        mask = soil.contact_mask(bodies)
+        ref = float(soil.carpet.sinkage()[mask].max())
+        assert ref > 0.005
+        assert soil.sinkage_under(bodies) == ref
 
 
 def test_plate_command(tmp_path):
