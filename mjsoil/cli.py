@@ -50,7 +50,7 @@ def _cmd_rollout(args) -> int:
             rover=args.rover, soil=args.soil, terrain=args.terrain, drive=args.drive,
             seconds=args.seconds, out=args.out, cell=args.cell, video=not args.no_video,
             fps=args.fps, width=args.width, height=args.height, grousers=args.grousers,
-            tires=args.tires, seed=args.seed, progress=not args.quiet)
+            tires=args.tires, seed=args.seed, progress=not args.quiet, refinement=args.refinement)
     except ValueError as e:
         return _err("mjsoil rollout", str(e))
     except SoilDivergenceError as e:
@@ -228,6 +228,9 @@ def build_parser(with_modes: bool = True) -> argparse.ArgumentParser:
                    help="rigid or deformable tyres (default rigid)")
     r.add_argument("--seed", type=int, default=0, help="random seed (numpy, terrain random)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--refinement", type=int, default=0, metavar="F",
+                   help="add the paper's refinement surface with F masses per carpet cell "
+                        "along each axis, rendered instead of the carpet (default 0: off)")
     r.set_defaults(func=_cmd_rollout)
 
     pl = sub.add_parser("plate", help="soil-only plate sinkage test vs Bekker",

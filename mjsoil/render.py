@@ -254,9 +254,11 @@ def upload_hfield(model, renderer, hfield=HFIELD) -> None:
 
 
 def update_hfield(model, carpet, renderer=None, hfield=HFIELD) -> np.ndarray:
-    """Write the carpet's current surface into height field ``hfield``.
+    """Write the soil's current surface into height field ``hfield``.
 
-    The surface (``carpet.surface()``) is resampled bilinearly onto the
+    ``carpet``: a :class:`~mjsoil.carpet.Carpet`, or a
+    :class:`~mjsoil.coupler.SoilCoupling` (then its visible surface: the
+    refinement surface when it is on). The surface is resampled bilinearly onto the
     height-field grid (the geom's placement gives the world coordinates; a
     2D chain is replicated across its strip) and normalised to the field's
     height range, true to scale. With a ``renderer``, the field is uploaded
@@ -269,8 +271,11 @@ def update_hfield(model, carpet, renderer=None, hfield=HFIELD) -> np.ndarray:
     cx, cy, cz = (float(a) for a in model.geom_pos[g])
     xs = np.linspace(cx - hx, cx + hx, ncol)
     ys = np.linspace(cy - hy, cy + hy, nrow)
-    m = carpet.model
-    z = resample(carpet.surface(), m.x, m.y, xs, ys)
+    if hasattr(carpet, "height_grid"):
+        x, y = carpet.height_grid()
+        z = resample(carpet.height_map(), x, y, xs, ys)
+    else:
+        z = resample(carpet.surface(), carpet.model.x, carpet.model.y, xs, ys)
     adr = int(model.hfield_adr[hid])
     model.hfield_data[adr:adr + nrow * ncol] = np.clip((z - cz) / zs, 0.0, 1.0).ravel()
     if renderer is not None:

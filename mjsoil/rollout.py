@@ -296,7 +296,7 @@ def _open_writer(path, fps):
 
 def run_rollout(rover="rover4", soil="dry_sand", terrain="flat", drive="constant_drive",
                 seconds=10.0, out="out", cell=0.02, video=True, fps=30, width=640, height=480,
-                grousers=False, tires="rigid", seed=0, progress=True) -> dict:
+                grousers=False, tires="rigid", seed=0, progress=True, refinement=0) -> dict:
     """Drive ``rover`` on ``soil`` laid over ``terrain`` with controller
     ``drive`` for ``seconds`` [s] and write metrics, pictures and a video into
     ``out`` (see the module docstring). Returns the metrics dict.
@@ -308,6 +308,8 @@ def run_rollout(rover="rover4", soil="dry_sand", terrain="flat", drive="constant
     chain. The controller is called at every physics step. The run stops
     early (``stopped_early`` in the metrics) if the rover nears the soil's
     edge. ``seed`` seeds numpy and a bare ``terrain="random"``.
+    ``refinement``: 0 (off) or F, the paper's refinement surface with F
+    masses per carpet cell per axis, shown in the video instead of the carpet.
     Raises ValueError on unknown names or bad values, SoilDivergenceError
     if the simulation blows up (the metrics so far are written first).
     """
@@ -323,8 +325,9 @@ def run_rollout(rover="rover4", soil="dry_sand", terrain="flat", drive="constant
     width, height = int(width), int(height)
     if video and (width < 16 or height < 16):
         raise ValueError(f"video size {width}x{height} is invalid: at least 16x16 pixels")
-    width -= width % 2
-    height -= height % 2                   # yuv420p needs even sizes
+    if video and (width % 2 or height % 2):
+        raise ValueError(f"video size {width}x{height} is invalid: width and height must be "
+                         f"even (the MP4's yuv420p pixels come in 2x2 blocks)")
     _check_names(rover, soil, terrain, drive, tires)
     np.random.seed(int(seed))
     terr = _terrain_with_seed(terrain, seed)
@@ -355,7 +358,8 @@ def run_rollout(rover="rover4", soil="dry_sand", terrain="flat", drive="constant
         placed = place_on_terrain(model, data, terr)
         t_attach = time.perf_counter()
         soil_c = attach(model, data, preset=soil, terrain=terr, extent=extent, cell=cell,
-                        dims=dims, width=width_2d)
+                        dims=dims, width=width_2d,
+                        refinement=dict(shape=int(refinement)) if refinement else None)
         t_attach = time.perf_counter() - t_attach
         ctl = _controllers.make(drive, model)
         dt = float(model.opt.timestep)
@@ -389,7 +393,7 @@ def run_rollout(rover="rover4", soil="dry_sand", terrain="flat", drive="constant
             for k in range(n_steps):
                 if data.time >= next_frame - 1e-9 and frames is not None:
                     t0 = time.perf_counter()
-                    writer.append_data(frames.frame(data, soil_c.carpet))
+                    writer.append_data(frames.frame(data, soil_c))
                     n_frames += 1
                     next_frame += frame_dt
                     wall_render += time.perf_counter() - t0
@@ -420,7 +424,7 @@ def run_rollout(rover="rover4", soil="dry_sand", terrain="flat", drive="constant
                         break
             if frames is not None and data.time >= next_frame - 1e-9:
                 t0 = time.perf_counter()
-                writer.append_data(frames.frame(data, soil_c.carpet))
+                writer.append_data(frames.frame(data, soil_c))
                 n_frames += 1
                 wall_render += time.perf_counter() - t0
         except SoilDivergenceError as e:
