@@ -393,6 +393,13 @@ class SoilCoupling:
         self.bias = np.zeros(shp)
         self.refinement = refinement
         self._refine_wrench = np.zeros((ng, 6))
+        # energy bookkeeping of the body-side coupling (see _check_bodies)
+        self.soil_work = 0.0                       # net work of the soil on the bodies [J]
+        self._v0 = self._w0 = None
+        self._body_work = np.zeros(model.nbody)
+        mass = float(model.body_subtreemass[0])
+        self.work_limit = max(2.0, 0.02 * mass * p_gravity(model))
+        self._warn_seen = np.array([data.warning[i].number for i in range(len(data.warning))])
         self.refine_every = int(refine_every)
 
     # -- stepping --------------------------------------------------------
@@ -409,10 +416,14 @@ class SoilCoupling:
             t3 = time.perf_counter()
             self.timers.mujoco += (t1 - t0) + (t3 - t2)
             self.timers.steps += 1
-        self._check_bodies()
+            self._check_bodies()
 
     def _soil_step(self):
         t0 = time.perf_counter()
+        v, w = self._body_twists()
+        if self._v0 is not None:
+            self._account_work(v, w)
+        self._v0, self._w0 = v, w
         c = self.carpet
         cm = c.model
         d = self.data
@@ -438,6 +449,7 @@ class SoilCoupling:
                 self._add_refinement_pushes()
             self.timers.refinement += time.perf_counter() - t1
         d.xfrc_applied[self._soil_bodies] = self.wrench_body[self._soil_bodies]
+        self._last_wrench = self.wrench_body[self._soil_bodies].copy()
 
     def _refine(self):
         """Advance the refinement surface (paper §6) between the carpet below
@@ -457,13 +469,52 @@ class SoilCoupling:
         self.wrench_geom += self._refine_wrench
 
     def _check_bodies(self):
+        """The soil is passive: over time it can only take energy from the
+        bodies (its elastic store is tiny). Energy it gives back, or a
+        MuJoCo state that went non-finite (MuJoCo then resets it and only
+        counts a warning), means the explicit body-side coupling is unstable
+        at this time step: say so instead of carrying on."""
         d = self.data
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-            bad = int(np.argmax(~np.isfinite(d.qvel))) if not np.all(np.isfinite(d.qvel)) else 0
+        dt = self.model.opt.timestep
+        hint = (f"the soil forces reach the bodies explicitly, once per physics step: lower "
+                f"model.opt.timestep (now {dt} s) or the contact stiffness "
+                f"(contact_stiffness, now {self.kn:.3g} Pa/m)")
+        for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                  mujoco.mjtWarning.mjWARN_BADQACC):
+            if d.warning[w].number > self._warn_seen[int(w)]:
+                self._warn_seen[int(w)] = d.warning[w].number
+                raise SoilDivergenceError(
+                    f"MuJoCo state diverged at t = {d.time:.4f} s ({w.name}, dof "
+                    f"{d.warning[w].lastinfo}; MuJoCo reset its state); {hint}")
+        if self.soil_work > self.work_limit:
+            b = int(np.argmax(self._body_work))
+            name = mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, b) or f"body {b}"
             raise SoilDivergenceError(
-                f"MuJoCo state diverged at t = {d.time:.4f} s (dof {bad}); the soil contact is "
-                f"explicit for the bodies: lower model.opt.timestep (now {self.model.opt.timestep} s) "
-                f"or the contact stiffness ({self.kn:.3g} Pa/m)")
+                f"the soil gave {self.soil_work:.3g} J to the bodies by t = {d.time:.3f} s "
+                f"(most to {name!r}: {self._body_work[b]:.3g} J; a passive soil can only take "
+                f"energy, limit {self.work_limit:.3g} J): the coupling is unstable; {hint}")
+
+    def _body_twists(self):
+        """(linear velocity at the centre of mass, angular velocity) of each soil body."""
+        d = self.data
+        b = self._soil_bodies
+        root = self.model.body_rootid[b]
+        omg = d.cvel[b, :3]
+        return d.cvel[b, 3:] + np.cross(omg, d.xipos[b] - d.subtree_com[root]), omg
+
+    def _account_work(self, v1, w1):
+        """Work of the last step's soil wrenches on the bodies [J], once its
+        end velocities are known (``cvel`` after the next ``mj_step1``): the
+        wrench is constant over a step, so its work is the wrench times the
+        mean of the velocities at the step's start and end."""
+        b = self._soil_bodies
+        v = 0.5 * (self._v0 + v1)
+        omg = 0.5 * (self._w0 + w1)
+        w = self._last_wrench
+        p = (w[:, :3] * v).sum(axis=1) + (w[:, 3:] * omg).sum(axis=1)
+        dw = p * self.model.opt.timestep
+        self._body_work[b] += dw
+        self.soil_work += float(dw.sum())
 
     # -- state -----------------------------------------------------------
     def reset(self) -> None:
@@ -474,6 +525,10 @@ class SoilCoupling:
         self.ft[:] = 0.0
         self.nrect = 0
         self.bias[:] = 0.0
+        self.soil_work = 0.0
+        self._v0 = self._w0 = None
+        self._body_work[:] = 0.0
+        self._warn_seen[:] = [self.data.warning[i].number for i in range(len(self.data.warning))]
         if self.refinement is not None:
             self.refinement.reset()
         self.data.xfrc_applied[:] = 0.0
@@ -557,6 +612,10 @@ class SoilCoupling:
         return self.carpet.height(x, y)
 
 
+def p_gravity(model) -> float:
+    return float(-model.opt.gravity[2])
+
+
 def _select_geoms(model, rule, group):
     ids = []
     for g in range(model.ngeom):
@@ -566,8 +625,8 @@ def _select_geoms(model, rule, group):
         if b == 0 or model.body_weldid[b] == 0:
             continue                         # static: part of the world
         if model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0 and rule is None \
-                and group is None and model.geom_group[g] >= 3:
-            continue
+                and group is None:
+            continue                         # visual only: touches nothing
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
         if rule is not None and not fnmatch.fnmatch(name, rule):
             continue
@@ -592,7 +651,8 @@ def attach(model, data, preset=None, terrain=None, *, cell=None, extent=None, di
     bodies' footprint plus 2 m around); ``dims`` 3 or 2 (2 for planar models
     whose bodies move in x–z); ``geoms``: a name pattern (fnmatch) of the
     geoms that touch the soil, ``group``: geom group(s); by default every
-    primitive geom of a moving body. Floor planes and height fields of the
+    collidable primitive geom of a moving body (visual-only geoms, with
+    contype = conaffinity = 0, touch nothing). Floor planes and height fields of the
     world stop colliding (the soil is the ground); what was done is in
     ``soil.report``. ``refinement``: None (off), True, or a dict of
     :class:`mjsoil.refinement.RefinementSurface` arguments (``shape``,

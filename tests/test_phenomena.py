@@ -1,0 +1,376 @@
+"""Phenomena of real rovers on the real soil (DESIGN §7: "phenomena (traces,
+packing, sinking, climbing)").
+
+Every test runs a bundled rover (or a single-wheel rig) on a calibrated
+preset through :func:`mjsoil.coupler.attach`, for a few simulated seconds,
+and asserts a physical outcome: sinking and settling, lasting ruts,
+slip-sinkage, skidding and creep on slopes, the substratum stopping a heavy
+rover, rolling on rock, inching up a bank, and action-reaction between soil
+and bodies. The numbers quoted in the docstrings were measured with the
+presets of this revision (2 ms MuJoCo step, 2 cm cells).
+"""
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from mjsoil import controllers, rovers, terrain
+from mjsoil.coupler import attach
+
+DT = 0.002                     # the bundled rovers' MuJoCo step [s]
+WHEELS4 = ("fl", "fr", "rl", "rr")
+
+
+# --------------------------------------------------------------------------- helpers
+def _rover(name="rover4", preset="dry_sand", terr=None, extent=(-1.0, 1.0, -0.8, 0.8),
+           model=None, **kw):
+    m = model if model is not None else rovers.load_model(name)
+    d = mujoco.MjData(m)
+    soil = attach(m, d, preset=preset, terrain=terr, extent=extent, **kw)
+    return m, d, soil
+
+
+def _run(m, d, soil, ctl, seconds, t0=0.0, each=None):
+    """Step ``seconds`` with controller ``ctl`` (called with the time since ``t0``);
+    ``each(k)`` after every step."""
+    for k in range(int(round(seconds / m.opt.timestep))):
+        if ctl is not None:
+            d.ctrl[:] = ctl(d.time - t0, m, d)
+        soil.step()
+        if each is not None:
+            each(k)
+
+
+def _wheel_geoms(m):
+    return [m.geom(f"wheel_{w}_geom").id for w in WHEELS4]
+
+
+def _lowest(m, d, geoms):
+    mujoco.mj_kinematics(m, d)
+    return rovers.lowest_point(m, d, geoms)
+
+
+def _on_slope(d, angle_deg, height=0.232):
+    """Pose rover4's free joint on a slope rising along +x through the origin:
+    pitched nose-up by the slope angle, chassis ``height`` above the plane
+    along its normal (wheels 2 mm clear, as on flat ground)."""
+    a = math.radians(angle_deg)
+    d.qpos[:3] = height * np.array([-math.sin(a), 0.0, math.cos(a)])
+    d.qpos[3:7] = [math.cos(-a / 2), 0.0, math.sin(-a / 2), 0.0]
+
+
+def _wheel_rig(radius=0.16, half_width=0.05, load=15.0, hold_x=False):
+    """A single rigid wheel under a carriage of ``load`` kg on a slide-z (and,
+    unless ``hold_x``, slide-x) rig; the wheel is driven by a stiff velocity
+    servo (``ctrl[0]`` = wheel speed [rad/s], 200 N m cap). The carriage's
+    box is visual only (group 3): the wheel alone touches the soil."""
+    xj = "" if hold_x else '<joint name="rig_x" type="slide" axis="1 0 0"/>'
+    return f"""
+<mujoco model="wheel_rig">
+  <option timestep="{DT}" integrator="implicitfast"/>
+  <worldbody>
+    <body name="carriage" pos="0 0 {radius + 0.002}">
+      {xj}
+      <joint name="rig_z" type="slide" axis="0 0 1"/>
+      <geom type="box" size=".05 .05 .05" mass="{load}" contype="0" conaffinity="0" group="3"/>
+      <body name="wheel">
+        <joint name="spin" type="hinge" axis="0 1 0"/>
+        <geom name="wheel_geom" type="cylinder" zaxis="0 1 0" size="{radius} {half_width}"
+              mass="3"/>
+      </body>
+    </body>
+  </worldbody>
+  <actuator><velocity name="spin_v" joint="spin" kv="300" forcerange="-200 200"/></actuator>
+</mujoco>"""
+
+
+# --------------------------------------------------------------------------- sinking
+def test_parked_rover_sinks_settles_and_stays_put():
+    """rover4 (50 kg) set down on dry sand: its wheels sink (about 20 mm),
+    the rover comes to rest within 1.5 s, the soil carries its weight, and it
+    does not move (< 1 mm) or sink further (< 0.5 mm) over the next 2 s."""
+    m, d, soil = _rover()
+    wg = _wheel_geoms(m)
+    soil.step(int(1.5 / DT))
+    sink1 = -_lowest(m, d, wg)
+    x1 = d.qpos[:3].copy()
+    assert sink1 > 0.005, f"wheel sinkage {sink1 * 1e3:.1f} mm: the rover did not sink"
+    assert np.abs(d.qvel[:3]).max() < 2e-3, f"not settled: chassis speed {d.qvel[:3]} m/s"
+    weight = m.body_subtreemass[m.body("chassis").id] * -m.opt.gravity[2]
+    assert soil.wrench_body[:, 2].sum() == pytest.approx(weight, rel=0.02)
+    soil.step(int(2.0 / DT))
+    assert np.linalg.norm(d.qpos[:3] - x1) < 1e-3
+    assert -_lowest(m, d, wg) - sink1 < 5e-4
+    assert np.isfinite(d.qpos).all()
+
+
+def test_driving_leaves_a_lasting_rut():
+    """rover4 drives across dry sand at full throttle (~0.85 m/s). Under the
+    wheel tracks (y = +-0.3 m) between x = 0.4 and 1.0 m the soil is left
+    ~26 mm lower, and 1 s after the last wheel has left it is still there,
+    plastic (compaction + excavation, not elastic sag), while the soil
+    between and outside the tracks is untouched (< 2 mm)."""
+    m, d, soil = _rover(extent=(-0.8, 3.2, -0.7, 0.7))
+    c, cm = soil.carpet, soil.carpet.model
+    soil.step(250)
+    ctl = controllers.ConstantDrive(1.0)
+    rear_clear = 1.0 + 0.2 + 0.16          # the rear wheels' centre past x = 1.0 + margin + r
+    for _ in range(int(5.0 / DT)):
+        d.ctrl[:] = ctl(d.time, m, d)
+        soil.step()
+        if d.xpos[m.body("wheel_rl").id][0] > rear_clear:
+            break
+    assert d.xpos[m.body("wheel_rl").id][0] > rear_clear, "the rover did not get past the rut zone"
+    at_leave = c.sinkage().copy()
+    soil.step(int(1.0 / DT))           # the rover drives on, 1 s later
+    sink = c.sinkage()
+    plastic = c.plastic_deformation()
+    ix = (cm.x > 0.4) & (cm.x < 1.0)
+    ay = np.abs(cm.y)
+    track = (np.abs(ay - 0.3) <= 0.03)[:, None] & ix[None, :]
+    beside = (((ay >= 0.08) & (ay <= 0.2)) | (ay >= 0.42))[:, None] & ix[None, :]
+    rut = float(sink[track].mean())
+    assert rut > 0.015, f"rut depth {rut * 1e3:.1f} mm under the wheel path"
+    assert float(sink[track].min()) > 0.010
+    assert float(np.abs(sink[beside]).max()) < 0.002
+    assert rut > 10 * max(float(np.abs(sink[beside]).mean()), 1e-4)
+    # lasting: still there 1 s later, and permanent (plastic)
+    assert rut > 0.95 * float(at_leave[track].mean())
+    assert float(plastic[track].mean()) > 0.9 * rut
+
+
+def test_spinning_wheel_digs_deeper_than_rolling():
+    """Slip-sinkage. A rigid wheel (r 0.16 m, 0.10 m wide, 18 kg load) driven
+    at 3 rad/s for 2 s on dry sand (35 mm static sinkage): free to advance
+    it rolls at low slip (~12 %) and runs at ~26 mm sinkage; held in x
+    (100 % slip) it digs itself in to ~94 mm. Spinning must dig at least
+    twice as deep as rolling."""
+    res = {}
+    for hold in (False, True):
+        m = mujoco.MjModel.from_xml_string(_wheel_rig(hold_x=hold))
+        d = mujoco.MjData(m)
+        soil = attach(m, d, preset="dry_sand", extent=(-0.5, 1.5, -0.3, 0.3))
+        soil.step(250)                                  # static sinkage first
+        x0 = 0.0 if hold else float(d.qpos[m.joint("rig_x").qposadr[0]])
+        q0 = float(d.qpos[m.joint("spin").qposadr[0]])
+        d.ctrl[0] = 3.0
+        soil.step(int(2.0 / DT))
+        dx = 0.0 if hold else float(d.qpos[m.joint("rig_x").qposadr[0]]) - x0
+        turn = (float(d.qpos[m.joint("spin").qposadr[0]]) - q0) * 0.16
+        slip = 1.0 - dx / turn
+        sink = -_lowest(m, d, [m.geom("wheel_geom").id])
+        res[hold] = (slip, sink)
+        assert np.isfinite(d.qpos).all()
+    (slip_roll, sink_roll), (slip_spin, sink_spin) = res[False], res[True]
+    assert slip_roll < 0.2 and slip_spin > 0.99
+    assert sink_roll > 0.005
+    assert sink_spin > 2.0 * sink_roll, (
+        f"spinning {sink_spin * 1e3:.1f} mm vs rolling {sink_roll * 1e3:.1f} mm")
+
+
+# --------------------------------------------------------------------------- slopes
+def test_braked_rover_skids_down_a_25_degree_sand_slope():
+    """rover4 braked (Brake: P-D hold of every wheel, up to the 30 N m stall
+    torque, 4x more than the ~8 N m per wheel the slope needs) on a 25 deg
+    dry-sand slope. The brakes hold the wheels, but the soil under them
+    cannot: the downhill pull (tan 25 = 0.47 of the normal load) exceeds what
+    the locked wheels' soil can take once the load shifts to the downhill
+    axle, the anchors slip (Mohr–Coulomb failure of the soil, not of the tyre
+    contact) and the rover skids downhill, wheels locked (measured: 0.33 m
+    in 2 s, wheels turning 2 mm). Measured hold limit of this scene:
+    20-22 deg (15 deg holds, see the creep test)."""
+    m, d, soil = _rover(terr=terrain.slope(25.0), extent=(-1.6, 1.0, -0.7, 0.7))
+    _on_slope(d, 25.0)
+    ctl = controllers.Brake()
+    _run(m, d, soil, ctl, 0.5)
+    p0 = d.qpos[:3].copy()
+    spin = [m.joint(f"spin_{w}").qposadr[0] for w in WHEELS4]
+    q0 = d.qpos[spin].copy()
+    _run(m, d, soil, ctl, 2.0)
+    a = math.radians(25.0)
+    down = np.array([-math.cos(a), 0.0, -math.sin(a)])        # downhill, along the slope
+    slide = float((d.qpos[:3] - p0) @ down)
+    rolled = float(np.abs(d.qpos[spin] - q0).max()) * 0.16
+    assert slide > 0.2, f"braked rover slid only {slide * 1e3:.1f} mm in 2 s on 25 deg"
+    assert rolled < 0.1 * slide, f"wheels turned {rolled:.3f} m: rolling, not a skid"
+    assert np.isfinite(d.qpos).all()
+
+
+def test_parked_rover_on_15_degree_sand_slope_creeps_less_than_1cm_in_10s():
+    """rover4 braked on a 15 deg dry-sand slope: after a 1 s settling (it
+    sinks and moves ~3 cm while the shear under the wheels builds up), it
+    creeps less than 1 cm in the next 10 s (measured: 0.34 mm): the
+    stick-slip contact and the elasto-plastic anchors give real stiction."""
+    m, d, soil = _rover(terr=terrain.slope(15.0), extent=(-1.4, 1.0, -0.7, 0.7))
+    _on_slope(d, 15.0)
+    ctl = controllers.Brake()
+    _run(m, d, soil, ctl, 1.0)
+    p0 = d.qpos[:3].copy()
+    _run(m, d, soil, ctl, 10.0)
+    creep = float(np.linalg.norm(d.qpos[:3] - p0))
+    assert creep < 0.01, f"creep {creep * 1e3:.2f} mm in 10 s"
+
+
+# --------------------------------------------------------------------------- substratum
+MUD_DEPTH = 0.1
+
+
+@pytest.fixture(scope="module")
+def heavy_rover_on_mud():
+    """rover4 with a 400 kg payload (450 kg, ~1.1 kN per wheel) on mud only
+    0.1 m deep, 2 s: the lowest tyre point at every step, the soil's lowest
+    height above the substratum every 25 steps, and the final sinkage map."""
+    m = rovers.load_model("rover4")
+    b = m.body("chassis").id
+    m.body_mass[b] += 400.0
+    m.body_inertia[b] *= (36.0 + 400.0) / 36.0
+    m, d, soil = _rover(model=m, preset="mud", terr=terrain.flat(depth=MUD_DEPTH),
+                        extent=(-0.8, 0.8, -0.6, 0.6))
+    wg = _wheel_geoms(m)
+    sub = soil.carpet.model.substratum
+    low, gap = [], []
+
+    def each(k):
+        low.append(_lowest(m, d, wg))
+        if k % 25 == 0:
+            gap.append(float((soil.carpet.surface() - sub).min()))
+
+    _run(m, d, soil, None, 2.0, each=each)
+    assert np.isfinite(d.qpos).all()
+    return dict(low=np.array(low), gap=np.array(gap), sink=soil.carpet.sinkage().copy())
+
+
+def test_heavy_rover_on_shallow_mud_sinks_to_the_substratum(heavy_rover_on_mud):
+    """Mud bears ~30 kPa whatever the sinkage (n = 0.2), too little for
+    ~1.1 kN per wheel, so the wheels of the 450 kg rover4 sink through the
+    whole 0.1 m layer until the rigid substratum stops them, and they stay
+    there (measured: at rest at -103.4 mm after 0.3 s). The soil's sinkage
+    reaches the depth and never exceeds it: no soil mass ever goes below the
+    substratum."""
+    r = heavy_rover_on_mud
+    low, sink = r["low"], r["sink"]
+    assert float(sink.max()) == pytest.approx(MUD_DEPTH, abs=1e-6)
+    assert float(sink.max()) <= MUD_DEPTH + 1e-12
+    assert float(r["gap"].min()) >= -1e-12, "a soil mass went below the substratum"
+    assert low[-1] < -MUD_DEPTH + 0.005, f"wheels stopped at {low[-1] * 1e3:.1f} mm"
+    assert abs(low[-1] - low[-250]) < 2e-4, "still sinking after 1.5 s"
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "library bug (same root cause as test_coupler::test_rock_at_surface_barely_sinks): in "
+    "mjsoil/_carpet_kernel.py the surface mass at the substratum is clamped to the floor after "
+    "the implicit contact, so the rock's reaction never reaches the body; the body's contact "
+    "force is limited by the masses' inertia and the tyres sink into the rock. 450 kg rover4 "
+    "on 0.1 m of mud: lowest tyre point -107.7 mm while landing on the substratum (-100 mm) "
+    "and -103.4 mm at rest, where the contact penalty (kn = 3 k_vert = 2.7e8 Pa/m, 1.1 kN on "
+    "a 0.16 m x 0.10 m cylinder) predicts 1.4 mm"))
+def test_heavy_rover_tyres_never_go_below_the_substratum(heavy_rover_on_mud):
+    """The tyres may enter the soil masses resting on the rock only by the
+    contact's penetration: never more than 5 mm below the substratum."""
+    low = heavy_rover_on_mud["low"]
+    assert low.min() > -MUD_DEPTH - 0.005, f"tyres went to {low.min() * 1e3:.1f} mm"
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "library bug, mjsoil/_carpet_kernel.py (_parent_elastic / _parent_plastic) with the "
+    "substratum clamp: on depth 0 the surface masses sit on the floor, whose reaction is "
+    "applied by clamping uz after the implicit contact instead of through the anchor link, so "
+    "the anchor's normal force fe = kv*(w - S - E) stays ~0 and its Mohr-Coulomb cap "
+    "coha + fn*tan(phi) is only the cohesion (1.04 kPa x 4e-4 m^2 = 0.42 N per mass). The tyre "
+    "drags the masses: 5 m of anchor slip accumulate under rover4 in 2 s (state.slip), the "
+    "wheels sink 3 mm into the 'rock' (the known clamp bug of test_coupler) and slip ~8 %: "
+    "rover4 at throttle 0.5 rolls 1.273 m in 3 s on depth 0 vs 1.404 m on MuJoCo's rigid "
+    "plane (-9.3 %; 1.031 m on 0.3 m of dry sand)"))
+def test_wheel_on_zero_soil_depth_rolls_as_on_rock():
+    """rover4 at throttle 0.5 for 3 s: on soil of depth 0 (rock at the
+    surface) it must roll as far as on MuJoCo's rigid floor, within 5 %
+    (on 0.3 m of dry sand it rolls ~27 % less)."""
+    dist = {}
+    for case in ("floor", "rock"):
+        m = rovers.load_model("rover4", floor=(case == "floor"))
+        d = mujoco.MjData(m)
+        if case == "floor":
+            stepper = lambda n=1: mujoco.mj_step(m, d, n)  # noqa: E731
+        else:
+            soil = attach(m, d, preset="dry_sand", terrain=terrain.flat(depth=0.0),
+                          extent=(-0.8, 3.0, -0.6, 0.6))
+            stepper = soil.step
+        stepper(250)
+        x0 = float(d.qpos[0])
+        ctl = controllers.ConstantDrive(0.5)
+        for _ in range(int(3.0 / DT)):
+            d.ctrl[:] = ctl(d.time, m, d)
+            stepper()
+        dist[case] = float(d.qpos[0]) - x0
+    assert dist["floor"] > 1.0
+    assert dist["rock"] == pytest.approx(dist["floor"], rel=0.05)
+
+
+# --------------------------------------------------------------------------- gait
+def test_peristaltic_gait_climbs_a_sand_bank_where_wheels_dig_in():
+    """Marsokhod (72 kg, six r 0.15 m wheels) facing a 15 cm bank of loose
+    dry sand (terrain.step at x = 0.9 m, 0.3 m of soil everywhere), 6 s:
+
+    * wheels only (WheelsOnly, full throttle) reach the bank foot in ~1 s,
+      then spin there and dig themselves in: 0.37 m, front wheel centre at
+      z = 0.11 m, below the bank top;
+    * the inch-worm gait (PeristalticGait, lift 0.8 to put the front segment
+      onto the bank, assist 0.5 throttle on the free wheels) puts the front
+      and middle segments on top: 0.84 m, front wheel centre at z = 0.29 m.
+    """
+    rise, res = 0.15, {}
+    for name, kw in (("wheels_only", {}), ("peristaltic", dict(lift=0.8, assist=0.5))):
+        m, d, soil = _rover("marsokhod", terr=terrain.step(x0=0.9, rise=rise),
+                            extent=(-1.0, 2.6, -0.7, 0.7))
+        ctl = controllers.make(name, m, **kw)
+        soil.step(250)
+        x0 = float(d.subtree_com[1][0])
+        _run(m, d, soil, ctl, 6.0, t0=d.time)
+        res[name] = (float(d.subtree_com[1][0]) - x0, float(d.xpos[m.body("wheel_fl").id][2]))
+        assert np.isfinite(d.qpos).all()
+    (dw, zw), (dg, zg) = res["wheels_only"], res["peristaltic"]
+    assert dw > 0.2                        # the wheels did reach the bank
+    assert zw < rise, f"wheels alone got the front wheel up ({zw:.3f} m)"
+    assert zg > rise + 0.08, f"gait front wheel at z = {zg:.3f} m, not on the bank"
+    assert dg > 1.5 * dw, f"gait {dg:.3f} m vs wheels {dw:.3f} m in 6 s"
+
+
+# --------------------------------------------------------------------------- action-reaction
+def test_soil_forces_balance_body_wrenches_each_step():
+    """Every step of rover4 driving and turning on dry sand: the sum of the
+    forces on the soil masses equals minus the sum of the soil wrenches on
+    the bodies, and so do the torques about one arbitrary reference point
+    (each body's torque is about its own centre of mass, moved to the
+    reference with (xipos - ref) x F), to round-off; the wrenches are what
+    MuJoCo receives in xfrc_applied."""
+    m, d, soil = _rover(extent=(-1.0, 2.5, -1.2, 1.2))
+    assert soil.substeps == 1   # the per-mass forces of the last substep are the step's
+    c, cm = soil.carpet, soil.carpet.model
+    ctl = controllers.ConstantDrive(0.8, steer=0.4)
+    ref = np.array([0.3, -0.2, 0.5])
+    bodies = np.unique(soil.geom_body)
+    nstep = worst_f = worst_t = worst_s = 0.0
+    for k in range(400):
+        d.ctrl[:] = ctl(d.time, m, d)
+        soil.step()
+        wb = soil.wrench_body
+        mask = soil.cgeom >= 0
+        if not mask.any():
+            continue
+        nstep += 1
+        f = c.contact["n"] * c.contact["f"] + soil.ft                 # force on each mass [N]
+        p = np.stack([cm.x[None, :] + c.state.u[0, -1], cm.y[:, None] + c.state.u[1, -1],
+                      soil.rest_top + c.state.u[2, -1]])
+        fm, pm = f[:, mask].T, p[:, mask].T
+        scale = float(np.abs(fm).sum()) + 1.0
+        worst_s = max(worst_s, float(np.abs(fm.sum(0) - soil.soil_force).max()) / scale)
+        worst_f = max(worst_f, float(np.abs(wb[:, :3].sum(0) + soil.soil_force).max()) / scale)
+        tau_soil = np.cross(pm - ref, fm).sum(0)
+        tau_body = (wb[:, 3:] + np.cross(d.xipos - ref, wb[:, :3])).sum(0)
+        worst_t = max(worst_t, float(np.abs(tau_body + tau_soil).max()) / scale)
+        np.testing.assert_array_equal(d.xfrc_applied[bodies], wb[bodies])
+    assert nstep > 300
+    assert worst_s < 1e-12 and worst_f < 1e-12 and worst_t < 1e-12, (worst_s, worst_f, worst_t)
+    yaw = 2.0 * math.atan2(d.qpos[6], d.qpos[3])
+    assert yaw > 0.05, f"yaw {yaw:.3f} rad: it did not turn (torques about z not exercised)"
