@@ -207,7 +207,13 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
                 # tangential displacement and Mohr–Coulomb cap
                 tx = rx + w * n0; ty = ry + w * n1; tz = rz + w * n2
                 tn2 = tx * tx + ty * ty + tz * tz
-                capt = coha + (fn if fn > 0.0 else 0.0) * tanphi
+                # normal stress on the shear plane: the anchor's, plus, for a
+                # surface mass resting on the rock, the load the rock carries
+                # (the contact's last force, which then goes to the floor)
+                sig = fn
+                if l == nl - 1 and uz[l, j, i] <= floor[l, j, i] and ck[j, i] > 0.0:
+                    sig += fc[j, i] * (-cn[2, j, i] if cn[2, j, i] < 0.0 else 0.0)
+                capt = coha + (sig if sig > 0.0 else 0.0) * tanphi
                 if kh * kh * tn2 > capt * capt:
                     tn = math.sqrt(tn2)
                     d_slip = tn - capt * inv_kh
@@ -217,9 +223,13 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
                     tx -= tx * sc; ty -= ty * sc; tz -= tz * sc
                     bufc[4, l, i] = 1.0
                     slip[l, j, i] += d_slip
+                    # excavation: the slip carries soil away, the surface (and
+                    # the mass with it) drops, the compression stays as it was
                     room = capij - S[l, j, i] - e
                     de = dig * d_slip
-                    E[l, j, i] = e + (de if de < room else (room if room > 0.0 else 0.0))
+                    de = de if de < room else (room if room > 0.0 else 0.0)
+                    E[l, j, i] = e + de
+                    ux[l, j, i] -= de * n0; uy[l, j, i] -= de * n1; uz[l, j, i] -= de * n2
                 fx = fn * n0 - kh * tx
                 fy = fn * n1 - kh * ty
                 fz = fn * n2 - kh * tz
@@ -266,11 +276,29 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
                 qy = (wy - vn * n1) * dh + vnd * n1
                 qz = (wz - vn * n2) * dh + vnd * n2
                 zn = uz[l, j, i] + h * qz
-                if zn < floor[l, j, i]:
-                    # the rigid substratum: no soil below it
-                    zn = floor[l, j, i]
-                    if qz < 0.0:
-                        qz = 0.0
+                rock = cap[l, j, i] <= 0.0
+                if zn < floor[l, j, i] or rock:
+                    # the rigid substratum: no soil below it. Where the soil
+                    # depth is zero the mass is the rock itself and stays put.
+                    if rock:
+                        zn = uz[l, j, i]
+                        qx = 0.0; qy = 0.0; qz = 0.0
+                    else:
+                        zn = floor[l, j, i]
+                        if qz < 0.0:
+                            qz = 0.0
+                    if l == top and ck[j, i] > 0.0:
+                        # a body pressing a mass that lies on the rock presses
+                        # the rock: the mass does not move, so the contact is
+                        # its penalty on the body's motion, and the rock's
+                        # reaction (in diag) grows by as much
+                        fr = ck[j, i] * (cpen[j, i] + h * cvn[j, i]) + cc[j, i] * cvn[j, i]
+                        if fr > fc[j, i]:
+                            dfr = fr - fc[j, i]
+                            fc[j, i] = fr
+                            wx += dfr * cn[0, j, i] * h * inv_m
+                            wy += dfr * cn[1, j, i] * h * inv_m
+                            wz += dfr * cn[2, j, i] * h * inv_m
                 # what the fixed world did to the soil (anchors' viscosity, rock)
                 diag[0] += (qx - wx) * m / h
                 diag[1] += (qy - wy) * m / h

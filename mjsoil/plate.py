@@ -136,13 +136,20 @@ def shear_test(params, pressure: float, *, size: float = 0.2, cell: float = 0.02
     n_steps = int(math.ceil(travel / speed / dt))
     js, taus = [], []
     x_start = s.u[0, -1] + s.slip[-1]
+    every = max(1, n_steps // 50)
+    acc = 0.0
+    jacc = 0.0
     for k in range(1, n_steps + 1):
         target = x_start + speed * dt * k
         f = k_pull * (target - (s.u[0, -1] + s.slip[-1]))
         soil.f_ext[0][:] = f
         soil._substep(dt)
-        if k % max(1, n_steps // 50) == 0:
-            js.append(speed * dt * k)
-            taus.append(f.sum() / area)
+        # averaged over each sampling window, as a load cell would
+        acc += f.sum() / area
+        jacc += speed * dt * k
+        if k % every == 0:
+            js.append(jacc / every)
+            taus.append(acc / every)
+            acc = jacc = 0.0
     sigma = pressure + p.areal_density * m.gravity
     return ShearCurve(sigma=sigma, j=np.array(js), tau=np.array(taus))

@@ -90,12 +90,13 @@ def test_momentum_balance_with_yielding_links_floor_and_contact(layers, ground):
     p0 = soil.momentum()
     f_contact = np.zeros(3)
     soil.world_force[:] = 0.0
-    touched = False
+    touched = pushed = False
     for k in range(n_steps):
         ct["pen"][patch] = 0.003 + 0.05 * h * k + st.u[2, -1][patch]
         soil._substep(h)
         f_contact += (ct["f"][None] * ct["n"]).reshape(3, -1).sum(axis=1)
         touched |= bool((st.u[2] <= m.floor + 1e-12).any())
+        pushed |= bool(ct["f"].max() > 0)
     weight = np.array([0.0, 0.0, -m.node_mass * m.gravity * m.n_masses])
     f_ext = soil.f_ext.reshape(3, -1).sum(axis=1)
     impulse = h * (n_steps * (f_ext + weight) + soil.world_force + f_contact)
@@ -107,7 +108,7 @@ def test_momentum_balance_with_yielding_links_floor_and_contact(layers, ground):
     # the run did exercise every nonlinear branch
     assert st.slip.max() > 0 and st.S.max() > 0
     assert np.abs(st.px).max() > 0 and np.abs(st.hx).max() > 0
-    assert ct["f"].max() > 0
+    assert pushed
     if ground == "shallow_flat":
         assert touched                                       # someone reached the rock
 
@@ -563,22 +564,6 @@ def test_anchor_shear_saturates_at_mohr_coulomb(name, pressure):
     assert slope == pytest.approx(p.k_horiz, rel=0.03)
 
 
-SHEAR_TEST_BUG = (
-    "plate.shear_test (mjsoil/plate.py:138) pulls the node displacement u, but the kernel "
-    "(_carpet_kernel.py, Mohr–Coulomb fix-up `ux[l, j, i] -= tx * sc`) projects u back "
-    "to the yield surface on plastic slip and books the flow in `slip`: after yield the "
-    "pull springs stretch without bound, node speeds grow to tens of m/s, and tau "
-    "plateaus at a value set by the springs (0.26-2.55 x c + σ tanφ); the patch is also "
-    "tied to the unsheared soil around it by its k_plane links")
-DIG_COLLAPSE = (
-    "slip excavation unloads the compression link at once (_carpet_kernel.py, fix-up "
-    "`E[l, j, i] = e + dig·d_slip`: the rest level drops, fe = kv (w - S - E) drops, so "
-    "the Mohr–Coulomb cap c + fn tanφ drops): a sheared patch under a constant normal "
-    "load stick-slips (tau swings from c + σ tanφ to below zero, mean ~0.63 of it) "
-    "instead of holding its strength")
-
-
-@pytest.mark.xfail(strict=True, reason=SHEAR_TEST_BUG)
 @pytest.mark.parametrize("name", ["dry_sand", "clay"])
 @pytest.mark.parametrize("pressure", [5e3, 20e3])
 def test_shear_test_plateau_is_mohr_coulomb(name, pressure):
@@ -596,7 +581,6 @@ def test_shear_test_plateau_is_mohr_coulomb(name, pressure):
     assert slope == pytest.approx(p.k_horiz * 50 / 51, rel=0.05)
 
 
-@pytest.mark.xfail(strict=True, reason=DIG_COLLAPSE)
 @pytest.mark.parametrize("pressure", [5e3, 20e3])
 def test_preset_shear_strength_is_sustained_while_digging(pressure):
     p = presets.get("dry_sand")
@@ -667,7 +651,11 @@ def test_slope_creeps_beyond_the_infinite_slope_limit():
     slip_05, slip_1 = hist[4][1], hist[-1][1]
     assert slip_1.min() > 5e-3
     assert np.all(slip_1 > slip_05 + 5e-3)               # still flowing
-    assert np.abs(hist[-1][0]).max() < p.cohesion / p.k_horiz + sigma * p.tan_phi / p.k_horiz + 1e-3
+    # at the start of each substep the mass sits on the yield surface; within
+    # the substep it moves on with the flowing material (h |v|)
+    h = 0.1 / soil.substeps_for(0.1)
+    flow = h * np.linalg.norm(soil.state.vel[:, -1], axis=0).max()
+    assert np.abs(hist[-1][0]).max() < (p.cohesion + sigma * p.tan_phi) / p.k_horiz + flow + 1e-3
 
 
 # --- bad input ---------------------------------------------------------------------------

@@ -1,4 +1,6 @@
 """MuJoCo co-simulation: contract and first phenomena (more in later work)."""
+import math
+
 import mujoco
 import numpy as np
 import pytest
@@ -51,14 +53,16 @@ def test_action_reaction_exact():
         assert np.allclose(total_body, -soil.soil_force, rtol=1e-12, atol=1e-9)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known bug: at the substratum the surface mass is clamped after the implicit contact, "
-    "so the rock's reaction never reaches the body (contact force limited by the mass's "
-    "inertia, m/h^2 per mass); the ball sinks ~8 mm into 0-depth soil instead of < 2 mm"))
-def test_rock_at_surface_barely_sinks():
+def test_rock_at_surface_only_the_contact_yields():
+    """On zero soil depth (rock at the surface) the ball sinks only by the
+    contact's own penalty: a sphere pressing a bed of points of stiffness
+    k_n per area carries k_n π R δ², so δ = sqrt(W / (π R k_n))."""
     m, d, soil = _ball(preset="dry_sand", terrain=terrain.flat(depth=0.0))
     soil.step(500)
-    assert d.qpos[2] > 0.1 - 0.002
+    delta = 0.1 - d.qpos[2]
+    predicted = math.sqrt(20 * 9.81 / (math.pi * 0.1 * soil.kn))
+    assert delta == pytest.approx(predicted, rel=0.2)
+    assert soil.carpet.sinkage().max() == 0.0          # the rock did not move
 
 
 def test_rover_parks_and_stays():

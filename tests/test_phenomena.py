@@ -170,31 +170,43 @@ def test_spinning_wheel_digs_deeper_than_rolling():
 
 
 # --------------------------------------------------------------------------- slopes
-def test_braked_rover_skids_down_a_25_degree_sand_slope():
+def test_braked_rover_skids_down_a_steep_sand_slope():
     """rover4 braked (Brake: P-D hold of every wheel, up to the 30 N m stall
-    torque, 4x more than the ~8 N m per wheel the slope needs) on a 25 deg
-    dry-sand slope. The brakes hold the wheels, but the soil under them
-    cannot: the downhill pull (tan 25 = 0.47 of the normal load) exceeds what
-    the locked wheels' soil can take once the load shifts to the downhill
-    axle, the anchors slip (Mohr–Coulomb failure of the soil, not of the tyre
-    contact) and the rover skids downhill, wheels locked (measured: 0.33 m
-    in 2 s, wheels turning 2 mm). Measured hold limit of this scene:
-    20-22 deg (15 deg holds, see the creep test)."""
-    m, d, soil = _rover(terr=terrain.slope(25.0), extent=(-1.6, 1.0, -0.7, 0.7))
-    _on_slope(d, 25.0)
+    torque) on dry sand (φ = 28°, c = 1.04 kPa). Under the wheels' ~25 kPa
+    the soil's friction is about tan φ + c/σ = 0.57 (30°): at 34° the brakes
+    hold the wheels but the soil under them cannot, the anchors slip
+    (Mohr–Coulomb failure of the soil, not of the tyre contact) and the rover
+    skids downhill, wheels locked. Measured: 0.48 m in 2 s at 34°; it holds
+    at 28° (-3 mm) and creeps 6 mm at 31°."""
+    ang = 34.0
+    m, d, soil = _rover(terr=terrain.slope(ang), extent=(-1.6, 1.0, -0.7, 0.7))
+    _on_slope(d, ang)
     ctl = controllers.Brake()
     _run(m, d, soil, ctl, 0.5)
     p0 = d.qpos[:3].copy()
     spin = [m.joint(f"spin_{w}").qposadr[0] for w in WHEELS4]
     q0 = d.qpos[spin].copy()
     _run(m, d, soil, ctl, 2.0)
-    a = math.radians(25.0)
+    a = math.radians(ang)
     down = np.array([-math.cos(a), 0.0, -math.sin(a)])        # downhill, along the slope
     slide = float((d.qpos[:3] - p0) @ down)
     rolled = float(np.abs(d.qpos[spin] - q0).max()) * 0.16
-    assert slide > 0.2, f"braked rover slid only {slide * 1e3:.1f} mm in 2 s on 25 deg"
+    assert slide > 0.2, f"braked rover slid only {slide * 1e3:.1f} mm in 2 s on {ang} deg"
     assert rolled < 0.1 * slide, f"wheels turned {rolled:.3f} m: rolling, not a skid"
     assert np.isfinite(d.qpos).all()
+
+
+def test_braked_rover_holds_below_the_soils_friction_angle():
+    """The same rover on 25° (below φ = 28°) holds: it moves less than 1 cm
+    in 2 s once settled."""
+    ang = 25.0
+    m, d, soil = _rover(terr=terrain.slope(ang), extent=(-1.6, 1.0, -0.7, 0.7))
+    _on_slope(d, ang)
+    ctl = controllers.Brake()
+    _run(m, d, soil, ctl, 0.5)
+    p0 = d.qpos[:3].copy()
+    _run(m, d, soil, ctl, 2.0)
+    assert float(np.linalg.norm(d.qpos[:3] - p0)) < 0.01
 
 
 def test_parked_rover_on_15_degree_sand_slope_creeps_less_than_1cm_in_10s():
@@ -257,14 +269,6 @@ def test_heavy_rover_on_shallow_mud_sinks_to_the_substratum(heavy_rover_on_mud):
     assert abs(low[-1] - low[-250]) < 2e-4, "still sinking after 1.5 s"
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "library bug (same root cause as test_coupler::test_rock_at_surface_barely_sinks): in "
-    "mjsoil/_carpet_kernel.py the surface mass at the substratum is clamped to the floor after "
-    "the implicit contact, so the rock's reaction never reaches the body; the body's contact "
-    "force is limited by the masses' inertia and the tyres sink into the rock. 450 kg rover4 "
-    "on 0.1 m of mud: lowest tyre point -107.7 mm while landing on the substratum (-100 mm) "
-    "and -103.4 mm at rest, where the contact penalty (kn = 3 k_vert = 2.7e8 Pa/m, 1.1 kN on "
-    "a 0.16 m x 0.10 m cylinder) predicts 1.4 mm"))
 def test_heavy_rover_tyres_never_go_below_the_substratum(heavy_rover_on_mud):
     """The tyres may enter the soil masses resting on the rock only by the
     contact's penetration: never more than 5 mm below the substratum."""
@@ -272,16 +276,6 @@ def test_heavy_rover_tyres_never_go_below_the_substratum(heavy_rover_on_mud):
     assert low.min() > -MUD_DEPTH - 0.005, f"tyres went to {low.min() * 1e3:.1f} mm"
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "library bug, mjsoil/_carpet_kernel.py (_parent_elastic / _parent_plastic) with the "
-    "substratum clamp: on depth 0 the surface masses sit on the floor, whose reaction is "
-    "applied by clamping uz after the implicit contact instead of through the anchor link, so "
-    "the anchor's normal force fe = kv*(w - S - E) stays ~0 and its Mohr-Coulomb cap "
-    "coha + fn*tan(phi) is only the cohesion (1.04 kPa x 4e-4 m^2 = 0.42 N per mass). The tyre "
-    "drags the masses: 5 m of anchor slip accumulate under rover4 in 2 s (state.slip), the "
-    "wheels sink 3 mm into the 'rock' (the known clamp bug of test_coupler) and slip ~8 %: "
-    "rover4 at throttle 0.5 rolls 1.273 m in 3 s on depth 0 vs 1.404 m on MuJoCo's rigid "
-    "plane (-9.3 %; 1.031 m on 0.3 m of dry sand)"))
 def test_wheel_on_zero_soil_depth_rolls_as_on_rock():
     """rover4 at throttle 0.5 for 3 s: on soil of depth 0 (rock at the
     surface) it must roll as far as on MuJoCo's rigid floor, within 5 %

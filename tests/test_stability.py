@@ -218,16 +218,6 @@ def test_too_large_step_on_rigid_soil_is_bounded_or_a_clear_error():
     _check(r)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "library limitation, mjsoil/coupler.py + the substratum clamp in "
-    "mjsoil/_carpet_kernel.py: bodies touch only the surface masses (signed distance per "
-    "mass) and the substratum is no collider for them. A sphere r 5 cm, 2 kg, hitting dry "
-    "sand (0.3 m deep) at 15 m/s: the impact kicks the masses under it down faster than it "
-    "falls (no contact at all for 5 steps, the rock still at 9.5 m/s), it follows them to the "
-    "substratum, where the one mass still under it is clamped to the floor and pushes back "
-    "with at most ~400 N (the floor's reaction is not passed on to the body), slips past it at "
-    "z = -0.32 m and, nothing being below, falls on: z = -2.9 m after 0.4 s, no error "
-    "(10 m/s still stops at z = -0.17 m; 50 m/s ends at -17 m)"))
 def test_fast_rock_never_passes_through_the_substratum():
     """A small rock thrown into the sand at 15 m/s stops above the
     substratum (0.3 m down), or the coupler says it cannot resolve it."""
