@@ -3,8 +3,9 @@
 Every kernel in mjsoil is compiled through :func:`njit` below, so cache,
 error model and threading are decided here and nowhere else.
 
-- ``cache=True``: compiled code is written next to the module, or under
-  ``NUMBA_CACHE_DIR`` when set (CI and read-only installs set it).
+- ``cache=True``: compiled code is written under ``mjsoil/__pycache__``, or
+  under ``NUMBA_CACHE_DIR`` when set (CI and read-only installs set it), in
+  a folder keyed by a hash of the package's source (see :func:`_cache_dir`).
 - ``error_model="numpy"``: division by zero gives inf/nan instead of raising,
   which lets loops vectorise; the carpet checks for divergence explicitly.
 - serial kernels only: ``parallel=True`` oversubscribes under SB3's
@@ -12,9 +13,29 @@ error model and threading are decided here and nowhere else.
 """
 from __future__ import annotations
 
+import hashlib
+import os
+import pathlib
+
 import numba
 
 _OPTIONS = dict(cache=True, error_model="numpy", nogil=True)
+
+
+def _cache_dir() -> str:
+    """numba keys a cached function on its own file only, so a kernel edited
+    in one module would leave its callers in other modules linked to the old
+    code. The cache therefore lives in a folder named after a hash of the
+    whole package's source: any edit starts a fresh cache."""
+    pkg = pathlib.Path(__file__).resolve().parent
+    h = hashlib.sha1()
+    for f in sorted(pkg.rglob("*.py")):
+        h.update(f.read_bytes())
+    base = os.environ.get("NUMBA_CACHE_DIR") or str(pkg / "__pycache__")
+    return os.path.join(base, f"mjsoil-numba-{h.hexdigest()[:12]}")
+
+
+numba.config.CACHE_DIR = _cache_dir()
 
 
 def njit(*args, **kwargs):
