@@ -53,7 +53,7 @@ def _hvar(s, n, s0, expo):
 def carpet_step(h, c, kv_l, kphia_l, preload_l,
                 nrm, cap, floor,
                 ux, uy, uz, vx, vy, vz, S, H, E, slip, px, py, hx, hy,
-                fext, cn, ck, cc, cpen, cvn, fc, bufc, bufn, lf, diag):
+                fext, cn, ck, cc, cpen, cvn, fc, bufc, bufn, lf, diag, j0, j1, i0, i1):
     """Advance the carpet by ``h`` seconds. Returns -1 if every velocity
     stayed finite and below ``c[C_VMAX]``, else the flat index of the first
     node that diverged.
@@ -75,6 +75,8 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
     surface's velocity along ``cn`` [m/s]. ``fc (ny, nx)`` receives the
     repulsive force [N] applied along ``cn`` (its opposite acts on the body).
     Work buffers: ``bufc, bufn (5, nl, nx)``, ``lf (2, nx+1)``.
+    Only rows ``j0:j1`` and columns ``i0:i1`` are stepped (an active domain;
+    the rest sleeps, and the domain's border is a free edge).
     ``diag (3,)`` receives the total force [N] the fixed world (anchors,
     substratum, environment viscosity) exerted on the soil during the step,
     so that momentum can be balanced exactly.
@@ -106,17 +108,17 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
     bad = -1
     bufn[:, :, :] = 0.0
     lf[:, :] = 0.0
-    for j in range(ny):
+    for j in range(j0, j1):
         # rows roll: the y-link reactions gathered for this row become current
         for a in range(3):
             for l in range(nl):
-                for i in range(nx):
+                for i in range(i0, i1):
                     bufc[a, l, i] = bufn[a, l, i]
                     bufn[a, l, i] = 0.0
         for l in range(nl):
             # --- x-links (i, i+1): link force into lf[:, i+1], then gather
             if gx > 0.0 or kpx > 0.0:
-                for i in range(nx - 1):
+                for i in range(i0, i1 - 1):
                     dz = uz[l, j, i + 1] - uz[l, j, i]
                     fe = gx * (dz - px[l, j, i])
                     hm = H[l, j, i] if H[l, j, i] > H[l, j, i + 1] else H[l, j, i + 1]
@@ -135,12 +137,12 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
                         fp = -hcapx
                     hx[l, j, i] = dd - fp * inv_kpx
                     lf[1, i + 1] = fp
-                for i in range(nx):
+                for i in range(i0, i1):
                     bufc[2, l, i] += lf[0, i + 1] - lf[0, i]
                     bufc[0, l, i] += lf[1, i + 1] - lf[1, i]
             # --- y-links (j, j+1)
-            if j + 1 < ny and (gy > 0.0 or kpy > 0.0):
-                for i in range(nx):
+            if j + 1 < j1 and (gy > 0.0 or kpy > 0.0):
+                for i in range(i0, i1):
                     dz = uz[l, j + 1, i] - uz[l, j, i]
                     fe = gy * (dz - py[l, j, i])
                     hm = H[l, j, i] if H[l, j, i] > H[l, j + 1, i] else H[l, j + 1, i]
@@ -168,7 +170,7 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
             inv_kv = 1.0 / kv
             kpa = kphia_l[l]
             pre = preload_l[l]
-            for i in range(nx):
+            for i in range(i0, i1):
                 n0 = nrm[0, j, i]; n1 = nrm[1, j, i]; n2 = nrm[2, j, i]
                 if l > 0:
                     rx = ux[l, j, i] - ux[l - 1, j, i]
@@ -241,7 +243,7 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
         # --- integrate the row
         top = nl - 1
         for l in range(nl):
-            for i in range(nx):
+            for i in range(i0, i1):
                 ax = bufc[0, l, i] * inv_m
                 ay = bufc[1, l, i] * inv_m
                 az = bufc[2, l, i] * inv_m - g

@@ -33,30 +33,12 @@ SAFETY = 0.9
 def carpet_region(h, cs, j0, j1, i0, i1, diag):
     """Step the masses of rows ``j0:j1``, columns ``i0:i1`` by ``h`` [s]
     (an active domain; the rest sleeps). ``cs`` is :meth:`Carpet.kernel_args`.
-    Returns -1, or the flat index in the whole grid of a diverged mass."""
+    Returns -1, or the flat index (layer, row, column) of a diverged mass."""
     (c, kv_l, kphia_l, preload_l, nrm, cap, floor, u, vel, S, H, E, slip, px, py, hx, hy,
      fext, cn, ck, cc, cpen, cvn, fc, bufc, bufn, lf) = cs
-    bad = K.carpet_step(h, c, kv_l, kphia_l, preload_l, nrm[:, j0:j1, i0:i1],
-                        cap[:, j0:j1, i0:i1], floor[:, j0:j1, i0:i1],
-                        u[0][:, j0:j1, i0:i1], u[1][:, j0:j1, i0:i1], u[2][:, j0:j1, i0:i1],
-                        vel[0][:, j0:j1, i0:i1], vel[1][:, j0:j1, i0:i1], vel[2][:, j0:j1, i0:i1],
-                        S[:, j0:j1, i0:i1], H[:, j0:j1, i0:i1], E[:, j0:j1, i0:i1],
-                        slip[:, j0:j1, i0:i1], px[:, j0:j1, i0:i1], py[:, j0:j1, i0:i1],
-                        hx[:, j0:j1, i0:i1], hy[:, j0:j1, i0:i1], fext[:, j0:j1, i0:i1],
-                        cn[:, j0:j1, i0:i1], ck[j0:j1, i0:i1], cc[j0:j1, i0:i1],
-                        cpen[j0:j1, i0:i1], cvn[j0:j1, i0:i1], fc[j0:j1, i0:i1],
-                        bufc, bufn, lf, diag)
-    if bad < 0:
-        return -1
-    ny = S.shape[1]
-    nx = S.shape[2]
-    w = i1 - i0
-    hgt = j1 - j0
-    l = bad // (hgt * w)
-    rem = bad - l * hgt * w
-    j = rem // w
-    i = rem - j * w
-    return (l * ny + j + j0) * nx + i + i0
+    return K.carpet_step(h, c, kv_l, kphia_l, preload_l, nrm, cap, floor,
+                         u[0], u[1], u[2], vel[0], vel[1], vel[2], S, H, E, slip, px, py, hx, hy,
+                         fext, cn, ck, cc, cpen, cvn, fc, bufc, bufn, lf, diag, j0, j1, i0, i1)
 
 
 class SoilDivergenceError(RuntimeError):
@@ -352,7 +334,7 @@ class Carpet:
                             s.u[0], s.u[1], s.u[2], s.vel[0], s.vel[1], s.vel[2],
                             s.S, s.H, s.E, s.slip, s.px, s.py, s.hx, s.hy,
                             self.f_ext, ct["n"], ct["k"], ct["c"], ct["pen"], ct["vn"], ct["f"],
-                            self._bufc, self._bufn, self._lf, diag)
+                            self._bufc, self._bufn, self._lf, diag, 0, m.ny, 0, m.nx)
         self.world_force += diag
         s.time += h
         if bad >= 0:
