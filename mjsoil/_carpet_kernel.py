@@ -106,14 +106,18 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
     inv_kpy = 1.0 / kpy if kpy > 0.0 else 0.0
     inv_kh = 1.0 / kh
     bad = -1
+    m_h = m / h
+    # the world's force on the soil, summed in registers (not through diag)
+    dwx = 0.0; dwy = 0.0; dwz = 0.0
     bufn[:, :, :] = 0.0
     lf[:, :] = 0.0
     for j in range(j0, j1):
-        # rows roll: the y-link reactions gathered for this row become current
+        # rows roll: the y-link reactions gathered for this row become
+        # current, and the other buffer starts the next row empty
+        bufc, bufn = bufn, bufc
         for a in range(3):
             for l in range(nl):
                 for i in range(i0, i1):
-                    bufc[a, l, i] = bufn[a, l, i]
                     bufn[a, l, i] = 0.0
         for l in range(nl):
             # --- x-links (i, i+1): link force into lf[:, i+1], then gather
@@ -239,7 +243,7 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
                 if l > 0:
                     bufc[0, l - 1, i] -= fx; bufc[1, l - 1, i] -= fy; bufc[2, l - 1, i] -= fz
                 else:
-                    diag[0] += fx; diag[1] += fy; diag[2] += fz
+                    dwx += fx; dwy += fy; dwz += fz
         # --- integrate the row
         top = nl - 1
         for l in range(nl):
@@ -302,9 +306,9 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
                             wy += dfr * cn[1, j, i] * h * inv_m
                             wz += dfr * cn[2, j, i] * h * inv_m
                 # what the fixed world did to the soil (anchors' viscosity, rock)
-                diag[0] += (qx - wx) * m / h
-                diag[1] += (qy - wy) * m / h
-                diag[2] += (qz - wz) * m / h
+                dwx += (qx - wx) * m_h
+                dwy += (qy - wy) * m_h
+                dwz += (qz - wz) * m_h
                 wx = qx; wy = qy; wz = qz
                 ux[l, j, i] += h * wx
                 uy[l, j, i] += h * wy
@@ -313,4 +317,5 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
                 sp = abs(wx) + abs(wy) + abs(wz)
                 if not (sp < vmax) and bad < 0:
                     bad = (l * ny + j) * nx + i
+    diag[0] += dwx; diag[1] += dwy; diag[2] += dwz
     return bad
