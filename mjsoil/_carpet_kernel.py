@@ -18,10 +18,21 @@ Cordis-Anima, with the anchor viscosities integrated implicitly):
    capped by Mohr–Coulomb ``c + σ tan φ``; plastic shear slip is material
    flowing past the grid point, so the node stays within elastic reach of
    its anchor and the slip lowers the surface by ``dig`` per metre;
-3. integrate.
+3. integrate: explicit forces, the contact, the anchors' implicit
+   viscosity, the substratum.
 
-Rows are processed in order with two rolling row buffers, so link forces
-never go through memory: the step reads and writes each state array once.
+Rows are processed in order; link forces go through row buffers only (the
+y-links' reactions wait in one for the next row), so the step reads each
+state array once and writes only what changes.
+
+Speed. Elastic links and anchors are the common case. Each row is a few
+branch-free loops over its columns that vectorise: they handle the elastic
+links and nodes and count the others, which a scalar fix-up then redoes
+exactly (hardening, tension cut-off, slip, excavation), only where they
+are. Plastic offsets and compaction are written only where they change.
+Arrays are indexed in place, never passed to helpers (that would cost a
+reference count per call), and each loop touches few of them so that the
+compiler can vectorise it with run-time overlap checks.
 """
 from __future__ import annotations
 
@@ -38,6 +49,18 @@ C_KPX, C_KPY, C_HCAPX, C_HCAPY = 13, 14, 15, 16
 C_GAMV, C_GAMH, C_DIG, C_N, C_S0, C_EXPO, C_VMAX = 17, 18, 19, 20, 21, 22, 23
 N_CONST = 24
 
+# mark of a node whose parent link yields or slips, in the row buffer of
+# normal damping factors (which are positive, or negated by the fix-up)
+_PLASTIC = -1.0
+
+# fast math, but NaN and inf keep their IEEE meaning: the divergence check
+# relies on them
+_FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+
+# column indices are unsigned: numba then skips its negative-index
+# wrap-around, and loops over a column range vectorise
+_U1 = np.uint64(1)
+
 
 @njit(inline="always")
 def _hvar(s, n, s0, expo):
@@ -49,7 +72,104 @@ def _hvar(s, n, s0, expo):
     return s ** n
 
 
-@njit(fastmath={"nsz", "arcp", "contract", "afn", "reassoc"})
+@njit(inline="always")
+def _clip(f, cap):
+    """Ideal elasto-plastic force: the elastic ``f`` capped at ``±cap``."""
+    f = cap if f > cap else f
+    return -cap if f < -cap else f
+
+
+@njit(inline="always")
+def _link(dz, p, ha, hb, dvz, dd, q, k):
+    """A neighbour link between two nodes, from their differences (second
+    minus first) of ``uz`` (``dz``), ``vz`` and in-plane displacement, its
+    plastic offsets ``p`` and ``q``, and its ends' hardening ``ha``, ``hb``:
+    the vertical edge shear, capped by the harder end (plus damping), and
+    the in-plane cohesion force on the second node (their opposite on the
+    first), and how many of the two yield (0-2)."""
+    g, capg, kp, hcap, cd = k
+    fe0 = g * (dz - p)
+    fcap = capg * (ha if ha > hb else hb)
+    fp0 = kp * (dd - q)
+    nyield = (not (abs(fe0) <= fcap)) + (not (abs(fp0) <= hcap))
+    return _clip(fe0, fcap) + cd * dvz, _clip(fp0, hcap), nyield
+
+
+@njit(inline="always")
+def _link_offsets(dz, p, ha, hb, dd, q, k, inv_g, inv_kp):
+    """The link's plastic offsets after the step: they follow the yielding
+    parts (and a part of zero stiffness, which keeps none)."""
+    g, capg, kp, hcap, cd = k
+    fe0 = g * (dz - p)
+    fcap = capg * (ha if ha > hb else hb)
+    fp0 = kp * (dd - q)
+    if inv_g == 0.0 or not (abs(fe0) <= fcap):
+        p = dz - _clip(fe0, fcap) * inv_g
+    if inv_kp == 0.0 or not (abs(fp0) <= hcap):
+        q = dd - _clip(fp0, hcap) * inv_kp
+    return p, q
+
+
+@njit(inline="always")
+def _parent_elastic(rx, ry, rz, n0, n1, n2, s, e, hv, law):
+    """Force of the parent link on its node for the link's extension ``r``,
+    if the link stays elastic; and whether it does (no compaction, no
+    tension cut-off, no Mohr–Coulomb slip)."""
+    kv, kpa, pre, tensa, coha, tanphi, kh = law
+    w = -(rx * n0 + ry * n1 + rz * n2)            # sinkage along the normal
+    fe = kv * (w - s - e)
+    fn = pre * n2 + fe
+    tx = rx + w * n0; ty = ry + w * n1; tz = rz + w * n2
+    tn2 = tx * tx + ty * ty + tz * tz
+    capt = coha + (fn if fn > 0.0 else 0.0) * tanphi
+    ok = not (fe > kpa * hv) and not (fe < -tensa) and not (kh * kh * tn2 > capt * capt)
+    return ok, fn * n0 - kh * tx, fn * n1 - kh * ty, fn * n2 - kh * tz
+
+
+@njit(inline="always")
+def _contact(wx, wy, wz, kc, c0, c1, c2, ccv, pen, cvel, h, m):
+    """Contact along ``c`` on the undamped velocity ``w``: backward Euler on
+    the penetration, repulsive only. Returns the new velocity and the
+    contact force [N] (0 where there is no contact)."""
+    qn = wx * c0 + wy * c1 + wz * c2
+    a = h * (h * kc + ccv)
+    qn_new = (m * qn + h * kc * pen + a * cvel) / (m + a)
+    fcn = m * (qn_new - qn) / h
+    push = kc > 0.0 and fcn > 0.0
+    dq = qn_new - qn
+    return (wx + dq * c0 if push else wx, wy + dq * c1 if push else wy,
+            wz + dq * c2 if push else wz, fcn if push else 0.0)
+
+
+@njit(inline="always")
+def _damp(wx, wy, wz, n0, n1, n2, d3, d4, damph, flat):
+    """Implicit anchor viscosity: the normal and tangential parts of the
+    velocity scaled by their backward-Euler factors: ``d3`` and ``damph``
+    for an elastic anchor, ``-d3`` and ``d4`` where the fix-up negated
+    ``d3``. ``flat``: the normal is (0, 0, 1)."""
+    dv = d3 if d3 > 0.0 else -d3
+    dh = damph if d3 > 0.0 else d4
+    if flat:
+        return wx * dh, wy * dh, wz * dv
+    vn = wx * n0 + wy * n1 + wz * n2
+    vnd = vn * dv
+    return ((wx - vn * n0) * dh + vnd * n0, (wy - vn * n1) * dh + vnd * n1,
+            (wz - vn * n2) * dh + vnd * n2)
+
+
+@njit(inline="always")
+def _move(uz0, qx, qy, qz, fl, rock, h):
+    """New height of a node moving at ``q``, and its velocity: the rigid
+    substratum stops it (no soil below it), and where the soil depth is zero
+    the mass is the rock itself and stays put."""
+    zn = uz0 + h * qz
+    below = zn < fl
+    zn = uz0 if rock else (fl if below else zn)
+    qz = 0.0 if rock or (below and qz < 0.0) else qz
+    return zn, (0.0 if rock else qx), (0.0 if rock else qy), qz
+
+
+@njit(fastmath=_FASTMATH)
 def carpet_step(h, c, kv_l, kphia_l, preload_l,
                 nrm, cap, floor,
                 ux, uy, uz, vx, vy, vz, S, H, E, slip, px, py, hx, hy,
@@ -57,6 +177,9 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
     """Advance the carpet by ``h`` seconds. Returns -1 if every velocity
     stayed finite and below ``c[C_VMAX]``, else the flat index of the first
     node that diverged.
+
+    Only rows ``j0:j1`` and columns ``i0:i1`` are stepped (an active domain;
+    the rest sleeps, and the domain's border is a free edge).
 
     Static: ``kv_l, kphia_l, preload_l`` per layer [N/m, N/m^n, N];
     ``nrm (3, ny, nx)`` rest normals; ``cap (nl, ny, nx)`` compaction capacity
@@ -74,9 +197,8 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
     ``cpen`` penetration at the start of the step [m], ``cvn`` the body
     surface's velocity along ``cn`` [m/s]. ``fc (ny, nx)`` receives the
     repulsive force [N] applied along ``cn`` (its opposite acts on the body).
-    Work buffers: ``bufc, bufn (5, nl, nx)``, ``lf (2, nx+1)``.
-    Only rows ``j0:j1`` and columns ``i0:i1`` are stepped (an active domain;
-    the rest sleeps, and the domain's border is a free edge).
+    Work buffers (their contents on entry do not matter; they may be
+    larger): ``bufc, bufn (5, nl, nx)``, ``lf (2, nx+1)``.
     ``diag (3,)`` receives the total force [N] the fixed world (anchors,
     substratum, environment viscosity) exerted on the soil during the step,
     so that momentum can be balanced exactly.
@@ -84,16 +206,16 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
     nl, ny, nx = uz.shape
     m = c[C_MASS]
     inv_m = 1.0 / m
+    m_h = m / h
     g = c[C_G]
     kh = c[C_KH]
     coha = c[C_COHA]
     tanphi = c[C_TANPHI]
     tensa = c[C_TENSA]
     gx = c[C_GX]; gy = c[C_GY]
-    capx = c[C_CAPX]; capy = c[C_CAPY]
-    cdx = c[C_DX]; cdy = c[C_DY]
     kpx = c[C_KPX]; kpy = c[C_KPY]
-    hcapx = c[C_HCAPX]; hcapy = c[C_HCAPY]
+    xk = (gx, c[C_CAPX], kpx, c[C_HCAPX], c[C_DX])
+    yk = (gy, c[C_CAPY], kpy, c[C_HCAPY], c[C_DY])
     dampv = 1.0 / (1.0 + h * c[C_GAMV])
     damph = 1.0 / (1.0 + h * c[C_GAMH])
     dig = c[C_DIG]
@@ -105,195 +227,257 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
     inv_kpx = 1.0 / kpx if kpx > 0.0 else 0.0
     inv_kpy = 1.0 / kpy if kpy > 0.0 else 0.0
     inv_kh = 1.0 / kh
+    has_x = gx > 0.0 or kpx > 0.0
+    has_y = gy > 0.0 or kpy > 0.0
+    # a link part of zero stiffness keeps no rest offset: it follows
+    fix_x = inv_gx == 0.0 or inv_kpx == 0.0
+    fix_y = inv_gy == 0.0 or inv_kpy == 0.0
+    top = nl - 1
     bad = -1
-    m_h = m / h
-    # the world's force on the soil, summed in registers (not through diag)
-    dwx = 0.0; dwy = 0.0; dwz = 0.0
-    bufn[:, :, :] = 0.0
-    lf[:, :] = 0.0
+    dgx = 0.0; dgy = 0.0; dgz = 0.0
+    # the active domain (indices known non-negative, so that loops vectorise)
+    j0 = max(j0, 0); j1 = min(j1, ny)
+    i0 = max(i0, 0); i1 = min(i1, nx)
+    if j0 >= j1 or i0 >= i1:
+        return bad
+    ui0 = np.uint64(i0); ui1 = np.uint64(i1)
+    uix1 = np.uint64(i1 - 1)                 # x-links (i, i+1) for i < i1 - 1
+    # bufc: forces on the row (planes 0-2), anchor damping factors (3, 4).
+    # bufn: the y-links' reactions on the row, then on the next (1, 2); a
+    # layer's parent-link reaction on the layer below (0, 3, 4), then the
+    # speeds (0). lf: x-link forces, lf[:, i+1] on link (i, i+1)
+    for i in range(ui0, ui1 + _U1):
+        lf[0, i] = 0.0            # no link past the edges (nor any without x-links)
+    for i in range(ui0, ui1 + _U1):
+        lf[1, i] = 0.0
+    for a in range(1, 3):
+        for l in range(nl):
+            for i in range(ui0, ui1):
+                bufn[a, l, i] = 0.0   # nothing before the first row
     for j in range(j0, j1):
-        # rows roll: the y-link reactions gathered for this row become
-        # current, and the other buffer starts the next row empty
-        bufc, bufn = bufn, bufc
-        for a in range(3):
-            for l in range(nl):
-                for i in range(i0, i1):
-                    bufn[a, l, i] = 0.0
+        ylinks = has_y and j + 1 < j1
+        flat = True
+        ncontact = 0
+        nstale = 0
         for l in range(nl):
-            # --- x-links (i, i+1): link force into lf[:, i+1], then gather
-            if gx > 0.0 or kpx > 0.0:
-                for i in range(i0, i1 - 1):
-                    dz = uz[l, j, i + 1] - uz[l, j, i]
-                    fe = gx * (dz - px[l, j, i])
-                    hm = H[l, j, i] if H[l, j, i] > H[l, j, i + 1] else H[l, j, i + 1]
-                    fcap = capx * hm
-                    if fe > fcap:
-                        fe = fcap
-                    elif fe < -fcap:
-                        fe = -fcap
-                    px[l, j, i] = dz - fe * inv_gx
-                    lf[0, i + 1] = fe + cdx * (vz[l, j, i + 1] - vz[l, j, i])
-                    dd = ux[l, j, i + 1] - ux[l, j, i]
-                    fp = kpx * (dd - hx[l, j, i])
-                    if fp > hcapx:
-                        fp = hcapx
-                    elif fp < -hcapx:
-                        fp = -hcapx
-                    hx[l, j, i] = dd - fp * inv_kpx
-                    lf[1, i + 1] = fp
-                for i in range(i0, i1):
-                    bufc[2, l, i] += lf[0, i + 1] - lf[0, i]
-                    bufc[0, l, i] += lf[1, i + 1] - lf[1, i]
-            # --- y-links (j, j+1)
-            if j + 1 < j1 and (gy > 0.0 or kpy > 0.0):
-                for i in range(i0, i1):
-                    dz = uz[l, j + 1, i] - uz[l, j, i]
-                    fe = gy * (dz - py[l, j, i])
-                    hm = H[l, j, i] if H[l, j, i] > H[l, j + 1, i] else H[l, j + 1, i]
-                    fcap = capy * hm
-                    if fe > fcap:
-                        fe = fcap
-                    elif fe < -fcap:
-                        fe = -fcap
-                    py[l, j, i] = dz - fe * inv_gy
-                    f = fe + cdy * (vz[l, j + 1, i] - vz[l, j, i])
-                    bufc[2, l, i] += f
-                    bufn[2, l, i] -= f
-                    dd = uy[l, j + 1, i] - uy[l, j, i]
-                    fp = kpy * (dd - hy[l, j, i])
-                    if fp > hcapy:
-                        fp = hcapy
-                    elif fp < -hcapy:
-                        fp = -hcapy
-                    hy[l, j, i] = dd - fp * inv_kpy
-                    bufc[1, l, i] += fp
-                    bufn[1, l, i] -= fp
-        # --- parent links (anchor for layer 0): compression + shear
-        for l in range(nl):
-            kv = kv_l[l]
-            inv_kv = 1.0 / kv
-            kpa = kphia_l[l]
-            pre = preload_l[l]
-            for i in range(i0, i1):
-                n0 = nrm[0, j, i]; n1 = nrm[1, j, i]; n2 = nrm[2, j, i]
-                if l > 0:
-                    rx = ux[l, j, i] - ux[l - 1, j, i]
-                    ry = uy[l, j, i] - uy[l - 1, j, i]
-                    rz = uz[l, j, i] - uz[l - 1, j, i]
-                else:
-                    rx = ux[l, j, i]; ry = uy[l, j, i]; rz = uz[l, j, i]
-                w = -(rx * n0 + ry * n1 + rz * n2)       # sinkage along the normal
-                s = S[l, j, i]
-                e = E[l, j, i]
-                fe = kv * (w - s - e)
-                qc = kpa * H[l, j, i]
-                capij = cap[l, j, i]
-                # viscosity belongs to the elastic branch: a yielding link is
-                # rate-independent (ideal plasticity), so its damper is off
-                bufc[3, l, i] = dampv
-                bufc[4, l, i] = damph
-                if fe > qc:
-                    # plastic compaction along the hardening curve, until the
-                    # soil depth is used up (then the substratum carries it)
-                    s_new = w - e - qc * inv_kv
-                    if s_new >= capij - e:
-                        s_new = capij - e
-                        fe = kv * (w - s_new - e)
+            # --- x-links (i, i+1): the elastic ones here, the yielding counted
+            # and their rest offsets moved below. The surface's loop also
+            # counts the row's contacts and its stale contact forces.
+            nyield = 0
+            if has_x and l == top:
+                for i in range(ui0, uix1):
+                    fz, fx, n = _link(uz[l, j, i + _U1] - uz[l, j, i], px[l, j, i], H[l, j, i],
+                                      H[l, j, i + _U1], vz[l, j, i + _U1] - vz[l, j, i],
+                                      ux[l, j, i + _U1] - ux[l, j, i], hx[l, j, i], xk)
+                    lf[0, i + _U1] = fz; lf[1, i + _U1] = fx
+                    nyield += n
+                    ncontact += ck[j, i] > 0.0
+                    nstale += fc[j, i] != 0.0
+                ncontact += ck[j, i1 - 1] > 0.0
+                nstale += fc[j, i1 - 1] != 0.0
+            elif has_x:
+                for i in range(ui0, uix1):
+                    fz, fx, n = _link(uz[l, j, i + _U1] - uz[l, j, i], px[l, j, i], H[l, j, i],
+                                      H[l, j, i + _U1], vz[l, j, i + _U1] - vz[l, j, i],
+                                      ux[l, j, i + _U1] - ux[l, j, i], hx[l, j, i], xk)
+                    lf[0, i + _U1] = fz; lf[1, i + _U1] = fx
+                    nyield += n
+            elif l == top:
+                for i in range(ui0, ui1):
+                    ncontact += ck[j, i] > 0.0
+                    nstale += fc[j, i] != 0.0
+            if has_x and (nyield > 0 or fix_x):
+                for i in range(ui0, uix1):
+                    px[l, j, i], hx[l, j, i] = _link_offsets(
+                        uz[l, j, i + _U1] - uz[l, j, i], px[l, j, i], H[l, j, i], H[l, j, i + _U1],
+                        ux[l, j, i + _U1] - ux[l, j, i], hx[l, j, i], xk, inv_gx, inv_kpx)
+            # --- y-links (j, j+1): the row's forces start from the reactions
+            # of the links to the row before; the links' own reactions wait
+            # in their place for the next row
+            nyield = 0
+            if ylinks:
+                for i in range(ui0, ui1):
+                    fz, fy, n = _link(uz[l, j + 1, i] - uz[l, j, i], py[l, j, i], H[l, j, i],
+                                      H[l, j + 1, i], vz[l, j + 1, i] - vz[l, j, i],
+                                      uy[l, j + 1, i] - uy[l, j, i], hy[l, j, i], yk)
+                    bufc[1, l, i] = bufn[1, l, i] + fy
+                    bufc[2, l, i] = bufn[2, l, i] + fz
+                    bufn[1, l, i] = -fy
+                    bufn[2, l, i] = -fz
+                    nyield += n
+            else:
+                for i in range(ui0, ui1):
+                    bufc[1, l, i] = bufn[1, l, i]
+                    bufc[2, l, i] = bufn[2, l, i]
+            if ylinks and (nyield > 0 or fix_y):
+                for i in range(ui0, ui1):
+                    py[l, j, i], hy[l, j, i] = _link_offsets(
+                        uz[l, j + 1, i] - uz[l, j, i], py[l, j, i], H[l, j, i], H[l, j + 1, i],
+                        uy[l, j + 1, i] - uy[l, j, i], hy[l, j, i], yk, inv_gy, inv_kpy)
+            # --- parent link (anchor for layer 0, node below otherwise), with
+            # the x-links gathered: the elastic ones here, the others marked.
+            # A surface mass resting on the rock under a body has the rock's
+            # load on its shear plane too: marked as well, when in contact.
+            law = (kv_l[l], kphia_l[l], preload_l[l], tensa, coha, tanphi, kh)
+            rockload = l == top and ncontact > 0
+            nplastic = 0
+            nflat = 0
+            if l == 0:
+                for i in range(ui0, ui1):
+                    n0 = nrm[0, j, i]; n1 = nrm[1, j, i]; n2 = nrm[2, j, i]
+                    ok, fx, fy, fz = _parent_elastic(ux[0, j, i], uy[0, j, i], uz[0, j, i],
+                                                     n0, n1, n2, S[0, j, i], E[0, j, i],
+                                                     H[0, j, i], law)
+                    if rockload:
+                        ok = ok & ~((ck[j, i] > 0.0) & (uz[0, j, i] <= floor[0, j, i]))
+                    fx = fx if ok else 0.0; fy = fy if ok else 0.0; fz = fz if ok else 0.0
+                    bufc[0, 0, i] = (lf[1, i + _U1] - lf[1, i]) + fx
+                    bufc[1, 0, i] += fy
+                    bufc[2, 0, i] += (lf[0, i + _U1] - lf[0, i]) + fz
+                    bufc[3, 0, i] = dampv if ok else _PLASTIC
+                    dgx += fx; dgy += fy; dgz += fz
+                    nplastic += not ok
+                    nflat += (n0 == 0.0) & (n1 == 0.0) & (n2 == 1.0)
+            else:
+                # its reaction on the node below waits in bufn[3:5], bufn[0]
+                for i in range(ui0, ui1):
+                    n0 = nrm[0, j, i]; n1 = nrm[1, j, i]; n2 = nrm[2, j, i]
+                    ok, fx, fy, fz = _parent_elastic(
+                        ux[l, j, i] - ux[l - 1, j, i], uy[l, j, i] - uy[l - 1, j, i],
+                        uz[l, j, i] - uz[l - 1, j, i], n0, n1, n2, S[l, j, i], E[l, j, i],
+                        H[l, j, i], law)
+                    if rockload:
+                        ok = ok & ~((ck[j, i] > 0.0) & (uz[l, j, i] <= floor[l, j, i]))
+                    fx = fx if ok else 0.0; fy = fy if ok else 0.0; fz = fz if ok else 0.0
+                    bufc[0, l, i] = (lf[1, i + _U1] - lf[1, i]) + fx
+                    bufc[1, l, i] += fy
+                    bufc[2, l, i] += (lf[0, i + _U1] - lf[0, i]) + fz
+                    bufc[3, l, i] = dampv if ok else _PLASTIC
+                    bufn[0, l, i] = fx; bufn[3, l, i] = fy; bufn[4, l, i] = fz
+                    nplastic += not ok
+                    nflat += (n0 == 0.0) & (n1 == 0.0) & (n2 == 1.0)
+                for i in range(ui0, ui1):
+                    bufc[0, l - 1, i] -= bufn[0, l, i]
+                    bufc[1, l - 1, i] -= bufn[3, l, i]
+                    bufc[2, l - 1, i] -= bufn[4, l, i]
+            flat = flat and nflat == i1 - i0
+            if nplastic > 0:
+                # the parent links that yield or slip, in full (scalar)
+                kv = kv_l[l]
+                kpa = kphia_l[l]
+                pre = preload_l[l]
+                inv_kv = 1.0 / kv
+                for i in range(ui0, ui1):
+                    if bufc[3, l, i] != _PLASTIC:
+                        continue
+                    n0 = nrm[0, j, i]; n1 = nrm[1, j, i]; n2 = nrm[2, j, i]
+                    if l > 0:
+                        rx = ux[l, j, i] - ux[l - 1, j, i]
+                        ry = uy[l, j, i] - uy[l - 1, j, i]
+                        rz = uz[l, j, i] - uz[l - 1, j, i]
                     else:
-                        fe = qc
-                        bufc[3, l, i] = 1.0
-                    S[l, j, i] = s_new
-                    H[l, j, i] = _hvar(s_new, n_exp, s0, expo)
-                elif fe < -tensa:
-                    fe = -tensa
-                    s_new = w - e + tensa * inv_kv
-                    S[l, j, i] = s_new
-                    H[l, j, i] = _hvar(s_new, n_exp, s0, expo)
-                fn = pre * n2 + fe
-                # tangential displacement and Mohr–Coulomb cap
-                tx = rx + w * n0; ty = ry + w * n1; tz = rz + w * n2
-                tn2 = tx * tx + ty * ty + tz * tz
-                # normal stress on the shear plane: the anchor's, plus, for a
-                # surface mass resting on the rock, the load the rock carries
-                # (the contact's last force, which then goes to the floor)
-                sig = fn
-                if l == nl - 1 and uz[l, j, i] <= floor[l, j, i] and ck[j, i] > 0.0:
-                    sig += fc[j, i] * (-cn[2, j, i] if cn[2, j, i] < 0.0 else 0.0)
-                capt = coha + (sig if sig > 0.0 else 0.0) * tanphi
-                if kh * kh * tn2 > capt * capt:
-                    tn = math.sqrt(tn2)
-                    d_slip = tn - capt * inv_kh
-                    sc = d_slip / tn
-                    # material flows past: move the node back to the yield surface
-                    ux[l, j, i] -= tx * sc; uy[l, j, i] -= ty * sc; uz[l, j, i] -= tz * sc
-                    tx -= tx * sc; ty -= ty * sc; tz -= tz * sc
-                    bufc[4, l, i] = 1.0
-                    slip[l, j, i] += d_slip
-                    # excavation: the slip carries soil away, the surface (and
-                    # the mass with it) drops, the compression stays as it was
-                    room = capij - S[l, j, i] - e
-                    de = dig * d_slip
-                    de = de if de < room else (room if room > 0.0 else 0.0)
-                    E[l, j, i] = e + de
-                    ux[l, j, i] -= de * n0; uy[l, j, i] -= de * n1; uz[l, j, i] -= de * n2
-                fx = fn * n0 - kh * tx
-                fy = fn * n1 - kh * ty
-                fz = fn * n2 - kh * tz
-                bufc[0, l, i] += fx; bufc[1, l, i] += fy; bufc[2, l, i] += fz
-                if l > 0:
-                    bufc[0, l - 1, i] -= fx; bufc[1, l - 1, i] -= fy; bufc[2, l - 1, i] -= fz
-                else:
-                    dwx += fx; dwy += fy; dwz += fz
-        # --- integrate the row
-        top = nl - 1
+                        rx = ux[l, j, i]; ry = uy[l, j, i]; rz = uz[l, j, i]
+                    w = -(rx * n0 + ry * n1 + rz * n2)       # sinkage along the normal
+                    s = S[l, j, i]
+                    e = E[l, j, i]
+                    fe = kv * (w - s - e)
+                    qc = kpa * H[l, j, i]
+                    capij = cap[l, j, i]
+                    # viscosity belongs to the elastic branch: a yielding link is
+                    # rate-independent (ideal plasticity), so its damper is off
+                    dv = dampv
+                    dh = damph
+                    if fe > qc:
+                        # plastic compaction along the hardening curve, until the
+                        # soil depth is used up (then the substratum carries it)
+                        s_new = w - e - qc * inv_kv
+                        if s_new >= capij - e:
+                            s_new = capij - e
+                            fe = kv * (w - s_new - e)
+                        else:
+                            fe = qc
+                            dv = 1.0
+                        S[l, j, i] = s_new
+                        H[l, j, i] = _hvar(s_new, n_exp, s0, expo)
+                    elif fe < -tensa:
+                        fe = -tensa
+                        s_new = w - e + tensa * inv_kv
+                        S[l, j, i] = s_new
+                        H[l, j, i] = _hvar(s_new, n_exp, s0, expo)
+                    fn = pre * n2 + fe
+                    # tangential displacement and Mohr–Coulomb cap
+                    tx = rx + w * n0; ty = ry + w * n1; tz = rz + w * n2
+                    tn2 = tx * tx + ty * ty + tz * tz
+                    # normal stress on the shear plane: the anchor's, plus, for a
+                    # surface mass resting on the rock, the load the rock carries
+                    # (the contact's last force, which then goes to the floor)
+                    sig = fn
+                    if l == top and uz[l, j, i] <= floor[l, j, i] and ck[j, i] > 0.0:
+                        sig += fc[j, i] * (-cn[2, j, i] if cn[2, j, i] < 0.0 else 0.0)
+                    capt = coha + (sig if sig > 0.0 else 0.0) * tanphi
+                    if kh * kh * tn2 > capt * capt:
+                        tn = math.sqrt(tn2)
+                        d_slip = tn - capt * inv_kh
+                        sc = d_slip / tn
+                        # material flows past: move the node back to the yield surface
+                        ux[l, j, i] -= tx * sc; uy[l, j, i] -= ty * sc; uz[l, j, i] -= tz * sc
+                        tx -= tx * sc; ty -= ty * sc; tz -= tz * sc
+                        dh = 1.0
+                        slip[l, j, i] += d_slip
+                        # excavation: the slip carries soil away, the surface (and
+                        # the mass with it) drops, the compression stays as it was
+                        room = capij - S[l, j, i] - e
+                        de = dig * d_slip
+                        de = de if de < room else (room if room > 0.0 else 0.0)
+                        E[l, j, i] = e + de
+                        ux[l, j, i] -= de * n0; uy[l, j, i] -= de * n1; uz[l, j, i] -= de * n2
+                    fx = fn * n0 - kh * tx
+                    fy = fn * n1 - kh * ty
+                    fz = fn * n2 - kh * tz
+                    bufc[0, l, i] += fx; bufc[1, l, i] += fy; bufc[2, l, i] += fz
+                    bufc[3, l, i] = -dv; bufc[4, l, i] = dh
+                    if l > 0:
+                        bufc[0, l - 1, i] -= fx; bufc[1, l - 1, i] -= fy; bufc[2, l - 1, i] -= fz
+                    else:
+                        dgx += fx; dgy += fy; dgz += fz
+        # --- integrate the row, layer by layer: velocity (explicit forces,
+        # the contact, the anchors' viscosity), position, the substratum;
+        # the speeds go to bufn[0] for the divergence check
+        nbad = 0
         for l in range(nl):
-            for i in range(i0, i1):
-                ax = bufc[0, l, i] * inv_m
-                ay = bufc[1, l, i] * inv_m
-                az = bufc[2, l, i] * inv_m - g
-                if l == top:
-                    ax += fext[0, j, i] * inv_m
-                    ay += fext[1, j, i] * inv_m
-                    az += fext[2, j, i] * inv_m
-                wx = vx[l, j, i] + h * ax
-                wy = vy[l, j, i] + h * ay
-                wz = vz[l, j, i] + h * az
-                fc[j, i] = 0.0 if l == top else fc[j, i]
-                if l == top and ck[j, i] > 0.0:
+            if l < top:
+                for i in range(ui0, ui1):
+                    wx = vx[l, j, i] + h * (bufc[0, l, i] * inv_m)
+                    wy = vy[l, j, i] + h * (bufc[1, l, i] * inv_m)
+                    wz = vz[l, j, i] + h * (bufc[2, l, i] * inv_m - g)
+                    qx, qy, qz = _damp(wx, wy, wz, nrm[0, j, i], nrm[1, j, i], nrm[2, j, i],
+                                       bufc[3, l, i], bufc[4, l, i], damph, False)
+                    zn, qx, qy, qz = _move(uz[l, j, i], qx, qy, qz, floor[l, j, i],
+                                           cap[l, j, i] <= 0.0, h)
+                    dgx += (qx - wx) * m_h; dgy += (qy - wy) * m_h; dgz += (qz - wz) * m_h
+                    ux[l, j, i] += h * qx; uy[l, j, i] += h * qy; uz[l, j, i] = zn
+                    vx[l, j, i] = qx; vy[l, j, i] = qy; vz[l, j, i] = qz
+                    sp = abs(qx) + abs(qy) + abs(qz)
+                    bufn[0, l, i] = sp
+                    nbad += not (sp < vmax)
+            elif ncontact > 0:
+                # a row touching a body, node by node as in the plain loop
+                for i in range(ui0, ui1):
+                    wx = vx[l, j, i] + h * (bufc[0, l, i] * inv_m + fext[0, j, i] * inv_m)
+                    wy = vy[l, j, i] + h * (bufc[1, l, i] * inv_m + fext[1, j, i] * inv_m)
+                    wz = vz[l, j, i] + h * (bufc[2, l, i] * inv_m - g + fext[2, j, i] * inv_m)
                     # contact first, on the undamped velocity: backward Euler
                     # on the penetration along the contact normal
-                    kc = ck[j, i]
-                    c0 = cn[0, j, i]; c1 = cn[1, j, i]; c2 = cn[2, j, i]
-                    qn = wx * c0 + wy * c1 + wz * c2
-                    a = h * (h * kc + cc[j, i])
-                    qn_new = (m * qn + h * kc * cpen[j, i] + a * cvn[j, i]) / (m + a)
-                    fcn = m * (qn_new - qn) / h
-                    if fcn > 0.0:            # repulsive only: otherwise no contact
-                        fc[j, i] = fcn
-                        dq = qn_new - qn
-                        wx += dq * c0; wy += dq * c1; wz += dq * c2
-                # then the viscosity of the anchors, implicit (unconditionally
-                # stable); the contact answers it at the next step
-                n0 = nrm[0, j, i]; n1 = nrm[1, j, i]; n2 = nrm[2, j, i]
-                vn = wx * n0 + wy * n1 + wz * n2
-                vnd = vn * bufc[3, l, i]
-                dh = bufc[4, l, i]
-                qx = (wx - vn * n0) * dh + vnd * n0
-                qy = (wy - vn * n1) * dh + vnd * n1
-                qz = (wz - vn * n2) * dh + vnd * n2
-                zn = uz[l, j, i] + h * qz
-                rock = cap[l, j, i] <= 0.0
-                if zn < floor[l, j, i] or rock:
-                    # the rigid substratum: no soil below it. Where the soil
-                    # depth is zero the mass is the rock itself and stays put.
-                    if rock:
-                        zn = uz[l, j, i]
-                        qx = 0.0; qy = 0.0; qz = 0.0
-                    else:
-                        zn = floor[l, j, i]
-                        if qz < 0.0:
-                            qz = 0.0
-                    if l == top and ck[j, i] > 0.0:
+                    wx, wy, wz, fc[j, i] = _contact(wx, wy, wz, ck[j, i], cn[0, j, i], cn[1, j, i],
+                                                    cn[2, j, i], cc[j, i], cpen[j, i], cvn[j, i], h, m)
+                    # then the viscosity of the anchors, implicit (unconditionally
+                    # stable); the contact answers it at the next step
+                    qx, qy, qz = _damp(wx, wy, wz, nrm[0, j, i], nrm[1, j, i], nrm[2, j, i],
+                                       bufc[3, l, i], bufc[4, l, i], damph, False)
+                    rock = cap[l, j, i] <= 0.0
+                    on_rock = rock or uz[l, j, i] + h * qz < floor[l, j, i]
+                    zn, qx, qy, qz = _move(uz[l, j, i], qx, qy, qz, floor[l, j, i], rock, h)
+                    if on_rock and ck[j, i] > 0.0:
                         # a body pressing a mass that lies on the rock presses
                         # the rock: the mass does not move, so the contact is
                         # its penalty on the body's motion, and the rock's
@@ -305,17 +489,55 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
                             wx += dfr * cn[0, j, i] * h * inv_m
                             wy += dfr * cn[1, j, i] * h * inv_m
                             wz += dfr * cn[2, j, i] * h * inv_m
-                # what the fixed world did to the soil (anchors' viscosity, rock)
-                dwx += (qx - wx) * m_h
-                dwy += (qy - wy) * m_h
-                dwz += (qz - wz) * m_h
-                wx = qx; wy = qy; wz = qz
-                ux[l, j, i] += h * wx
-                uy[l, j, i] += h * wy
-                uz[l, j, i] = zn
-                vx[l, j, i] = wx; vy[l, j, i] = wy; vz[l, j, i] = wz
-                sp = abs(wx) + abs(wy) + abs(wz)
-                if not (sp < vmax) and bad < 0:
-                    bad = (l * ny + j) * nx + i
-    diag[0] += dwx; diag[1] += dwy; diag[2] += dwz
+                    dgx += (qx - wx) * m_h; dgy += (qy - wy) * m_h; dgz += (qz - wz) * m_h
+                    ux[l, j, i] += h * qx; uy[l, j, i] += h * qy; uz[l, j, i] = zn
+                    vx[l, j, i] = qx; vy[l, j, i] = qy; vz[l, j, i] = qz
+                    sp = abs(qx) + abs(qy) + abs(qz)
+                    bufn[0, l, i] = sp
+                    nbad += not (sp < vmax)
+            elif flat:
+                for i in range(ui0, ui1):
+                    wx = vx[l, j, i] + h * (bufc[0, l, i] * inv_m + fext[0, j, i] * inv_m)
+                    wy = vy[l, j, i] + h * (bufc[1, l, i] * inv_m + fext[1, j, i] * inv_m)
+                    wz = vz[l, j, i] + h * (bufc[2, l, i] * inv_m - g + fext[2, j, i] * inv_m)
+                    qx, qy, qz = _damp(wx, wy, wz, 0.0, 0.0, 1.0,
+                                       bufc[3, l, i], bufc[4, l, i], damph, True)
+                    zn, qx, qy, qz = _move(uz[l, j, i], qx, qy, qz, floor[l, j, i],
+                                           cap[l, j, i] <= 0.0, h)
+                    dgx += (qx - wx) * m_h; dgy += (qy - wy) * m_h; dgz += (qz - wz) * m_h
+                    ux[l, j, i] += h * qx; uy[l, j, i] += h * qy; uz[l, j, i] = zn
+                    vx[l, j, i] = qx; vy[l, j, i] = qy; vz[l, j, i] = qz
+                    sp = abs(qx) + abs(qy) + abs(qz)
+                    bufn[0, l, i] = sp
+                    nbad += not (sp < vmax)
+            else:
+                for i in range(ui0, ui1):
+                    wx = vx[l, j, i] + h * (bufc[0, l, i] * inv_m + fext[0, j, i] * inv_m)
+                    wy = vy[l, j, i] + h * (bufc[1, l, i] * inv_m + fext[1, j, i] * inv_m)
+                    wz = vz[l, j, i] + h * (bufc[2, l, i] * inv_m - g + fext[2, j, i] * inv_m)
+                    qx, qy, qz = _damp(wx, wy, wz, nrm[0, j, i], nrm[1, j, i], nrm[2, j, i],
+                                       bufc[3, l, i], bufc[4, l, i], damph, False)
+                    zn, qx, qy, qz = _move(uz[l, j, i], qx, qy, qz, floor[l, j, i],
+                                           cap[l, j, i] <= 0.0, h)
+                    dgx += (qx - wx) * m_h; dgy += (qy - wy) * m_h; dgz += (qz - wz) * m_h
+                    ux[l, j, i] += h * qx; uy[l, j, i] += h * qy; uz[l, j, i] = zn
+                    vx[l, j, i] = qx; vy[l, j, i] = qy; vz[l, j, i] = qz
+                    sp = abs(qx) + abs(qy) + abs(qz)
+                    bufn[0, l, i] = sp
+                    nbad += not (sp < vmax)
+        if ncontact == 0 and nstale > 0:
+            for i in range(ui0, ui1):
+                fc[j, i] = 0.0
+        if nbad > 0 and bad < 0:
+            # the first diverged node, in the order of the plain loop
+            for l in range(nl):
+                for i in range(i0, i1):
+                    if not (bufn[0, l, i] < vmax):
+                        bad = (l * ny + j) * nx + i
+                        break
+                if bad >= 0:
+                    break
+    diag[0] += dgx
+    diag[1] += dgy
+    diag[2] += dgz
     return bad
