@@ -1,0 +1,74 @@
+"""Smoke test of train/: a few hundred PPO steps with 2 workers, save,
+reload, seeded evaluation with metrics and a video; the scripted baselines."""
+import importlib.util
+import json
+import pathlib
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("torch")
+pytest.importorskip("yaml")
+
+
+def _script(name):
+    path = ROOT / "train" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"mjsoil_train_{name}", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+SMALL_PPO = """
+ppo:
+  env_kwargs: {task: traverse, goal_distance: 0.6}
+  n_timesteps: 256
+  n_envs: 2
+  normalize: true
+  policy: MlpPolicy
+  n_steps: 64
+  batch_size: 64
+  n_epochs: 2
+  policy_kwargs: {net_arch: [16, 16]}
+"""
+
+
+def test_train_save_reload_evaluate(tmp_path):
+    cfg = tmp_path / "small.yaml"
+    cfg.write_text(SMALL_PPO)
+    out = tmp_path / "run"
+    train = _script("train")
+    s = train.main(["--task", "traverse", "--algo", "ppo", "--config", str(cfg), "--n-envs", "2",
+                    "--out", str(out), "--no-progress", "--checkpoint-freq", "128", "--seed", "3"])
+    assert s["timesteps_done"] >= 256
+    for f in ("model.zip", "vecnormalize.pkl", "config.json", "train_summary.json", "monitor.csv"):
+        assert (out / f).is_file(), f
+    assert list((out / "checkpoints").glob("model_*_steps.zip"))
+    assert list((out / "tb").rglob("events.out.tfevents.*"))
+
+    ev = _script("evaluate")
+    kw = json.dumps({"max_episode_steps": 12})
+    m = ev.main(["--model", str(out / "model.zip"), "--episodes", "2", "--seed", "7",
+                 "--out", str(tmp_path / "eval"), "--env-kwargs", kw, "--video-size", "64x48"])
+    assert (tmp_path / "eval" / "metrics.json").is_file()
+    assert (tmp_path / "eval" / "video.mp4").stat().st_size > 0
+    saved = json.loads((tmp_path / "eval" / "metrics.json").read_text())
+    assert saved["summary"]["episodes"] == 2
+    assert [e["seed"] for e in saved["episodes"]] == [7, 8]
+    # evaluation is seeded: the same seeds give the same numbers
+    m2 = ev.main(["--model", str(out / "model.zip"), "--episodes", "1", "--seed", "7",
+                  "--out", str(tmp_path / "eval2"), "--env-kwargs", kw, "--no-video"])
+    assert m2["episodes"][0]["episode_return"] == m["episodes"][0]["episode_return"]
+
+
+def test_scripted_baselines_run():
+    b = _script("baselines")
+    assert set(b.baselines("climb")) == {"peristaltic", "peristaltic_pure", "wheels_only"}
+    r = b.evaluate_baseline("traverse", "constant_drive", episodes=1, env_kwargs=dict(goal_distance=0.4))
+    ep = r["episodes"][0]
+    assert ep["success"] and ep["distance_m"] >= 0.4 and ep["energy_J"] > 0
+    assert 0.0 <= ep["slip_mean"] < 0.5
+    with pytest.raises(ValueError, match="constant_drive"):
+        b.evaluate_baseline("traverse", "moonwalk", episodes=1)
