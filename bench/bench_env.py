@@ -3,7 +3,7 @@
     python bench/bench_env.py [--steps 600] [--workers 2]
 
 Measures env steps per second in one process and with ``--workers``
-SubprocVecEnv workers (SB3, forkserver), for
+SubprocVecEnv workers (SB3, fork), for
 
 * ``LooseSoilRover-v0`` (traverse: rover4 on dry sand, 20 Hz control, 25
   physics steps of 2 ms per env step), a fixed action (all wheels at 0.6,
@@ -75,7 +75,7 @@ def one_process(make, steps):
 
 def workers(make, steps, n):
     from stable_baselines3.common.vec_env import SubprocVecEnv
-    venv = SubprocVecEnv([make] * n, start_method="forkserver")
+    venv = SubprocVecEnv([make] * n, start_method="fork")
     venv.seed(0)
     venv.reset()
     probe = make()
