@@ -445,22 +445,9 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
         # the speeds go to bufn[0] for the divergence check
         nbad = 0
         for l in range(nl):
-            if l < top:
-                for i in range(ui0, ui1):
-                    wx = vx[l, j, i] + h * (bufc[0, l, i] * inv_m)
-                    wy = vy[l, j, i] + h * (bufc[1, l, i] * inv_m)
-                    wz = vz[l, j, i] + h * (bufc[2, l, i] * inv_m - g)
-                    qx, qy, qz = _damp(wx, wy, wz, nrm[0, j, i], nrm[1, j, i], nrm[2, j, i],
-                                       bufc[3, l, i], bufc[4, l, i], damph, False)
-                    zn, qx, qy, qz = _move(uz[l, j, i], qx, qy, qz, floor[l, j, i],
-                                           cap[l, j, i] <= 0.0, h)
-                    dgx += (qx - wx) * m_h; dgy += (qy - wy) * m_h; dgz += (qz - wz) * m_h
-                    ux[l, j, i] += h * qx; uy[l, j, i] += h * qy; uz[l, j, i] = zn
-                    vx[l, j, i] = qx; vy[l, j, i] = qy; vz[l, j, i] = qz
-                    sp = abs(qx) + abs(qy) + abs(qz)
-                    bufn[0, l, i] = sp
-                    nbad += not (sp < vmax)
-            elif ncontact > 0:
+            # the external force acts on the surface masses only
+            sf = inv_m if l == top else 0.0
+            if l == top and ncontact > 0:
                 # a row touching a body, node by node as in the plain loop
                 for i in range(ui0, ui1):
                     wx = vx[l, j, i] + h * (bufc[0, l, i] * inv_m + fext[0, j, i] * inv_m)
@@ -497,9 +484,9 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
                     nbad += not (sp < vmax)
             elif flat:
                 for i in range(ui0, ui1):
-                    wx = vx[l, j, i] + h * (bufc[0, l, i] * inv_m + fext[0, j, i] * inv_m)
-                    wy = vy[l, j, i] + h * (bufc[1, l, i] * inv_m + fext[1, j, i] * inv_m)
-                    wz = vz[l, j, i] + h * (bufc[2, l, i] * inv_m - g + fext[2, j, i] * inv_m)
+                    wx = vx[l, j, i] + h * (bufc[0, l, i] * inv_m + fext[0, j, i] * sf)
+                    wy = vy[l, j, i] + h * (bufc[1, l, i] * inv_m + fext[1, j, i] * sf)
+                    wz = vz[l, j, i] + h * (bufc[2, l, i] * inv_m - g + fext[2, j, i] * sf)
                     qx, qy, qz = _damp(wx, wy, wz, 0.0, 0.0, 1.0,
                                        bufc[3, l, i], bufc[4, l, i], damph, True)
                     zn, qx, qy, qz = _move(uz[l, j, i], qx, qy, qz, floor[l, j, i],
@@ -512,9 +499,9 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
                     nbad += not (sp < vmax)
             else:
                 for i in range(ui0, ui1):
-                    wx = vx[l, j, i] + h * (bufc[0, l, i] * inv_m + fext[0, j, i] * inv_m)
-                    wy = vy[l, j, i] + h * (bufc[1, l, i] * inv_m + fext[1, j, i] * inv_m)
-                    wz = vz[l, j, i] + h * (bufc[2, l, i] * inv_m - g + fext[2, j, i] * inv_m)
+                    wx = vx[l, j, i] + h * (bufc[0, l, i] * inv_m + fext[0, j, i] * sf)
+                    wy = vy[l, j, i] + h * (bufc[1, l, i] * inv_m + fext[1, j, i] * sf)
+                    wz = vz[l, j, i] + h * (bufc[2, l, i] * inv_m - g + fext[2, j, i] * sf)
                     qx, qy, qz = _damp(wx, wy, wz, nrm[0, j, i], nrm[1, j, i], nrm[2, j, i],
                                        bufc[3, l, i], bufc[4, l, i], damph, False)
                     zn, qx, qy, qz = _move(uz[l, j, i], qx, qy, qz, floor[l, j, i],
