@@ -69,5 +69,23 @@ def choice(name: str, value: Any, valid) -> Any:
     return value
 
 
+def substeps(dt, substeps, bound: float, what: str, detail: str = "", safety: float = 0.9):
+    """Validated ``(dt, substeps, h)`` for a step of ``dt`` [s] split into
+    ``substeps`` (None: the fewest that keep ``h`` within ``safety`` of the stability
+    ``bound`` [s]); forcing ``h`` above the bound is an error naming ``what``."""
+    import math
+    dt = positive("dt", dt, "s")
+    if substeps is None:
+        substeps = max(1, int(math.ceil(dt / (safety * bound) - 1e-12)))
+    substeps = positive_int("substeps", substeps)
+    h = dt / substeps
+    if h > bound:
+        raise ValueError(
+            f"dt/substeps = {h:.4g} s exceeds the {what}'s stability bound {bound:.4g} s"
+            f"{' (' + detail + ')' if detail else ''}; use substeps >= "
+            f"{int(math.ceil(dt / bound))}, or leave substeps=None")
+    return dt, substeps, h
+
+
 def _u(unit: str) -> str:
     return f" {unit}" if unit else ""

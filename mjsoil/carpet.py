@@ -310,16 +310,8 @@ class Carpet:
         """Advance by ``dt`` [s] in ``substeps`` equal steps (default: the
         fewest the stability bound allows). Forcing too few substeps is an
         error, not a silent change."""
-        dt = v.positive("dt", dt, "s")
-        if substeps is None:
-            substeps = self.substeps_for(dt)
-        substeps = v.positive_int("substeps", substeps)
-        h = dt / substeps
-        if h > self._dt_stable:
-            raise ValueError(
-                f"dt/substeps = {h:.4g} s exceeds the carpet's stability bound "
-                f"{self._dt_stable:.4g} s (omega_max = {self.model.omega_max():.4g} rad/s); "
-                f"use substeps >= {int(math.ceil(dt / self._dt_stable))}, or leave substeps=None")
+        dt, substeps, h = v.substeps(dt, substeps, self._dt_stable, "carpet",
+                                     f"omega_max = {self.model.omega_max():.4g} rad/s", SAFETY)
         self.world_force[:] = 0.0
         for _ in range(substeps):
             self._substep(h)

@@ -757,17 +757,10 @@ class RefinementSurface:
         ``(type, size, pos, mat[, vel])`` or a dict; None: no geoms). Returns
         ``(geom_force, geom_torque)``, each (G, 3) [N, N m], averaged over the
         substeps (also kept as attributes, with ``reaction_on_carpet``)."""
-        dt = v.positive("dt", dt, "s")
-        if substeps is None:
-            substeps = self.substeps_for(dt)
-        substeps = v.positive_int("substeps", substeps)
-        h = dt / substeps
-        if h > self._dt_stable:
-            raise ValueError(
-                f"dt/substeps = {h:.4g} s exceeds the refinement surface's stability bound "
-                f"{self._dt_stable:.4g} s (mass {self.model.mass:.4g} kg, lambda_max "
-                f"{self.model.lam_max:.5g}, contacts included); use substeps >= "
-                f"{int(math.ceil(dt / self._dt_stable))}, or leave substeps=None")
+        dt, substeps, h = v.substeps(
+            dt, substeps, self._dt_stable, "refinement surface",
+            f"mass {self.model.mass:.4g} kg, lambda_max {self.model.lam_max:.5g}, "
+            f"contacts included", SAFETY)
         self._advance(h, substeps, geoms)
         return self.geom_force, self.geom_torque
 
