@@ -27,7 +27,6 @@ from __future__ import annotations
 import fnmatch
 import math
 import time
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -36,6 +35,7 @@ from . import _validate as v
 from . import geometry as G
 from . import presets as _presets
 from . import terrain as _terrain
+from . import _mjc
 from ._numba import njit
 from .carpet import Carpet, SoilDivergenceError, SAFETY, carpet_region
 
@@ -44,42 +44,75 @@ PRIMITIVES = (G.SPHERE, G.CAPSULE, G.ELLIPSOID, G.CYLINDER, G.BOX)
 CONTACT_STIFFNESS_RATIO = 3.0
 #: tangential contact stiffness per area [Pa/m] as a multiple of k_horiz
 TANGENT_STIFFNESS_RATIO = 20.0
+BADQPOS = int(mujoco.mjtWarning.mjWARN_BADQPOS)
+BADQVEL = int(mujoco.mjtWarning.mjWARN_BADQVEL)
+BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 
 
 @njit
-def _contact_prepare(rects, nrect, grect, gtype, gsize, gpos, gmat, gvel, gomg, x, y,
+def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                      rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, h,
-                     dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias):
-    """Contacts of the surface masses inside the active domains with the
-    geoms: each geom is tested only on the masses of its own box, and the
-    deepest geom wins a mass. Normal law: written into the carpet's
-    implicit-contact arrays (``ck, cc, cn, cpen, cvn``). Tangential: an
-    elasto-plastic spring ``st`` [m] per mass that follows the relative
-    sliding, capped at ``mu`` times the normal force of the last substep;
-    its force goes to ``ft`` and the carpet's ``fext``, plus ``bias`` (ny, nx),
-    a vertical force from elsewhere (the refinement surface's reaction) [N]."""
-    for r in range(nrect):
-        for j in range(rects[r, 0], rects[r, 1]):
-            for i in range(rects[r, 2], rects[r, 3]):
-                dbest[j, i] = 0.0
-                ck[j, i] = -1.0               # marks "no geom yet"
-    for g in range(gtype.shape[0]):
-        if grect[g, 1] <= grect[g, 0]:
-            continue
+                     dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox):
+    """Contacts of the surface masses with the geoms, each geom tested only
+    on the masses of its own footprint ``grect`` (and, inside it, only where
+    the mass lies within the geom's bounding sphere); the deepest geom wins a
+    mass. Normal law: written into the carpet's implicit-contact arrays
+    (``ck, cc, cn, cpen, cvn``). Tangential: an elasto-plastic spring ``st``
+    [m] per mass that follows the relative sliding, capped at ``mu`` times the
+    normal force of the last substep; its force goes to ``ft`` and the
+    carpet's ``fext``, plus ``bias`` (ny, nx), a vertical force from elsewhere
+    (the refinement surface's reaction) [N].
+
+    ``dbest`` marks progress: 0 = not yet tested, < 0 = penetration of the
+    deepest geom so far, 1 = decided (footprints may overlap). ``cbox``
+    (G, 4) receives each geom's contact bounding box (rows j0:j1, columns
+    i0:i1; empty if it touches nothing)."""
+    ng = gtype.shape[0]
+    for g in range(ng):
+        cbox[g, 0] = 1 << 60; cbox[g, 1] = 0; cbox[g, 2] = 1 << 60; cbox[g, 3] = 0
         for j in range(grect[g, 0], grect[g, 1]):
             for i in range(grect[g, 2], grect[g, 3]):
-                px = x[i] + ux[j, i]
-                py = y[j] + uy[j, i]
-                pz = rest_top[j, i] + uz[j, i]
-                d, n0, n1, n2 = G.sdf_world(gtype[g], gsize[g], gpos[g], gmat[g], px, py, pz)
+                dbest[j, i] = 0.0
+                ck[j, i] = -1.0               # marks "no geom yet"
+    for g in range(ng):
+        # the geom's pose as scalars (no array views in the cell loop)
+        rb2 = grb[g] * grb[g]
+        t = gtype[g]
+        s0, s1, s2 = gsize[g, 0], gsize[g, 1], gsize[g, 2]
+        cx, cy, cz = gpos[g, 0], gpos[g, 1], gpos[g, 2]
+        m0, m1, m2, m3, m4, m5, m6, m7, m8 = (gmat[g, 0], gmat[g, 1], gmat[g, 2], gmat[g, 3],
+                                              gmat[g, 4], gmat[g, 5], gmat[g, 6], gmat[g, 7],
+                                              gmat[g, 8])
+        for j in range(grect[g, 0], grect[g, 1]):
+            for i in range(grect[g, 2], grect[g, 3]):
+                dx = x[i] + ux[j, i] - cx
+                dy = y[j] + uy[j, i] - cy
+                dz = rest_top[j, i] + uz[j, i] - cz
+                if dx * dx + dy * dy + dz * dz > rb2:
+                    continue                  # outside the bounding sphere: no contact
+                # signed distance in the geom's frame, normal back to the world
+                d, l0, l1, l2 = G.sdf_local(t, s0, s1, s2, m0 * dx + m3 * dy + m6 * dz,
+                                            m1 * dx + m4 * dy + m7 * dz,
+                                            m2 * dx + m5 * dy + m8 * dz)
                 if d < dbest[j, i]:
                     dbest[j, i] = d
                     ck[j, i] = g               # winner so far (decoded below)
-                    cn[0, j, i] = n0; cn[1, j, i] = n1; cn[2, j, i] = n2
-    for r in range(nrect):
-        for j in range(rects[r, 0], rects[r, 1]):
-            for i in range(rects[r, 2], rects[r, 3]):
+                    cn[0, j, i] = m0 * l0 + m1 * l1 + m2 * l2
+                    cn[1, j, i] = m3 * l0 + m4 * l1 + m5 * l2
+                    cn[2, j, i] = m6 * l0 + m7 * l1 + m8 * l2
+    for gg in range(ng):
+        for j in range(grect[gg, 0], grect[gg, 1]):
+            for i in range(grect[gg, 2], grect[gg, 3]):
+                if dbest[j, i] > 0.0:
+                    continue                  # decided under an overlapping footprint
                 g = int(ck[j, i])
+                d = dbest[j, i]
+                dbest[j, i] = 1.0
+                if g < 0 and cgeom[j, i] < 0:
+                    # still free (its tangential state was cleared on release)
+                    ck[j, i] = 0.0
+                    fext[2, j, i] = bias[j, i]
+                    continue
                 if g < 0:
                     ck[j, i] = 0.0
                     cgeom[j, i] = -1
@@ -97,9 +130,11 @@ def _contact_prepare(rects, nrect, grect, gtype, gsize, gpos, gmat, gvel, gomg, 
                 sx = gvel[g, 0] + wy * rz - wz * ry
                 sy = gvel[g, 1] + wz * rx - wx * rz
                 sz = gvel[g, 2] + wx * ry - wy * rx
+                cbox[g, 0] = min(cbox[g, 0], j); cbox[g, 1] = max(cbox[g, 1], j + 1)
+                cbox[g, 2] = min(cbox[g, 2], i); cbox[g, 3] = max(cbox[g, 3], i + 1)
                 ck[j, i] = kn * area
                 cc[j, i] = cn_visc * area
-                cpen[j, i] = -dbest[j, i]
+                cpen[j, i] = -d
                 cvn[j, i] = sx * b0 + sy * b1 + sz * b2
                 if cgeom[j, i] != g:
                     st[0, j, i] = 0.0; st[1, j, i] = 0.0; st[2, j, i] = 0.0
@@ -130,15 +165,20 @@ def _contact_prepare(rects, nrect, grect, gtype, gsize, gpos, gmat, gvel, gomg, 
 
 
 @njit
-def _contact_reaction(rects, nrect, gbody, xipos, x, y, rest_top, ux, uy, uz,
-                      cgeom, cn, fc, ft, wrench_body, wrench_geom, soil_force):
+def _contact_reaction(grect, gbody, xipos, x, y, rest_top, ux, uy, uz,
+                      cgeom, cn, fc, ft, dbest, wrench_body, wrench_geom, soil_force):
     """Sum, with opposite sign, every contact force applied to the soil into
     the wrench of its body about the body's centre of mass (and per geom
-    about the same point); ``soil_force`` gets the plain sum on the soil."""
-    for r in range(nrect):
-        j0, j1, i0, i1 = rects[r, 0], rects[r, 1], rects[r, 2], rects[r, 3]
-        for j in range(j0, j1):
-            for i in range(i0, i1):
+    about the same point); ``soil_force`` gets the plain sum on the soil.
+    Contacts lie inside the footprints; ``dbest`` (1 = not yet summed, set
+    by :func:`_contact_prepare`) keeps overlapping footprints from counting
+    a mass twice."""
+    for gg in range(grect.shape[0]):
+        for j in range(grect[gg, 0], grect[gg, 1]):
+            for i in range(grect[gg, 2], grect[gg, 3]):
+                if dbest[j, i] != 1.0:
+                    continue
+                dbest[j, i] = 2.0
                 g = cgeom[j, i]
                 if g < 0:
                     continue
@@ -159,31 +199,68 @@ def _contact_reaction(rects, nrect, gbody, xipos, x, y, rest_top, ux, uy, uz,
 
 
 @njit
-def _domains(gtype, gsize, gpos, gmat, gvel, reach_t, x0, y0, dx, dy, nx, ny, margin,
-             zmax_soil, grect, rects):
-    """Active domains. ``grect`` (G, 4): each geom's box (grown by how far it
-    can move in ``reach_t`` seconds) in grid indices (rows j0:j1, columns
-    i0:i1), clipped to the grid, empty for geoms whose box is above
-    ``zmax_soil``. ``rects``: those boxes plus ``margin`` cells, merged where
-    they overlap (the soil that is integrated). Returns their number."""
-    n = 0
+def _index_range(lo, hi, o, step, n):
+    """Grid indices [a, b) of the nodes o + k step within [lo, hi] grown by
+    a quarter cell (a mass stays within elastic reach, a few mm, of its node
+    in the plane: plastic shear lets material flow past it), clipped to 0..n."""
+    a = int(math.ceil((lo - o) / step - 0.25))
+    b = int(math.floor((hi - o) / step + 0.25)) + 1
+    return max(a, 0), min(b, n)
+
+
+@njit
+def _footprints(gtype, gsize, grb, gpos, gmat, gvel, reach_t, x0, y0, dx, dy, nx, ny,
+                zmax_soil, rest_top, uz, grect):
+    """``grect`` (G, 4): the grid cells (rows j0:j1, columns i0:i1) each geom
+    can touch during the step: its bounding box, grown by how far it moves
+    in ``reach_t`` seconds, cut to the part of its bounding sphere that
+    reaches below the highest soil surface there; empty for a geom above
+    the soil."""
     for g in range(gtype.shape[0]):
         grect[g, 0] = 0; grect[g, 1] = 0; grect[g, 2] = 0; grect[g, 3] = 0
         xmin, xmax, ymin, ymax, zmin, zmax = G.aabb(gtype[g], gsize[g], gpos[g], gmat[g])
         grow = reach_t * (abs(gvel[g, 0]) + abs(gvel[g, 1]) + abs(gvel[g, 2]))
         if zmin - grow > zmax_soil:
             continue
-        gi0 = int(math.floor((xmin - grow - x0) / dx))
-        gi1 = int(math.ceil((xmax + grow - x0) / dx)) + 1
-        gj0 = int(math.floor((ymin - grow - y0) / dy))
-        gj1 = int(math.ceil((ymax + grow - y0) / dy)) + 1
-        if gi1 <= 0 or gj1 <= 0 or gi0 >= nx or gj0 >= ny:
+        i0, i1 = _index_range(xmin - grow, xmax + grow, x0, dx, nx)
+        j0, j1 = _index_range(ymin - grow, ymax + grow, y0, dy, ny)
+        if i1 <= i0 or j1 <= j0:
             continue
-        grect[g, 0] = max(gj0, 0); grect[g, 1] = min(gj1, ny)
-        grect[g, 2] = max(gi0, 0); grect[g, 3] = min(gi1, nx)
-        i0 = max(gi0 - margin, 0); j0 = max(gj0 - margin, 0)
-        i1 = min(gi1 + margin, nx); j1 = min(gj1 + margin, ny)
-        rects[n, 0] = j0; rects[n, 1] = j1; rects[n, 2] = i0; rects[n, 3] = i1
+        # the highest soil surface under the box: only what of the geom lies
+        # below it (and the distance it may move) can touch the soil
+        ztop = -1e300
+        for j in range(j0, j1):
+            for i in range(i0, i1):
+                z = rest_top[j, i] + uz[j, i]
+                ztop = z if z > ztop else ztop
+        ztop += grow
+        if zmin > ztop:
+            continue
+        hz = gpos[g, 2] - ztop
+        if hz > 0.0:
+            # the bounding sphere cut at z = ztop: a disc of radius rxy
+            rxy = math.sqrt(max(grb[g] * grb[g] - hz * hz, 0.0))
+            i0, i1 = _index_range(max(xmin, gpos[g, 0] - rxy) - grow,
+                                  min(xmax, gpos[g, 0] + rxy) + grow, x0, dx, nx)
+            j0, j1 = _index_range(max(ymin, gpos[g, 1] - rxy) - grow,
+                                  min(ymax, gpos[g, 1] + rxy) + grow, y0, dy, ny)
+            if i1 <= i0 or j1 <= j0:
+                continue
+        grect[g, 0] = j0; grect[g, 1] = j1; grect[g, 2] = i0; grect[g, 3] = i1
+
+
+@njit
+def _domains(cbox, margin, ny, nx, rects):
+    """Active domains ``rects``: the masses in contact (each geom's contact
+    box ``cbox``) plus ``margin`` cells, merged where they overlap. Only they
+    are integrated: the rest of the soil is at rest and sleeps (a released
+    mass keeps its deformation). Returns their number."""
+    n = 0
+    for g in range(cbox.shape[0]):
+        if cbox[g, 1] <= cbox[g, 0]:
+            continue
+        rects[n, 0] = max(cbox[g, 0] - margin, 0); rects[n, 1] = min(cbox[g, 1] + margin, ny)
+        rects[n, 2] = max(cbox[g, 2] - margin, 0); rects[n, 3] = min(cbox[g, 3] + margin, nx)
         n += 1
     merged = True
     while merged:
@@ -204,13 +281,13 @@ def _domains(gtype, gsize, gpos, gmat, gvel, reach_t, x0, y0, dx, dy, nx, ny, ma
 
 
 @njit
-def _clear_stale(old, nold, new, nnew, ck, cgeom, st, ft, fext, bias):
-    """Masses that left every active domain lose their contact state."""
-    for r in range(nold):
+def _clear_stale(old, new, ck, cgeom, st, ft, fext, bias):
+    """Masses that left every footprint lose their contact state."""
+    for r in range(old.shape[0]):
         for j in range(old[r, 0], old[r, 1]):
             for i in range(old[r, 2], old[r, 3]):
                 inside = False
-                for q in range(nnew):
+                for q in range(new.shape[0]):
                     if new[q, 0] <= j < new[q, 1] and new[q, 2] <= i < new[q, 3]:
                         inside = True
                         break
@@ -220,6 +297,20 @@ def _clear_stale(old, nold, new, nnew, ck, cgeom, st, ft, fext, bias):
                     for a in range(3):
                         st[a, j, i] = 0.0; ft[a, j, i] = 0.0; fext[a, j, i] = 0.0
                     fext[2, j, i] = bias[j, i]
+
+
+@njit
+def _deepest(grect, cgeom, uz, owner, out):
+    """``out[k]``: the deepest sinkage ``-uz`` [m] of the masses in contact
+    with geoms of group k (``owner[g]`` = k, or -1 for none); contacts lie
+    inside the footprints ``grect``."""
+    out[:] = 0.0
+    for gg in range(grect.shape[0]):
+        for j in range(grect[gg, 0], grect[gg, 1]):
+            for i in range(grect[gg, 2], grect[gg, 3]):
+                g = cgeom[j, i]
+                if g >= 0 and owner[g] >= 0 and -uz[j, i] > out[owner[g]]:
+                    out[owner[g]] = -uz[j, i]
 
 
 @njit
@@ -245,61 +336,196 @@ def _geom_state(gids, gbody, rootid, geom_xpos, geom_xmat, cvel, subtree_com,
 
 
 @njit
-def _coupled_step(cs, x, y, rest_top, gids, gbody, rootid, geom_xpos, geom_xmat, cvel,
-                  subtree_com, xipos, gtype, gsize, gpos, gpos0, gmat, gvel, gomg,
-                  dt, substeps, area, kn, cn_visc, kt, ct_visc, mu, margin, zmax_soil, chain,
-                  grect, rects, old, nold, dbest, cgeom, st, ft, bias,
-                  wrench_body, wrench_geom, soil_force, world_force):
-    """One physics step of the soil under the bodies (DESIGN §3), after
-    ``mj_step1``: geom poses, active domains, then ``substeps`` times
-    contacts -> carpet -> reactions. Wrenches are averaged over the
-    substeps. Returns (number of domains, flat index of a diverged mass or -1)."""
+def _body_work(sb, rootid, cvel, xipos, subtree_com, twist, last_wrench, have, dt, body_work):
+    """Work [J] of the last step's soil wrenches on the bodies ``sb``, once
+    the step's end velocities are known (``cvel`` after ``mj_step1``): a
+    wrench is constant over a step, so its work is the wrench times the mean
+    of the twists at the step's start and end. ``twist`` (B, 6) keeps (linear
+    velocity at the centre of mass, angular velocity) for the next step."""
+    total = 0.0
+    for k in range(sb.shape[0]):
+        b = sb[k]; r = rootid[b]
+        wx, wy, wz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
+        rx = xipos[b, 0] - subtree_com[r, 0]
+        ry = xipos[b, 1] - subtree_com[r, 1]
+        rz = xipos[b, 2] - subtree_com[r, 2]
+        vx = cvel[b, 3] + wy * rz - wz * ry
+        vy = cvel[b, 4] + wz * rx - wx * rz
+        vz = cvel[b, 5] + wx * ry - wy * rx
+        if have:
+            p = (last_wrench[k, 0] * (twist[k, 0] + vx) + last_wrench[k, 1] * (twist[k, 1] + vy)
+                 + last_wrench[k, 2] * (twist[k, 2] + vz) + last_wrench[k, 3] * (twist[k, 3] + wx)
+                 + last_wrench[k, 4] * (twist[k, 4] + wy) + last_wrench[k, 5] * (twist[k, 5] + wz))
+            dw = 0.5 * p * dt
+            body_work[b] += dw
+            total += dw
+        twist[k, 0] = vx; twist[k, 1] = vy; twist[k, 2] = vz
+        twist[k, 3] = wx; twist[k, 4] = wy; twist[k, 5] = wz
+    return total
+
+
+# phases of the step timers (acc[T_*]) and the scalar settings (par[P_*], ipar[I_*])
+A_WORK, A_MUJOCO, A_CONTACT, A_CARPET, A_STEPS, A_MOTOR, A_REFINE = 0, 1, 2, 3, 4, 5, 6
+N_ACC = 7
+P_DT, P_AREA, P_KN, P_CN, P_KT, P_CT, P_MU, P_ZMAX, P_WLIM = 0, 1, 2, 3, 4, 5, 6, 7, 8
+I_SUB, I_MARGIN, I_CHAIN, I_BIAS, I_NRECT, I_HAVE = 0, 1, 2, 3, 4, 5
+#: why a run of steps stopped early
+OK, SOIL_DIVERGED, MUJOCO_BAD, SOIL_GAVE_ENERGY = 0, 1, 2, 3
+
+
+@njit
+def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
+    """The soil's part of one physics step (DESIGN §3), after ``mj_step1``:
+    geom poses, footprints and active domains, then ``substeps`` times
+    contacts -> carpet -> reactions; wrenches averaged over the substeps and
+    written to ``xfrc_applied``. Returns the flat index of a diverged mass
+    or -1."""
+    gids, gbody, rootid, gtype, gsize, grb, gpos, gpos0, gmat, gvel, gomg, sb = geo
+    geom_xpos, geom_xmat, cvel, subtree_com, xipos, xfrc = mjd[:6]
+    (grect, gold, rects, dbest, cgeom, st, ft, bias, wrench_body, wrench_geom, soil_force,
+     world_force, twist, last_wrench, body_work) = work[:15]
+    cbox = work[17]
+    dt = par[P_DT]; area = par[P_AREA]; kn = par[P_KN]; cn_visc = par[P_CN]
+    kt = par[P_KT]; ct_visc = par[P_CT]; mu = par[P_MU]
+    substeps = ipar[I_SUB]
     u = cs[7]; vel = cs[8]; fext = cs[17]
     cn = cs[18]; ck = cs[19]; cc = cs[20]; cpen = cs[21]; cvn = cs[22]; fc = cs[23]
     ux = u[0, -1]; uy = u[1, -1]; uz = u[2, -1]
     vx = vel[0, -1]; vy = vel[1, -1]; vz = vel[2, -1]
+    t0 = _mjc.now(clock, ts)
     _geom_state(gids, gbody, rootid, geom_xpos, geom_xmat, cvel, subtree_com,
                 gpos0, gmat, gvel, gomg)
     ny = ux.shape[0]; nx = ux.shape[1]
     dy = y[1] - y[0] if ny > 1 else 1e30
-    nrect = _domains(gtype, gsize, gpos0, gmat, gvel, dt, x[0], y[0], x[1] - x[0], dy,
-                     nx, ny, margin, zmax_soil, grect, rects)
-    if chain:
+    gold[:, :] = grect
+    _footprints(gtype, gsize, grb, gpos0, gmat, gvel, dt, x[0], y[0], x[1] - x[0], dy,
+                nx, ny, par[P_ZMAX], rest_top, uz, grect)
+    if ipar[I_CHAIN]:
         for g in range(grect.shape[0]):
             if grect[g, 3] > grect[g, 2]:
                 grect[g, 0] = 0; grect[g, 1] = 1
-        for r in range(nrect):
-            rects[r, 0] = 0; rects[r, 1] = 1
-    _clear_stale(old, nold, rects, nrect, ck, cgeom, st, ft, fext, bias)
+    _clear_stale(gold, grect, ck, cgeom, st, ft, fext, bias)
     wrench_body[:, :] = 0.0
     wrench_geom[:, :] = 0.0
     soil_force[:] = 0.0
     world_force[:] = 0.0
     h = dt / substeps
     bad = -1
+    nrect = 0
+    t_contact = 0.0
+    t_carpet = 0.0
+    t1 = _mjc.now(clock, ts)
+    t_contact += t1 - t0
     for k in range(substeps):
         # the bodies move on during the MuJoCo step: translate their geoms
         for g in range(gpos.shape[0]):
             for a in range(3):
                 gpos[g, a] = gpos0[g, a] + gvel[g, a] * (k * h)
-        _contact_prepare(rects, nrect, grect, gtype, gsize, gpos, gmat, gvel, gomg, x, y,
+        _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                          rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, h,
-                         dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias)
+                         dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox)
+        nrect = _domains(cbox, ipar[I_MARGIN], ny, nx, rects)
+        if ipar[I_BIAS]:
+            # the refinement surface's weight on the active masses out of contact
+            for r in range(nrect):
+                for j in range(rects[r, 0], rects[r, 1]):
+                    for i in range(rects[r, 2], rects[r, 3]):
+                        if cgeom[j, i] < 0:
+                            fext[2, j, i] = bias[j, i]
+        t2 = _mjc.now(clock, ts)
         for r in range(nrect):
             b = carpet_region(h, cs, rects[r, 0], rects[r, 1], rects[r, 2], rects[r, 3],
                               world_force)
             if b >= 0 and bad < 0:
                 bad = b
-        _contact_reaction(rects, nrect, gbody, xipos, x, y, rest_top, ux, uy, uz,
-                          cgeom, cn, fc, ft, wrench_body, wrench_geom, soil_force)
+        t3 = _mjc.now(clock, ts)
+        _contact_reaction(grect, gbody, xipos, x, y, rest_top, ux, uy, uz,
+                          cgeom, cn, fc, ft, dbest, wrench_body, wrench_geom, soil_force)
+        t4 = _mjc.now(clock, ts)
+        t_contact += (t2 - t1) + (t4 - t3)
+        t_carpet += t3 - t2
+        t1 = t4
         if bad >= 0:
             break
+    ipar[I_NRECT] = nrect
     inv = 1.0 / substeps
     wrench_body *= inv
     wrench_geom *= inv
     soil_force *= inv
     world_force *= inv
-    return nrect, bad
+    for k in range(sb.shape[0]):
+        for a in range(6):
+            xfrc[sb[k], a] = wrench_body[sb[k], a]
+            last_wrench[k, a] = wrench_body[sb[k], a]
+    acc[A_CONTACT] += t_contact
+    acc[A_CARPET] += t_carpet
+    return bad
+
+
+@njit
+def _bad_state(warn, warn_seen):
+    """Index of a MuJoCo bad-state warning (qpos, qvel, qacc) counted since
+    the last look, or -1. MuJoCo resets such a state and only counts."""
+    for w in (BADQPOS, BADQVEL, BADQACC):
+        if warn[w] > warn_seen[w]:
+            warn_seen[w] = warn[w]
+            return w
+    return -1
+
+
+@njit
+def _run(n, do_step1, do_step2, step1, step2, mptr, dptr, clock, ts,
+         cs, x, y, rest_top, geo, mjd, work, par, ipar, acc):
+    """``n`` physics steps: ``mj_step1`` -> soil -> ``mj_step2`` each, all in
+    compiled code (``do_step1``/``do_step2`` False: the caller runs that half
+    in Python, for one step). Stops early at the first problem. Returns
+    (status, steps done, detail): status OK; SOIL_DIVERGED (detail: flat
+    index of the mass); MUJOCO_BAD (detail: the warning); SOIL_GAVE_ENERGY.
+    ``step1``, ``step2``, ``clock``: addresses of ``mj_step1``, ``mj_step2``,
+    ``clock_gettime`` (:mod:`mjsoil._mjc`); ``mptr``, ``dptr``: of the
+    ``mjModel`` and ``mjData``."""
+    cvel = mjd[2]; subtree_com = mjd[3]; xipos = mjd[4]
+    sb = geo[11]; rootid = geo[2]
+    twist = work[12]; last_wrench = work[13]; body_work = work[14]
+    for k in range(n):
+        t0 = _mjc.now(clock, ts)
+        if do_step1:
+            _mjc.call_model_data(step1, mptr, dptr)
+        t1 = _mjc.now(clock, ts)
+        acc[A_MUJOCO] += t1 - t0
+        acc[A_WORK] += _body_work(sb, rootid, cvel, xipos, subtree_com, twist, last_wrench,
+                                  ipar[I_HAVE] != 0, par[P_DT], body_work)
+        ipar[I_HAVE] = 1
+        if acc[A_WORK] > par[P_WLIM]:
+            return SOIL_GAVE_ENERGY, k, 0
+        bad = _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts)
+        if bad >= 0:
+            return SOIL_DIVERGED, k, bad
+        if do_step2:
+            t2 = _mjc.now(clock, ts)
+            _mjc.call_model_data(step2, mptr, dptr)
+            acc[A_MUJOCO] += _mjc.now(clock, ts) - t2
+            w = _after_step2(mjd, work, par, acc)
+            if w >= 0:
+                return MUJOCO_BAD, k + 1, w
+    return OK, n, 0
+
+
+@njit
+def _after_step2(mjd, work, par, acc):
+    """Bookkeeping once ``mj_step2`` is done: the step count, the motors'
+    positive work [J] (sum over actuators of max(force * velocity, 0) dt),
+    the running sum of the per-geom soil wrenches; returns a MuJoCo
+    bad-state warning counted during the step, or -1."""
+    warn = mjd[6]; af = mjd[7]; av = mjd[8]
+    wrench_geom = work[9]; warn_seen = work[15]; wsum = work[16]
+    acc[A_STEPS] += 1.0
+    for a in range(af.shape[0]):
+        p = af[a] * av[a]
+        if p > 0.0:
+            acc[A_MOTOR] += p * par[P_DT]
+    wsum += wrench_geom
+    return _bad_state(warn, warn_seen)
 
 
 def _custom(model, key):
@@ -316,33 +542,64 @@ def _custom(model, key):
     return None
 
 
-@dataclass
 class Timers:
-    """Wall time per phase [s], accumulated since the last reset. ``soil``
-    covers the whole soil step (contacts and carpet run in one compiled
-    call; ``bench/bench_rover.py`` splits them)."""
-    mujoco: float = 0.0
-    soil: float = 0.0
-    refinement: float = 0.0
-    steps: int = 0
+    """Wall time per phase [s] and the number of physics steps, accumulated
+    since the last :meth:`reset`, measured inside the compiled step:
+    ``mujoco`` (``mj_step1`` + ``mj_step2``), ``contact`` (geom poses,
+    footprints, contact laws, reactions), ``carpet`` (the soil's own
+    step); ``soil`` = contact + carpet; ``refinement``."""
+
+    _PHASES = {"mujoco": A_MUJOCO, "contact": A_CONTACT, "carpet": A_CARPET,
+               "refinement": A_REFINE}
+
+    def __init__(self, acc):
+        self._acc = acc
+
+    def __getattr__(self, name):
+        if name in Timers._PHASES:
+            return float(self._acc[Timers._PHASES[name]])
+        raise AttributeError(name)
+
+    @property
+    def soil(self) -> float:
+        return float(self._acc[A_CONTACT] + self._acc[A_CARPET])
+
+    @property
+    def steps(self) -> int:
+        return int(self._acc[A_STEPS])
 
     def reset(self):
-        self.mujoco = self.soil = self.refinement = 0.0
-        self.steps = 0
+        for a in (A_MUJOCO, A_CONTACT, A_CARPET, A_REFINE, A_STEPS):
+            self._acc[a] = 0.0
 
     def as_dict(self):
-        total = self.mujoco + self.soil + self.refinement
-        return dict(mujoco_s=self.mujoco, soil_s=self.soil, refinement_s=self.refinement,
-                    steps=self.steps, share_mujoco=self.mujoco / total if total else 0.0,
-                    share_soil=self.soil / total if total else 0.0,
-                    share_refinement=self.refinement / total if total else 0.0)
+        ph = dict(mujoco=self.mujoco, soil=self.soil, refinement=self.refinement)
+        total = sum(ph.values())
+        out = {f"{k}_s": v for k, v in ph.items()}
+        out.update(contact_s=self.contact, carpet_s=self.carpet, steps=self.steps)
+        out.update({f"share_{k}": (v / total if total else 0.0) for k, v in ph.items()})
+        return out
+
+
+def _bounding_radius(gtype, size):
+    """Radius [m] of the sphere about the geom's centre that holds it."""
+    r, h, c = size
+    if gtype == G.SPHERE:
+        return r
+    if gtype == G.CAPSULE:
+        return r + h
+    if gtype == G.CYLINDER:
+        return math.hypot(r, h)
+    if gtype == G.BOX:
+        return math.sqrt(r * r + h * h + c * c)
+    return max(r, h, c)                      # ellipsoid
 
 
 class SoilCoupling:
     """The soil under a MuJoCo model, advanced with it. Made by :func:`attach`."""
 
     def __init__(self, model, data, carpet: Carpet, geom_ids, *, contact_stiffness=None,
-                 margin_cells=4, report=None, refinement=None, refine_every=1):
+                 margin_cells=2, report=None, refinement=None, refine_every=1):
         self.model = model
         self.data = data
         self.carpet = carpet
@@ -351,6 +608,7 @@ class SoilCoupling:
         self.geom_body = model.geom_bodyid[self.geom_ids].astype(np.int64)
         self.gtype = model.geom_type[self.geom_ids].astype(np.int64)
         self.gsize = np.ascontiguousarray(model.geom_size[self.geom_ids], dtype=np.float64)
+        self.grb = np.array([_bounding_radius(t, s) for t, s in zip(self.gtype, self.gsize)])
         ng = len(self.geom_ids)
         self.gpos = np.zeros((ng, 3)); self.gmat = np.zeros((ng, 9))
         self.gvel = np.zeros((ng, 3)); self.gomg = np.zeros((ng, 3))
@@ -368,88 +626,155 @@ class SoilCoupling:
         self.rest_top = np.ascontiguousarray(cm.rest_z[-1])
         # geoms whose box is above this never touch the soil (heave allowance 5 cm)
         self.zmax_soil = float(cm.rest_z[-1].max()) + 0.05
-        self.grect = np.zeros((ng, 4), dtype=np.int64)
+        self.grect = np.zeros((ng, 4), dtype=np.int64)   # footprints (rows j0:j1, cols i0:i1)
         self.dbest = np.zeros(shp)
-        self.margin = int(margin_cells)
-        self.rects = np.zeros((ng + 1, 4), dtype=np.int64)
-        self.nrect = 0
-        self._old = np.zeros((ng + 1, 4), dtype=np.int64)
+        self.margin = v.positive_int("margin_cells", margin_cells, minimum=0)
+        self.rects = np.zeros((ng + 1, 4), dtype=np.int64)   # active domains
         self.wrench_body = np.zeros((model.nbody, 6))
         self.wrench_geom = np.zeros((ng, 6))
         self.soil_force = np.zeros(3)
-        self.timers = Timers()
         self.report = report or {}
         # the soil's substeps inside one MuJoCo step: the tangential spring is
         # explicit and counts in the bound (the normal contact is implicit)
         dt = model.opt.timestep
-        self.substeps = carpet.substeps_for(dt, extra_stiffness_per_area=
-                                            self.kt * 0.0 + 0.0)
         bound_t = 2.0 * math.sqrt(p.areal_density / self.kt)
-        self.substeps = max(self.substeps, int(math.ceil(dt / (SAFETY * bound_t))))
+        self.substeps = max(carpet.substeps_for(dt), int(math.ceil(dt / (SAFETY * bound_t))))
         self.h = dt / self.substeps
-        self._cs = carpet.kernel_args()
-        self._gpos0 = np.zeros((ng, 3))
-        self._soil_bodies = np.unique(self.geom_body)
         self.bias = np.zeros(shp)
         self.refinement = refinement
-        self._refine_wrench = np.zeros((ng, 6))
-        # energy bookkeeping of the body-side coupling (see _check_bodies)
-        self.soil_work = 0.0                       # net work of the soil on the bodies [J]
-        self._v0 = self._w0 = None
-        self._body_work = np.zeros(model.nbody)
-        mass = float(model.body_subtreemass[0])
-        self.work_limit = max(2.0, 0.02 * mass * p_gravity(model))
-        self._warn_seen = np.array([data.warning[i].number for i in range(len(data.warning))])
         self.refine_every = int(refine_every)
+        self._refine_wrench = np.zeros((ng, 6))
+        self._soil_bodies = np.unique(self.geom_body)
+        mass = float(model.body_subtreemass[0])
+        #: the most net work [J] the soil may give the bodies before the
+        #: coupling is declared unstable (a passive soil only takes energy)
+        self.work_limit = max(2.0, 0.02 * mass * p_gravity(model))
+        # everything the compiled step reads and writes (see _soil_step)
+        self._acc = np.zeros(N_ACC)
+        self.timers = Timers(self._acc)
+        self._body_work = np.zeros(model.nbody)
+        self._twist = np.zeros((len(self._soil_bodies), 6))
+        self._last_wrench = np.zeros((len(self._soil_bodies), 6))
+        self._warn_seen = np.zeros(len(data.warning.number), dtype=np.int64)
+        self._wsum = np.zeros((ng, 6))
+        self._ts = _mjc.clock_buffer()
+        self._cs = carpet.kernel_args()
+        self._gpos0 = np.zeros((ng, 3))
+        self._gold = np.zeros((ng, 4), dtype=np.int64)
+        self._cbox = np.zeros((ng, 4), dtype=np.int64)     # contact boxes
+        self._geo = (self.geom_ids, self.geom_body, np.ascontiguousarray(model.body_rootid,
+                     dtype=np.int64), self.gtype, self.gsize, self.grb, self.gpos, self._gpos0,
+                     self.gmat, self.gvel, self.gomg, self._soil_bodies)
+        self._mjd = (data.geom_xpos, data.geom_xmat, data.cvel, data.subtree_com, data.xipos,
+                     data.xfrc_applied, data.warning.number, data.actuator_force,
+                     data.actuator_velocity)
+        self._work = (self.grect, self._gold, self.rects, self.dbest, self.cgeom, self.st,
+                      self.ft, self.bias, self.wrench_body, self.wrench_geom, self.soil_force,
+                      carpet.world_force, self._twist, self._last_wrench, self._body_work,
+                      self._warn_seen, self._wsum, self._cbox)
+        self._par = np.array([dt, cm.cell_area, self.kn, self.cn_visc, self.kt, self.ct_visc,
+                              self.mu, self.zmax_soil, self.work_limit])
+        self._ipar = np.array([self.substeps, self.margin, cm.dims == 2,
+                               refinement is not None, 0, 0], dtype=np.int64)
+        self._hint = (f"the soil forces reach the bodies explicitly, once per physics step: "
+                      f"lower model.opt.timestep (now {dt} s) or the contact stiffness "
+                      f"(contact_stiffness, now {self.kn:.3g} Pa/m)")
+        self._sync_warnings()
 
     # -- stepping --------------------------------------------------------
     def step(self, n: int = 1) -> None:
-        """Advance model and soil by ``n`` physics steps."""
-        m, d = self.model, self.data
-        for _ in range(int(n)):
-            t0 = time.perf_counter()
-            mujoco.mj_step1(m, d)
-            t1 = time.perf_counter()
-            self._soil_step()
-            t2 = time.perf_counter()
-            mujoco.mj_step2(m, d)
-            t3 = time.perf_counter()
-            self.timers.mujoco += (t1 - t0) + (t3 - t2)
-            self.timers.steps += 1
-            self._check_bodies()
+        """Advance model and soil by ``n`` physics steps (controls held).
 
-    def _soil_step(self):
+        The steps run in one compiled call: ``mj_step1`` -> soil -> ``mj_step2``
+        each, with no Python in between (MuJoCo's C library is called
+        directly). With the refinement surface on, or where that library is
+        not available, each step goes through Python instead: same results.
+        """
+        n = int(n)
+        if n <= 0:
+            return
+        if self.refinement is None and _mjc.AVAILABLE:
+            self._compiled(n, True, True)
+            return
+        for _ in range(n):
+            self._python_step()
+
+    def _compiled(self, n, do1, do2):
+        status, done, detail = _run(
+            n, do1, do2, _mjc.STEP1, _mjc.STEP2, self.model._address, self.data._address,
+            _mjc.CLOCK, self._ts, self._cs, self.carpet.model.x, self.carpet.model.y,
+            self.rest_top, self._geo, self._mjd, self._work, self._par, self._ipar, self._acc)
+        self.carpet.state.time += done * self.model.opt.timestep
+        if status != OK:
+            self._raise(status, detail)
+
+    def _python_step(self):
+        """One physics step with MuJoCo called from Python, and the
+        refinement surface (if on) between the soil and ``mj_step2``."""
+        m, d = self.model, self.data
         t0 = time.perf_counter()
-        v, w = self._body_twists()
-        if self._v0 is not None:
-            self._account_work(v, w)
-        self._v0, self._w0 = v, w
-        c = self.carpet
-        cm = c.model
-        d = self.data
-        self._old[:self.nrect] = self.rects[:self.nrect]
-        self.nrect, bad = _coupled_step(
-            self._cs, cm.x, cm.y, self.rest_top, self.geom_ids, self.geom_body,
-            self.model.body_rootid, d.geom_xpos, d.geom_xmat, d.cvel, d.subtree_com, d.xipos,
-            self.gtype, self.gsize, self.gpos, self._gpos0, self.gmat, self.gvel, self.gomg,
-            self.model.opt.timestep, self.substeps, cm.cell_area, self.kn, self.cn_visc,
-            self.kt, self.ct_visc, self.mu, self.margin, self.zmax_soil, cm.dims == 2,
-            self.grect, self.rects, self._old, self.nrect, self.dbest, self.cgeom, self.st,
-            self.ft, self.bias, self.wrench_body, self.wrench_geom, self.soil_force,
-            c.world_force)
-        c.state.time += self.model.opt.timestep
-        if bad >= 0:
-            c._diverged(bad, self.h)
-        t1 = time.perf_counter()
-        self.timers.soil += t1 - t0
+        mujoco.mj_step1(m, d)
+        self._acc[A_MUJOCO] += time.perf_counter() - t0
+        self._compiled(1, False, False)
+        self.carpet.state.time += m.opt.timestep
         if self.refinement is not None:
+            t1 = time.perf_counter()
             if self.timers.steps % self.refine_every == 0:
                 self._refine()
             else:
                 self._add_refinement_pushes()
-            self.timers.refinement += time.perf_counter() - t1
-        d.xfrc_applied[self._soil_bodies] = self.wrench_body[self._soil_bodies]
-        self._last_wrench = self.wrench_body[self._soil_bodies].copy()
+            b = self._soil_bodies
+            d.xfrc_applied[b] = self.wrench_body[b]
+            self._last_wrench[:] = self.wrench_body[b]
+            self._acc[A_REFINE] += time.perf_counter() - t1
+        t2 = time.perf_counter()
+        mujoco.mj_step2(m, d)
+        self._acc[A_MUJOCO] += time.perf_counter() - t2
+        w = _after_step2(self._mjd, self._work, self._par, self._acc)
+        if w >= 0:
+            self._raise(MUJOCO_BAD, w)
+
+    def _raise(self, status, detail):
+        d = self.data
+        if status == SOIL_DIVERGED:
+            self.carpet._diverged(detail, self.h)
+        if status == MUJOCO_BAD:
+            name = mujoco.mjtWarning(detail).name
+            raise SoilDivergenceError(
+                f"MuJoCo state diverged at t = {d.time:.4f} s ({name}, dof "
+                f"{d.warning[detail].lastinfo}; MuJoCo reset its state); {self._hint}")
+        if status == SOIL_GAVE_ENERGY:
+            b = int(np.argmax(self._body_work))
+            name = mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, b) or f"body {b}"
+            raise SoilDivergenceError(
+                f"the soil gave {self.soil_work:.3g} J to the bodies by t = {d.time:.3f} s "
+                f"(most to {name!r}: {self._body_work[b]:.3g} J; a passive soil can only take "
+                f"energy, limit {self.work_limit:.3g} J): the coupling is unstable; "
+                f"{self._hint}")
+
+    @property
+    def soil_work(self) -> float:
+        """Net work [J] of the soil on the bodies since :meth:`reset` (it
+        should stay negative: the soil is passive)."""
+        return float(self._acc[A_WORK])
+
+    @property
+    def motor_work(self) -> float:
+        """Work [J] the actuators put in since :meth:`reset`: the sum over
+        actuators and steps of max(force x velocity, 0) dt."""
+        return float(self._acc[A_MOTOR])
+
+    @property
+    def geom_wrench_sum(self) -> np.ndarray:
+        """(G, 6) sum over the steps since :meth:`reset` of each soil geom's
+        wrench (:meth:`geom_wrench`) [N, N m]: divide by a step count for a
+        mean over those steps."""
+        return self._wsum.copy()
+
+    @property
+    def nrect(self) -> int:
+        """Number of active domains at the last step."""
+        return int(self._ipar[I_NRECT])
 
     def _refine(self):
         """Advance the refinement surface (paper §6) between the carpet below
@@ -468,71 +793,28 @@ class SoilCoupling:
         np.add.at(self.wrench_body, self.geom_body, self._refine_wrench)
         self.wrench_geom += self._refine_wrench
 
-    def _check_bodies(self):
-        """The soil is passive: over time it can only take energy from the
-        bodies (its elastic store is tiny). Energy it gives back, or a
-        MuJoCo state that went non-finite (MuJoCo then resets it and only
-        counts a warning), means the explicit body-side coupling is unstable
-        at this time step: say so instead of carrying on."""
-        d = self.data
-        dt = self.model.opt.timestep
-        hint = (f"the soil forces reach the bodies explicitly, once per physics step: lower "
-                f"model.opt.timestep (now {dt} s) or the contact stiffness "
-                f"(contact_stiffness, now {self.kn:.3g} Pa/m)")
-        for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
-                  mujoco.mjtWarning.mjWARN_BADQACC):
-            if d.warning[w].number > self._warn_seen[int(w)]:
-                self._warn_seen[int(w)] = d.warning[w].number
-                raise SoilDivergenceError(
-                    f"MuJoCo state diverged at t = {d.time:.4f} s ({w.name}, dof "
-                    f"{d.warning[w].lastinfo}; MuJoCo reset its state); {hint}")
-        if self.soil_work > self.work_limit:
-            b = int(np.argmax(self._body_work))
-            name = mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, b) or f"body {b}"
-            raise SoilDivergenceError(
-                f"the soil gave {self.soil_work:.3g} J to the bodies by t = {d.time:.3f} s "
-                f"(most to {name!r}: {self._body_work[b]:.3g} J; a passive soil can only take "
-                f"energy, limit {self.work_limit:.3g} J): the coupling is unstable; {hint}")
-
-    def _body_twists(self):
-        """(linear velocity at the centre of mass, angular velocity) of each soil body."""
-        d = self.data
-        b = self._soil_bodies
-        root = self.model.body_rootid[b]
-        omg = d.cvel[b, :3]
-        return d.cvel[b, 3:] + np.cross(omg, d.xipos[b] - d.subtree_com[root]), omg
-
-    def _account_work(self, v1, w1):
-        """Work of the last step's soil wrenches on the bodies [J], once its
-        end velocities are known (``cvel`` after the next ``mj_step1``): the
-        wrench is constant over a step, so its work is the wrench times the
-        mean of the velocities at the step's start and end."""
-        b = self._soil_bodies
-        v = 0.5 * (self._v0 + v1)
-        omg = 0.5 * (self._w0 + w1)
-        w = self._last_wrench
-        p = (w[:, :3] * v).sum(axis=1) + (w[:, 3:] * omg).sum(axis=1)
-        dw = p * self.model.opt.timestep
-        self._body_work[b] += dw
-        self.soil_work += float(dw.sum())
+    def _sync_warnings(self):
+        self._warn_seen[:] = self.data.warning.number
 
     # -- state -----------------------------------------------------------
     def reset(self) -> None:
-        """Pristine soil, no contact memory (the MuJoCo state is the caller's)."""
+        """Pristine soil, no contact memory, energy and work counters at
+        zero, timers reset (the MuJoCo state is the caller's)."""
         self.carpet.reset()
         self.cgeom[:] = -1
         self.st[:] = 0.0
         self.ft[:] = 0.0
-        self.nrect = 0
+        self.grect[:] = 0
+        self._ipar[I_NRECT] = 0
+        self._ipar[I_HAVE] = 0
         self.bias[:] = 0.0
-        self.soil_work = 0.0
-        self._v0 = self._w0 = None
+        self._acc[:] = 0.0
         self._body_work[:] = 0.0
-        self._warn_seen[:] = [self.data.warning[i].number for i in range(len(self.data.warning))]
+        self._wsum[:] = 0.0
+        self._sync_warnings()
         if self.refinement is not None:
             self.refinement.reset()
         self.data.xfrc_applied[:] = 0.0
-        self.timers.reset()
 
     # -- queries ---------------------------------------------------------
     def geom_wrench(self, geom) -> np.ndarray:
@@ -582,6 +864,13 @@ class SoilCoupling:
         for mask, _, f in self._under(bodies):
             n += int(mask.sum()); total += float(f.sum())
         return total / (n * self.carpet.model.cell_area) if n else 0.0
+
+    def sinkage_by_group(self, owner, out: np.ndarray) -> np.ndarray:
+        """Deepest soil sinkage [m] under groups of soil geoms (e.g. the geoms
+        of each wheel), written into ``out`` (K,): ``owner`` (G,) int64 gives
+        each soil geom's group in 0..K-1, or -1 (single-layer carpets)."""
+        _deepest(self.grect, self.cgeom, self.carpet.state.u[2, -1], owner, out)
+        return out
 
     def sinkage_under(self, bodies) -> float:
         """Deepest soil sinkage [m] under the masses touched by ``bodies``
@@ -638,7 +927,7 @@ def _select_geoms(model, rule, group):
 
 def attach(model, data, preset=None, terrain=None, *, cell=None, extent=None, dims=None,
            width=None, geoms=None, group=None, layers=1, contact_stiffness=None,
-           margin_cells=4, dtype=np.float64, refinement=None) -> SoilCoupling:
+           margin_cells=2, dtype=np.float64, refinement=None) -> SoilCoupling:
     """Lay a soil under a MuJoCo model and couple them.
 
     Settings may come from the MJCF (``<custom>`` fields ``mjsoil/preset``,

@@ -89,6 +89,7 @@ from .. import rovers as _rovers  # noqa: E402
 from .. import terrain as _terrain  # noqa: E402
 from ..carpet import SoilDivergenceError  # noqa: E402
 from ..coupler import attach  # noqa: E402
+from .._numba import njit  # noqa: E402
 from ..params import SoilParams  # noqa: E402
 from . import tasks as _tasks  # noqa: E402
 
@@ -115,6 +116,30 @@ _LIMITS = {  # (lo, lo_open, hi, hi_open)
     "mass_scale": (0.0, True, math.inf, True),
 }
 _V_EPS = 0.05   # [m/s] speed below which slip is not meaningful
+
+
+@njit
+def _wheel_slip(cvel, xpos, subtree_com, rootid, xaxis, qvel, wb, wj, wv, radius, eps, spin,
+                slip):
+    """Per wheel k: ``spin`` [rad/s] of its joint and the longitudinal slip
+    (w r - v) / max(|w r|, |v|, eps), with v [m/s] the wheel centre's speed
+    along its heading (the axle x world up); ``cvel`` is each body's spatial
+    velocity (angular, linear) about its tree's centre of mass."""
+    for k in range(wb.shape[0]):
+        b = wb[k]; r = rootid[b]
+        a0 = xaxis[wj[k], 0]; a1 = xaxis[wj[k], 1]
+        nf = math.hypot(a0, a1)
+        f0, f1 = (a1 / nf, -a0 / nf) if nf > 1e-9 else (1.0, 0.0)
+        wx, wy, wz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
+        rx = xpos[b, 0] - subtree_com[r, 0]
+        ry = xpos[b, 1] - subtree_com[r, 1]
+        rz = xpos[b, 2] - subtree_com[r, 2]
+        vx = cvel[b, 3] + wy * rz - wz * ry
+        vy = cvel[b, 4] + wz * rx - wx * rz
+        v = vx * f0 + vy * f1
+        spin[k] = qvel[wv[k]]
+        wr = spin[k] * radius
+        slip[k] = (wr - v) / max(abs(wr), abs(v), eps)
 
 
 class StepTimings:
@@ -511,7 +536,8 @@ class LooseSoilRoverEnv(gym.Env):
         wj = np.array(inf.wheel_joint_ids, int)
         self._wv = m.jnt_dofadr[wj].astype(np.intp)
         self._wj = wj
-        self._wb = np.array(inf.wheel_body_ids, int)
+        self._wb = np.array(inf.wheel_body_ids, np.int64)
+        self._rootid = np.ascontiguousarray(m.body_rootid, dtype=np.int64)
         # action -> ctrl
         lim = m.actuator_ctrllimited.astype(bool)
         lo = np.where(lim, m.actuator_ctrlrange[:, 0], -1.0)
@@ -530,7 +556,7 @@ class LooseSoilRoverEnv(gym.Env):
         owner = np.full(len(s.geom_ids), -1, np.intp)
         for k, bs in enumerate(self._wbodies):
             owner[np.isin(s.geom_body, bs)] = k
-        self._gwheel = owner                       # wheel of each coupler geom, -1 none
+        self._gwheel = np.asarray(owner, dtype=np.int64)  # wheel of each coupler geom, -1 none
         self._gsel = np.nonzero(owner >= 0)[0]
         self._gsel_wheel = owner[self._gsel]
         self._widx = [np.nonzero(owner == k)[0] for k in range(self.nw)]
@@ -687,21 +713,25 @@ class LooseSoilRoverEnv(gym.Env):
         ctrl = self._ctrl_mid + self._ctrl_half * a
         tm0 = self._timer_values()
         x_before = float(d.xpos[self.info.root_body_id][0])
-        h = float(m.opt.timestep)
-        energy = 0.0
-        facc = np.zeros(self.nw)
         diverged = None
         ctl = self._controller
+        work0, wsum0 = soil.motor_work, soil.geom_wrench_sum
+        steps0 = soil.timers.steps
         try:
-            for _ in range(self.frame_skip):
-                d.ctrl[:] = ctl(d.time, m, d) if ctl is not None else ctrl
-                soil.step(1)
-                p = d.actuator_force * d.actuator_velocity
-                energy += float(p[p > 0].sum()) * h
-                facc += self._wheel_forces_now()
+            if ctl is None:
+                # the action is held: all frame_skip physics steps in one compiled call
+                d.ctrl[:] = ctrl
+                soil.step(self.frame_skip)
+            else:
+                for _ in range(self.frame_skip):
+                    d.ctrl[:] = ctl(d.time, m, d)
+                    soil.step(1)
         except SoilDivergenceError as e:
             diverged = str(e)
-        self._force = facc / self.frame_skip
+        energy = soil.motor_work - work0
+        steps = max(soil.timers.steps - steps0, 1)
+        fz = (soil.geom_wrench_sum - wsum0)[self._gsel, 2]
+        self._force = np.bincount(self._gsel_wheel, weights=fz, minlength=self.nw) / steps
         t_phys = time.perf_counter()
         self._episode_energy += energy
         root = self.info.root_body_id
@@ -770,42 +800,14 @@ class LooseSoilRoverEnv(gym.Env):
     # ------------------------------------------------------------ observation
     def _wheel_state(self):
         """Per-wheel spin rate, slip and sinkage (also kept for the info)."""
-        m, d = self.model, self.data
-        w = d.qvel[self._wv].copy()
-        vel = np.zeros(6)
-        slip = np.zeros(self.nw)
-        r = self.info.wheel_radius
-        for k in range(self.nw):
-            ax = d.xaxis[self._wj[k]]
-            f = np.array([ax[1], -ax[0], 0.0])     # axle x world up: the heading
-            nf = math.hypot(f[0], f[1])
-            f = f / nf if nf > 1e-9 else np.array([1.0, 0.0, 0.0])
-            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, int(self._wb[k]), vel, 0)
-            v = float(vel[3:] @ f)
-            wr = float(w[k]) * r
-            slip[k] = (wr - v) / max(abs(wr), abs(v), _V_EPS)
+        d = self.data
+        w = np.empty(self.nw)
+        slip = np.empty(self.nw)
+        _wheel_slip(d.cvel, d.xpos, d.subtree_com, self._rootid, d.xaxis, d.qvel, self._wb,
+                    self._wj, self._wv, self.info.wheel_radius, _V_EPS, w, slip)
         self._slip = slip
-        self._sink = self._sinkage()
+        self._sink = self.soil.sinkage_by_group(self._gwheel, np.empty(self.nw))
         return w, slip, self._sink
-
-    def _sinkage(self):
-        """Deepest sinkage under each wheel [m], looked up in the coupler's active
-        domains only (there are no contacts elsewhere)."""
-        s = self.soil
-        out = np.zeros(self.nw)
-        uz = s.carpet.state.u[2, -1]
-        for r in range(int(s.nrect)):
-            j0, j1, i0, i1 = (int(a) for a in s.rects[r])
-            cg = s.cgeom[j0:j1, i0:i1]
-            if not (cg >= 0).any():
-                continue
-            owner = np.where(cg >= 0, self._gwheel[np.maximum(cg, 0)], -1)
-            sub = -uz[j0:j1, i0:i1]
-            for k in range(self.nw):
-                mask = owner == k
-                if mask.any():
-                    out[k] = max(out[k], float(sub[mask].max()))
-        return out
 
     def _obs(self):
         m, d = self.model, self.data
