@@ -30,15 +30,26 @@ branch-free loops over its columns that vectorise: they handle the elastic
 links and nodes and count the others, which a scalar fix-up then redoes
 exactly (hardening, tension cut-off, slip, excavation), only where they
 are. Plastic offsets and compaction are written only where they change.
-Arrays are indexed in place, never passed to helpers (that would cost a
-reference count per call), and each loop touches few of them so that the
-compiler can vectorise it with run-time overlap checks.
+The kernel's arrays are declared non-overlapping (:class:`_NoAlias`), so
+the loops vectorise without run-time overlap checks between the arrays:
+a row costs little set-up, and the narrow domains around a wheel vectorise
+too. Arrays are indexed in place; helpers take and return scalars and are
+inlined. The kernel is one compiled function with one exit, so that numba's
+reference counts on its thirty arrays are pruned: called from another numba
+function (the MuJoCo coupler) a step costs tens of nanoseconds plus its
+work. On flat ground (``C_FLAT``) the parent links read no normals, and a
+node's ``floor`` tells rock without its capacity: less memory traffic.
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
+
+try:    # numba's pipeline classes (public since 0.49, but not a stable API)
+    from numba.core.compiler import CompilerBase, DefaultPassBuilder
+except ImportError:        # pragma: no cover - a numba without them: plain pipeline
+    CompilerBase = DefaultPassBuilder = None
 
 from ._numba import njit
 
@@ -47,7 +58,8 @@ C_MASS, C_AREA, C_G, C_KH, C_COHA, C_TANPHI, C_TENSA = 0, 1, 2, 3, 4, 5, 6
 C_GX, C_GY, C_CAPX, C_CAPY, C_DX, C_DY = 7, 8, 9, 10, 11, 12
 C_KPX, C_KPY, C_HCAPX, C_HCAPY = 13, 14, 15, 16
 C_GAMV, C_GAMH, C_DIG, C_N, C_S0, C_EXPO, C_VMAX = 17, 18, 19, 20, 21, 22, 23
-N_CONST = 24
+C_FLAT = 24       # 1 if every rest normal is (0, 0, 1): flat ground, no normals to read
+N_CONST = 25
 
 # mark of a node whose parent link yields or slips, in the row buffer of
 # normal damping factors (which are positive, or negated by the fix-up)
@@ -62,7 +74,27 @@ _FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 _U1 = np.uint64(1)
 
 
-@njit(inline="always")
+if CompilerBase is not None:
+    class _NoAlias(CompilerBase):
+        """numba's nopython pipeline, with the kernel's array arguments marked
+        ``noalias`` (distinct arrays never overlap: true of the carpet's, each
+        its own allocation). The compiler then vectorises the row loops without
+        run-time overlap checks between every pair of arrays a loop writes and
+        reads, which cost more per row than a narrow row's whole work."""
+
+        def define_pipelines(self):
+            self.state.flags.noalias = True
+            return [DefaultPassBuilder.define_nopython_pipeline(self.state)]
+
+    _PIPELINE = dict(pipeline_class=_NoAlias)
+else:                      # pragma: no cover - same results, slower rows
+    _PIPELINE = {}
+
+
+# The helpers take and return scalars; each is compiled once with the
+# kernel's fast math and always inlined by LLVM (inlining them in numba's
+# own IR instead costs more compile time).
+@njit(fastmath=_FASTMATH, forceinline=True)
 def _hvar(s, n, s0, expo):
     """Hardening variable H(S): S^n (power law) or exp(S/s0)-1 (exponential)."""
     if s <= 0.0:
@@ -72,14 +104,14 @@ def _hvar(s, n, s0, expo):
     return s ** n
 
 
-@njit(inline="always")
+@njit(fastmath=_FASTMATH, forceinline=True)
 def _clip(f, cap):
     """Ideal elasto-plastic force: the elastic ``f`` capped at ``±cap``."""
     f = cap if f > cap else f
     return -cap if f < -cap else f
 
 
-@njit(inline="always")
+@njit(fastmath=_FASTMATH, forceinline=True)
 def _link(dz, p, ha, hb, dvz, dd, q, k):
     """A neighbour link between two nodes, from their differences (second
     minus first) of ``uz`` (``dz``), ``vz`` and in-plane displacement, its
@@ -95,7 +127,7 @@ def _link(dz, p, ha, hb, dvz, dd, q, k):
     return _clip(fe0, fcap) + cd * dvz, _clip(fp0, hcap), nyield
 
 
-@njit(inline="always")
+@njit(fastmath=_FASTMATH, forceinline=True)
 def _link_offsets(dz, p, ha, hb, dd, q, k, inv_g, inv_kp):
     """The link's plastic offsets after the step: they follow the yielding
     parts (and a part of zero stiffness, which keeps none)."""
@@ -110,7 +142,7 @@ def _link_offsets(dz, p, ha, hb, dd, q, k, inv_g, inv_kp):
     return p, q
 
 
-@njit(inline="always")
+@njit(fastmath=_FASTMATH, forceinline=True)
 def _parent_elastic(rx, ry, rz, n0, n1, n2, s, e, hv, law):
     """Force of the parent link on its node for the link's extension ``r``,
     if the link stays elastic; and whether it does (no compaction, no
@@ -126,7 +158,7 @@ def _parent_elastic(rx, ry, rz, n0, n1, n2, s, e, hv, law):
     return ok, fn * n0 - kh * tx, fn * n1 - kh * ty, fn * n2 - kh * tz
 
 
-@njit(inline="always")
+@njit(fastmath=_FASTMATH, forceinline=True)
 def _contact(wx, wy, wz, kc, c0, c1, c2, ccv, pen, cvel, h, m):
     """Contact along ``c`` on the undamped velocity ``w``: backward Euler on
     the penetration, repulsive only. Returns the new velocity and the
@@ -141,7 +173,7 @@ def _contact(wx, wy, wz, kc, c0, c1, c2, ccv, pen, cvel, h, m):
             wz + dq * c2 if push else wz, fcn if push else 0.0)
 
 
-@njit(inline="always")
+@njit(fastmath=_FASTMATH, forceinline=True)
 def _damp(wx, wy, wz, n0, n1, n2, d3, d4, damph, flat):
     """Implicit anchor viscosity: the normal and tangential parts of the
     velocity scaled by their backward-Euler factors: ``d3`` and ``damph``
@@ -157,7 +189,7 @@ def _damp(wx, wy, wz, n0, n1, n2, d3, d4, damph, flat):
             (wz - vn * n2) * dh + vnd * n2)
 
 
-@njit(inline="always")
+@njit(fastmath=_FASTMATH, forceinline=True)
 def _move(uz0, qx, qy, qz, fl, rock, h):
     """New height of a node moving at ``q``, and its velocity: the rigid
     substratum stops it (no soil below it), and where the soil depth is zero
@@ -169,26 +201,29 @@ def _move(uz0, qx, qy, qz, fl, rock, h):
     return zn, (0.0 if rock else qx), (0.0 if rock else qy), qz
 
 
-@njit(fastmath=_FASTMATH)
-def carpet_step(h, c, kv_l, kphia_l, preload_l,
-                nrm, cap, floor,
-                ux, uy, uz, vx, vy, vz, S, H, E, slip, px, py, hx, hy,
-                fext, cn, ck, cc, cpen, cvn, fc, bufc, bufn, lf, diag, j0, j1, i0, i1):
+@njit(fastmath=_FASTMATH, **_PIPELINE)
+def carpet_region(h, cs, j0, j1, i0, i1, diag):
     """Advance the carpet by ``h`` seconds. Returns -1 if every velocity
-    stayed finite and below ``c[C_VMAX]``, else the flat index of the first
-    node that diverged.
+    stayed finite and below ``c[C_VMAX]``, else the flat index (layer, row,
+    column) of the first node that diverged.
 
     Only rows ``j0:j1`` and columns ``i0:i1`` are stepped (an active domain;
     the rest sleeps, and the domain's border is a free edge).
 
+    ``cs`` packs the arrays, written in place (``Carpet.kernel_args``):
+    ``(c, kv_l, kphia_l, preload_l, nrm, cap, floor, u, vel, S, H, E, slip,
+    px, py, hx, hy, fext, cn, ck, cc, cpen, cvn, fc, bufc, bufn, lf)``;
+    no two of them (nor ``diag``) may share memory (see :class:`_NoAlias`).
     Static: ``kv_l, kphia_l, preload_l`` per layer [N/m, N/m^n, N];
     ``nrm (3, ny, nx)`` rest normals; ``cap (nl, ny, nx)`` compaction capacity
     of each parent link [m] (soil depth share); ``floor (nl, ny, nx)`` the
-    lowest displacement ``uz`` [m] a node can have (the substratum).
-    State (nl, ny, nx): displacements ``u*`` [m] from rest, velocities ``v*``
-    [m/s], plastic compaction ``S`` [m] and its hardening variable ``H``,
-    excavation ``E`` [m], accumulated shear slip [m], plastic offsets of the
-    vertical (``px``, ``py``) and in-plane (``hx``, ``hy``) neighbour links [m].
+    lowest displacement ``uz`` [m] a node can have (the substratum); a node
+    with ``floor >= 0`` rests on it (no soil: rock, of capacity 0).
+    State (nl, ny, nx): displacements ``u (3, nl, ny, nx)`` [m] from rest,
+    velocities ``vel (3, nl, ny, nx)`` [m/s], plastic compaction ``S`` [m]
+    and its hardening variable ``H``, excavation ``E`` [m], accumulated shear
+    slip [m], plastic offsets of the vertical (``px``, ``py``) and in-plane
+    (``hx``, ``hy``) neighbour links [m].
     ``fext (3, ny, nx)``: external force on surface nodes [N].
     Contacts of the surface nodes, integrated implicitly (backward Euler on
     the penetration, so that a stiff contact never limits the step):
@@ -199,10 +234,14 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
     repulsive force [N] applied along ``cn`` (its opposite acts on the body).
     Work buffers (their contents on entry do not matter; they may be
     larger): ``bufc, bufn (5, nl, nx)``, ``lf (2, nx+1)``.
-    ``diag (3,)`` receives the total force [N] the fixed world (anchors,
+    ``diag (3,)`` is added the total force [N] the fixed world (anchors,
     substratum, environment viscosity) exerted on the soil during the step,
     so that momentum can be balanced exactly.
     """
+    (c, kv_l, kphia_l, preload_l, nrm, cap, floor, u, vel, S, H, E, slip, px, py, hx, hy,
+     fext, cn, ck, cc, cpen, cvn, fc, bufc, bufn, lf) = cs
+    ux = u[0]; uy = u[1]; uz = u[2]
+    vx = vel[0]; vy = vel[1]; vz = vel[2]
     nl, ny, nx = uz.shape
     m = c[C_MASS]
     inv_m = 1.0 / m
@@ -222,6 +261,7 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
     n_exp = c[C_N]; s0 = c[C_S0]
     expo = c[C_EXPO] > 0.5
     vmax = c[C_VMAX]
+    flat_all = c[C_FLAT] > 0.5
     inv_gx = 1.0 / gx if gx > 0.0 else 0.0
     inv_gy = 1.0 / gy if gy > 0.0 else 0.0
     inv_kpx = 1.0 / kpx if kpx > 0.0 else 0.0
@@ -238,292 +278,325 @@ def carpet_step(h, c, kv_l, kphia_l, preload_l,
     # the active domain (indices known non-negative, so that loops vectorise)
     j0 = max(j0, 0); j1 = min(j1, ny)
     i0 = max(i0, 0); i1 = min(i1, nx)
-    if j0 >= j1 or i0 >= i1:
-        return bad
-    ui0 = np.uint64(i0); ui1 = np.uint64(i1)
-    uix1 = np.uint64(i1 - 1)                 # x-links (i, i+1) for i < i1 - 1
-    # bufc: forces on the row (planes 0-2), anchor damping factors (3, 4).
-    # bufn: the y-links' reactions on the row, then on the next (1, 2); a
-    # layer's parent-link reaction on the layer below (0, 3, 4), then the
-    # speeds (0). lf: x-link forces, lf[:, i+1] on link (i, i+1)
-    for i in range(ui0, ui1 + _U1):
-        lf[0, i] = 0.0            # no link past the edges (nor any without x-links)
-    for i in range(ui0, ui1 + _U1):
-        lf[1, i] = 0.0
-    for a in range(1, 3):
-        for l in range(nl):
-            for i in range(ui0, ui1):
-                bufn[a, l, i] = 0.0   # nothing before the first row
-    for j in range(j0, j1):
-        ylinks = has_y and j + 1 < j1
-        flat = True
-        ncontact = 0
-        nstale = 0
-        for l in range(nl):
-            # --- x-links (i, i+1): the elastic ones here, the yielding counted
-            # and their rest offsets moved below. The surface's loop also
-            # counts the row's contacts and its stale contact forces.
-            nyield = 0
-            if has_x and l == top:
-                for i in range(ui0, uix1):
-                    fz, fx, n = _link(uz[l, j, i + _U1] - uz[l, j, i], px[l, j, i], H[l, j, i],
-                                      H[l, j, i + _U1], vz[l, j, i + _U1] - vz[l, j, i],
-                                      ux[l, j, i + _U1] - ux[l, j, i], hx[l, j, i], xk)
-                    lf[0, i + _U1] = fz; lf[1, i + _U1] = fx
-                    nyield += n
-                    ncontact += ck[j, i] > 0.0
-                    nstale += fc[j, i] != 0.0
-                ncontact += ck[j, i1 - 1] > 0.0
-                nstale += fc[j, i1 - 1] != 0.0
-            elif has_x:
-                for i in range(ui0, uix1):
-                    fz, fx, n = _link(uz[l, j, i + _U1] - uz[l, j, i], px[l, j, i], H[l, j, i],
-                                      H[l, j, i + _U1], vz[l, j, i + _U1] - vz[l, j, i],
-                                      ux[l, j, i + _U1] - ux[l, j, i], hx[l, j, i], xk)
-                    lf[0, i + _U1] = fz; lf[1, i + _U1] = fx
-                    nyield += n
-            elif l == top:
-                for i in range(ui0, ui1):
-                    ncontact += ck[j, i] > 0.0
-                    nstale += fc[j, i] != 0.0
-            if has_x and (nyield > 0 or fix_x):
-                for i in range(ui0, uix1):
-                    px[l, j, i], hx[l, j, i] = _link_offsets(
-                        uz[l, j, i + _U1] - uz[l, j, i], px[l, j, i], H[l, j, i], H[l, j, i + _U1],
-                        ux[l, j, i + _U1] - ux[l, j, i], hx[l, j, i], xk, inv_gx, inv_kpx)
-            # --- y-links (j, j+1): the row's forces start from the reactions
-            # of the links to the row before; the links' own reactions wait
-            # in their place for the next row
-            nyield = 0
-            if ylinks:
-                for i in range(ui0, ui1):
-                    fz, fy, n = _link(uz[l, j + 1, i] - uz[l, j, i], py[l, j, i], H[l, j, i],
-                                      H[l, j + 1, i], vz[l, j + 1, i] - vz[l, j, i],
-                                      uy[l, j + 1, i] - uy[l, j, i], hy[l, j, i], yk)
-                    bufc[1, l, i] = bufn[1, l, i] + fy
-                    bufc[2, l, i] = bufn[2, l, i] + fz
-                    bufn[1, l, i] = -fy
-                    bufn[2, l, i] = -fz
-                    nyield += n
-            else:
-                for i in range(ui0, ui1):
-                    bufc[1, l, i] = bufn[1, l, i]
-                    bufc[2, l, i] = bufn[2, l, i]
-            if ylinks and (nyield > 0 or fix_y):
-                for i in range(ui0, ui1):
-                    py[l, j, i], hy[l, j, i] = _link_offsets(
-                        uz[l, j + 1, i] - uz[l, j, i], py[l, j, i], H[l, j, i], H[l, j + 1, i],
-                        uy[l, j + 1, i] - uy[l, j, i], hy[l, j, i], yk, inv_gy, inv_kpy)
-            # --- parent link (anchor for layer 0, node below otherwise), with
-            # the x-links gathered: the elastic ones here, the others marked.
-            # A surface mass resting on the rock under a body has the rock's
-            # load on its shear plane too: marked as well, when in contact.
-            law = (kv_l[l], kphia_l[l], preload_l[l], tensa, coha, tanphi, kh)
-            rockload = l == top and ncontact > 0
-            nplastic = 0
-            nflat = 0
-            if l == 0:
-                for i in range(ui0, ui1):
-                    n0 = nrm[0, j, i]; n1 = nrm[1, j, i]; n2 = nrm[2, j, i]
-                    ok, fx, fy, fz = _parent_elastic(ux[0, j, i], uy[0, j, i], uz[0, j, i],
-                                                     n0, n1, n2, S[0, j, i], E[0, j, i],
-                                                     H[0, j, i], law)
-                    if rockload:
-                        ok = ok & ~((ck[j, i] > 0.0) & (uz[0, j, i] <= floor[0, j, i]))
-                    fx = fx if ok else 0.0; fy = fy if ok else 0.0; fz = fz if ok else 0.0
-                    bufc[0, 0, i] = (lf[1, i + _U1] - lf[1, i]) + fx
-                    bufc[1, 0, i] += fy
-                    bufc[2, 0, i] += (lf[0, i + _U1] - lf[0, i]) + fz
-                    bufc[3, 0, i] = dampv if ok else _PLASTIC
-                    dgx += fx; dgy += fy; dgz += fz
-                    nplastic += not ok
-                    nflat += (n0 == 0.0) & (n1 == 0.0) & (n2 == 1.0)
-            else:
-                # its reaction on the node below waits in bufn[3:5], bufn[0]
-                for i in range(ui0, ui1):
-                    n0 = nrm[0, j, i]; n1 = nrm[1, j, i]; n2 = nrm[2, j, i]
-                    ok, fx, fy, fz = _parent_elastic(
-                        ux[l, j, i] - ux[l - 1, j, i], uy[l, j, i] - uy[l - 1, j, i],
-                        uz[l, j, i] - uz[l - 1, j, i], n0, n1, n2, S[l, j, i], E[l, j, i],
-                        H[l, j, i], law)
-                    if rockload:
-                        ok = ok & ~((ck[j, i] > 0.0) & (uz[l, j, i] <= floor[l, j, i]))
-                    fx = fx if ok else 0.0; fy = fy if ok else 0.0; fz = fz if ok else 0.0
-                    bufc[0, l, i] = (lf[1, i + _U1] - lf[1, i]) + fx
-                    bufc[1, l, i] += fy
-                    bufc[2, l, i] += (lf[0, i + _U1] - lf[0, i]) + fz
-                    bufc[3, l, i] = dampv if ok else _PLASTIC
-                    bufn[0, l, i] = fx; bufn[3, l, i] = fy; bufn[4, l, i] = fz
-                    nplastic += not ok
-                    nflat += (n0 == 0.0) & (n1 == 0.0) & (n2 == 1.0)
-                for i in range(ui0, ui1):
-                    bufc[0, l - 1, i] -= bufn[0, l, i]
-                    bufc[1, l - 1, i] -= bufn[3, l, i]
-                    bufc[2, l - 1, i] -= bufn[4, l, i]
-            flat = flat and nflat == i1 - i0
-            if nplastic > 0:
-                # the parent links that yield or slip, in full (scalar)
-                kv = kv_l[l]
-                kpa = kphia_l[l]
-                pre = preload_l[l]
-                inv_kv = 1.0 / kv
-                for i in range(ui0, ui1):
-                    if bufc[3, l, i] != _PLASTIC:
-                        continue
-                    n0 = nrm[0, j, i]; n1 = nrm[1, j, i]; n2 = nrm[2, j, i]
-                    if l > 0:
-                        rx = ux[l, j, i] - ux[l - 1, j, i]
-                        ry = uy[l, j, i] - uy[l - 1, j, i]
-                        rz = uz[l, j, i] - uz[l - 1, j, i]
-                    else:
-                        rx = ux[l, j, i]; ry = uy[l, j, i]; rz = uz[l, j, i]
-                    w = -(rx * n0 + ry * n1 + rz * n2)       # sinkage along the normal
-                    s = S[l, j, i]
-                    e = E[l, j, i]
-                    fe = kv * (w - s - e)
-                    qc = kpa * H[l, j, i]
-                    capij = cap[l, j, i]
-                    # viscosity belongs to the elastic branch: a yielding link is
-                    # rate-independent (ideal plasticity), so its damper is off
-                    dv = dampv
-                    dh = damph
-                    if fe > qc:
-                        # plastic compaction along the hardening curve, until the
-                        # soil depth is used up (then the substratum carries it)
-                        s_new = w - e - qc * inv_kv
-                        if s_new >= capij - e:
-                            s_new = capij - e
-                            fe = kv * (w - s_new - e)
-                        else:
-                            fe = qc
-                            dv = 1.0
-                        S[l, j, i] = s_new
-                        H[l, j, i] = _hvar(s_new, n_exp, s0, expo)
-                    elif fe < -tensa:
-                        fe = -tensa
-                        s_new = w - e + tensa * inv_kv
-                        S[l, j, i] = s_new
-                        H[l, j, i] = _hvar(s_new, n_exp, s0, expo)
-                    fn = pre * n2 + fe
-                    # tangential displacement and Mohr–Coulomb cap
-                    tx = rx + w * n0; ty = ry + w * n1; tz = rz + w * n2
-                    tn2 = tx * tx + ty * ty + tz * tz
-                    # normal stress on the shear plane: the anchor's, plus, for a
-                    # surface mass resting on the rock, the load the rock carries
-                    # (the contact's last force, which then goes to the floor)
-                    sig = fn
-                    if l == top and uz[l, j, i] <= floor[l, j, i] and ck[j, i] > 0.0:
-                        sig += fc[j, i] * (-cn[2, j, i] if cn[2, j, i] < 0.0 else 0.0)
-                    capt = coha + (sig if sig > 0.0 else 0.0) * tanphi
-                    if kh * kh * tn2 > capt * capt:
-                        tn = math.sqrt(tn2)
-                        d_slip = tn - capt * inv_kh
-                        sc = d_slip / tn
-                        # material flows past: move the node back to the yield surface
-                        ux[l, j, i] -= tx * sc; uy[l, j, i] -= ty * sc; uz[l, j, i] -= tz * sc
-                        tx -= tx * sc; ty -= ty * sc; tz -= tz * sc
-                        dh = 1.0
-                        slip[l, j, i] += d_slip
-                        # excavation: the slip carries soil away, the surface (and
-                        # the mass with it) drops, the compression stays as it was
-                        room = capij - S[l, j, i] - e
-                        de = dig * d_slip
-                        de = de if de < room else (room if room > 0.0 else 0.0)
-                        E[l, j, i] = e + de
-                        ux[l, j, i] -= de * n0; uy[l, j, i] -= de * n1; uz[l, j, i] -= de * n2
-                    fx = fn * n0 - kh * tx
-                    fy = fn * n1 - kh * ty
-                    fz = fn * n2 - kh * tz
-                    bufc[0, l, i] += fx; bufc[1, l, i] += fy; bufc[2, l, i] += fz
-                    bufc[3, l, i] = -dv; bufc[4, l, i] = dh
-                    if l > 0:
-                        bufc[0, l - 1, i] -= fx; bufc[1, l - 1, i] -= fy; bufc[2, l - 1, i] -= fz
-                    else:
-                        dgx += fx; dgy += fy; dgz += fz
-        # --- integrate the row, layer by layer: velocity (explicit forces,
-        # the contact, the anchors' viscosity), position, the substratum;
-        # the speeds go to bufn[0] for the divergence check
-        nbad = 0
-        for l in range(nl):
-            # the external force acts on the surface masses only
-            sf = inv_m if l == top else 0.0
-            if l == top and ncontact > 0:
-                # a row touching a body, node by node as in the plain loop
-                for i in range(ui0, ui1):
-                    wx = vx[l, j, i] + h * (bufc[0, l, i] * inv_m + fext[0, j, i] * inv_m)
-                    wy = vy[l, j, i] + h * (bufc[1, l, i] * inv_m + fext[1, j, i] * inv_m)
-                    wz = vz[l, j, i] + h * (bufc[2, l, i] * inv_m - g + fext[2, j, i] * inv_m)
-                    # contact first, on the undamped velocity: backward Euler
-                    # on the penetration along the contact normal
-                    wx, wy, wz, fc[j, i] = _contact(wx, wy, wz, ck[j, i], cn[0, j, i], cn[1, j, i],
-                                                    cn[2, j, i], cc[j, i], cpen[j, i], cvn[j, i], h, m)
-                    # then the viscosity of the anchors, implicit (unconditionally
-                    # stable); the contact answers it at the next step
-                    qx, qy, qz = _damp(wx, wy, wz, nrm[0, j, i], nrm[1, j, i], nrm[2, j, i],
-                                       bufc[3, l, i], bufc[4, l, i], damph, False)
-                    rock = cap[l, j, i] <= 0.0
-                    on_rock = rock or uz[l, j, i] + h * qz < floor[l, j, i]
-                    zn, qx, qy, qz = _move(uz[l, j, i], qx, qy, qz, floor[l, j, i], rock, h)
-                    if on_rock and ck[j, i] > 0.0:
-                        # a body pressing a mass that lies on the rock presses
-                        # the rock: the mass does not move, so the contact is
-                        # its penalty on the body's motion, and the rock's
-                        # reaction (in diag) grows by as much
-                        fr = ck[j, i] * (cpen[j, i] + h * cvn[j, i]) + cc[j, i] * cvn[j, i]
-                        if fr > fc[j, i]:
-                            dfr = fr - fc[j, i]
-                            fc[j, i] = fr
-                            wx += dfr * cn[0, j, i] * h * inv_m
-                            wy += dfr * cn[1, j, i] * h * inv_m
-                            wz += dfr * cn[2, j, i] * h * inv_m
-                    dgx += (qx - wx) * m_h; dgy += (qy - wy) * m_h; dgz += (qz - wz) * m_h
-                    ux[l, j, i] += h * qx; uy[l, j, i] += h * qy; uz[l, j, i] = zn
-                    vx[l, j, i] = qx; vy[l, j, i] = qy; vz[l, j, i] = qz
-                    sp = abs(qx) + abs(qy) + abs(qz)
-                    bufn[0, l, i] = sp
-                    nbad += not (sp < vmax)
-            elif flat:
-                for i in range(ui0, ui1):
-                    wx = vx[l, j, i] + h * (bufc[0, l, i] * inv_m + fext[0, j, i] * sf)
-                    wy = vy[l, j, i] + h * (bufc[1, l, i] * inv_m + fext[1, j, i] * sf)
-                    wz = vz[l, j, i] + h * (bufc[2, l, i] * inv_m - g + fext[2, j, i] * sf)
-                    qx, qy, qz = _damp(wx, wy, wz, 0.0, 0.0, 1.0,
-                                       bufc[3, l, i], bufc[4, l, i], damph, True)
-                    zn, qx, qy, qz = _move(uz[l, j, i], qx, qy, qz, floor[l, j, i],
-                                           cap[l, j, i] <= 0.0, h)
-                    dgx += (qx - wx) * m_h; dgy += (qy - wy) * m_h; dgz += (qz - wz) * m_h
-                    ux[l, j, i] += h * qx; uy[l, j, i] += h * qy; uz[l, j, i] = zn
-                    vx[l, j, i] = qx; vy[l, j, i] = qy; vz[l, j, i] = qz
-                    sp = abs(qx) + abs(qy) + abs(qz)
-                    bufn[0, l, i] = sp
-                    nbad += not (sp < vmax)
-            else:
-                for i in range(ui0, ui1):
-                    wx = vx[l, j, i] + h * (bufc[0, l, i] * inv_m + fext[0, j, i] * sf)
-                    wy = vy[l, j, i] + h * (bufc[1, l, i] * inv_m + fext[1, j, i] * sf)
-                    wz = vz[l, j, i] + h * (bufc[2, l, i] * inv_m - g + fext[2, j, i] * sf)
-                    qx, qy, qz = _damp(wx, wy, wz, nrm[0, j, i], nrm[1, j, i], nrm[2, j, i],
-                                       bufc[3, l, i], bufc[4, l, i], damph, False)
-                    zn, qx, qy, qz = _move(uz[l, j, i], qx, qy, qz, floor[l, j, i],
-                                           cap[l, j, i] <= 0.0, h)
-                    dgx += (qx - wx) * m_h; dgy += (qy - wy) * m_h; dgz += (qz - wz) * m_h
-                    ux[l, j, i] += h * qx; uy[l, j, i] += h * qy; uz[l, j, i] = zn
-                    vx[l, j, i] = qx; vy[l, j, i] = qy; vz[l, j, i] = qz
-                    sp = abs(qx) + abs(qy) + abs(qz)
-                    bufn[0, l, i] = sp
-                    nbad += not (sp < vmax)
-        if ncontact == 0 and nstale > 0:
-            for i in range(ui0, ui1):
-                fc[j, i] = 0.0
-        if nbad > 0 and bad < 0:
-            # the first diverged node, in the order of the plain loop
+    if j0 < j1 and i0 < i1:                      # one exit (see Speed above)
+        ui0 = np.uint64(i0); ui1 = np.uint64(i1)
+        uix1 = np.uint64(i1 - 1)                 # x-links (i, i+1) for i < i1 - 1
+        # bufc: forces on the row (planes 0-2), anchor damping factors (3, 4).
+        # bufn: the y-links' reactions on the row, then on the next (1, 2); a
+        # layer's parent-link reaction on the layer below (0, 3, 4), then the
+        # speeds (0). lf: x-link forces, lf[:, i+1] on link (i, i+1)
+        for i in range(ui0, ui1 + _U1):
+            lf[0, i] = 0.0            # no link past the edges (nor any without x-links)
+        for i in range(ui0, ui1 + _U1):
+            lf[1, i] = 0.0
+        for a in range(1, 3):
             for l in range(nl):
-                for i in range(i0, i1):
-                    if not (bufn[0, l, i] < vmax):
-                        bad = (l * ny + j) * nx + i
+                for i in range(ui0, ui1):
+                    bufn[a, l, i] = 0.0   # nothing before the first row
+        for j in range(j0, j1):
+            ylinks = has_y and j + 1 < j1
+            flat = True
+            ncontact = 0
+            nstale = 0
+            for l in range(nl):
+                # --- x-links (i, i+1): the elastic ones here, the yielding counted
+                # and their rest offsets moved below. The surface's loop also
+                # counts the row's contacts and its stale contact forces.
+                nyield = 0
+                if has_x and l == top:
+                    for i in range(ui0, uix1):
+                        fz, fx, n = _link(uz[l, j, i + _U1] - uz[l, j, i], px[l, j, i], H[l, j, i],
+                                          H[l, j, i + _U1], vz[l, j, i + _U1] - vz[l, j, i],
+                                          ux[l, j, i + _U1] - ux[l, j, i], hx[l, j, i], xk)
+                        lf[0, i + _U1] = fz; lf[1, i + _U1] = fx
+                        nyield += n
+                        ncontact += ck[j, i] > 0.0
+                        nstale += fc[j, i] != 0.0
+                    ncontact += ck[j, i1 - 1] > 0.0
+                    nstale += fc[j, i1 - 1] != 0.0
+                elif has_x:
+                    for i in range(ui0, uix1):
+                        fz, fx, n = _link(uz[l, j, i + _U1] - uz[l, j, i], px[l, j, i], H[l, j, i],
+                                          H[l, j, i + _U1], vz[l, j, i + _U1] - vz[l, j, i],
+                                          ux[l, j, i + _U1] - ux[l, j, i], hx[l, j, i], xk)
+                        lf[0, i + _U1] = fz; lf[1, i + _U1] = fx
+                        nyield += n
+                elif l == top:
+                    for i in range(ui0, ui1):
+                        ncontact += ck[j, i] > 0.0
+                        nstale += fc[j, i] != 0.0
+                if has_x and (nyield > 0 or fix_x):
+                    for i in range(ui0, uix1):
+                        px[l, j, i], hx[l, j, i] = _link_offsets(
+                            uz[l, j, i + _U1] - uz[l, j, i], px[l, j, i], H[l, j, i],
+                            H[l, j, i + _U1], ux[l, j, i + _U1] - ux[l, j, i], hx[l, j, i], xk,
+                            inv_gx, inv_kpx)
+                # --- y-links (j, j+1): the row's forces start from the reactions
+                # of the links to the row before; the links' own reactions wait
+                # in their place for the next row
+                nyield = 0
+                if ylinks:
+                    for i in range(ui0, ui1):
+                        fz, fy, n = _link(uz[l, j + 1, i] - uz[l, j, i], py[l, j, i], H[l, j, i],
+                                          H[l, j + 1, i], vz[l, j + 1, i] - vz[l, j, i],
+                                          uy[l, j + 1, i] - uy[l, j, i], hy[l, j, i], yk)
+                        bufc[1, l, i] = bufn[1, l, i] + fy
+                        bufc[2, l, i] = bufn[2, l, i] + fz
+                        bufn[1, l, i] = -fy
+                        bufn[2, l, i] = -fz
+                        nyield += n
+                else:
+                    for i in range(ui0, ui1):
+                        bufc[1, l, i] = bufn[1, l, i]
+                        bufc[2, l, i] = bufn[2, l, i]
+                if ylinks and (nyield > 0 or fix_y):
+                    for i in range(ui0, ui1):
+                        py[l, j, i], hy[l, j, i] = _link_offsets(
+                            uz[l, j + 1, i] - uz[l, j, i], py[l, j, i], H[l, j, i], H[l, j + 1, i],
+                            uy[l, j + 1, i] - uy[l, j, i], hy[l, j, i], yk, inv_gy, inv_kpy)
+                # --- parent link (anchor for layer 0, node below otherwise), with
+                # the x-links gathered: the elastic ones here, the others marked.
+                # A surface mass resting on the rock under a body has the rock's
+                # load on its shear plane too: marked as well, when in contact.
+                law = (kv_l[l], kphia_l[l], preload_l[l], tensa, coha, tanphi, kh)
+                rockload = l == top and ncontact > 0
+                nplastic = 0
+                nflat = 0
+                # (flat ground everywhere: the normal is (0, 0, 1), nothing to read)
+                if l == 0 and flat_all:
+                    for i in range(ui0, ui1):
+                        ok, fx, fy, fz = _parent_elastic(ux[0, j, i], uy[0, j, i], uz[0, j, i],
+                                                         0.0, 0.0, 1.0, S[0, j, i], E[0, j, i],
+                                                         H[0, j, i], law)
+                        if rockload:
+                            ok = ok & ~((ck[j, i] > 0.0) & (uz[0, j, i] <= floor[0, j, i]))
+                        fx = fx if ok else 0.0; fy = fy if ok else 0.0; fz = fz if ok else 0.0
+                        bufc[0, 0, i] = (lf[1, i + _U1] - lf[1, i]) + fx
+                        bufc[1, 0, i] += fy
+                        bufc[2, 0, i] += (lf[0, i + _U1] - lf[0, i]) + fz
+                        bufc[3, 0, i] = dampv if ok else _PLASTIC
+                        dgx += fx; dgy += fy; dgz += fz
+                        nplastic += not ok
+                elif l == 0:
+                    for i in range(ui0, ui1):
+                        n0 = nrm[0, j, i]; n1 = nrm[1, j, i]; n2 = nrm[2, j, i]
+                        ok, fx, fy, fz = _parent_elastic(ux[0, j, i], uy[0, j, i], uz[0, j, i],
+                                                         n0, n1, n2, S[0, j, i], E[0, j, i],
+                                                         H[0, j, i], law)
+                        if rockload:
+                            ok = ok & ~((ck[j, i] > 0.0) & (uz[0, j, i] <= floor[0, j, i]))
+                        fx = fx if ok else 0.0; fy = fy if ok else 0.0; fz = fz if ok else 0.0
+                        bufc[0, 0, i] = (lf[1, i + _U1] - lf[1, i]) + fx
+                        bufc[1, 0, i] += fy
+                        bufc[2, 0, i] += (lf[0, i + _U1] - lf[0, i]) + fz
+                        bufc[3, 0, i] = dampv if ok else _PLASTIC
+                        dgx += fx; dgy += fy; dgz += fz
+                        nplastic += not ok
+                        nflat += (n0 == 0.0) & (n1 == 0.0) & (n2 == 1.0)
+                else:
+                    # its reaction on the node below waits in bufn[3:5], bufn[0]
+                    if flat_all:
+                        for i in range(ui0, ui1):
+                            ok, fx, fy, fz = _parent_elastic(
+                                ux[l, j, i] - ux[l - 1, j, i], uy[l, j, i] - uy[l - 1, j, i],
+                                uz[l, j, i] - uz[l - 1, j, i], 0.0, 0.0, 1.0, S[l, j, i],
+                                E[l, j, i], H[l, j, i], law)
+                            if rockload:
+                                ok = ok & ~((ck[j, i] > 0.0) & (uz[l, j, i] <= floor[l, j, i]))
+                            fx = fx if ok else 0.0; fy = fy if ok else 0.0; fz = fz if ok else 0.0
+                            bufc[0, l, i] = (lf[1, i + _U1] - lf[1, i]) + fx
+                            bufc[1, l, i] += fy
+                            bufc[2, l, i] += (lf[0, i + _U1] - lf[0, i]) + fz
+                            bufc[3, l, i] = dampv if ok else _PLASTIC
+                            bufn[0, l, i] = fx; bufn[3, l, i] = fy; bufn[4, l, i] = fz
+                            nplastic += not ok
+                    else:
+                        for i in range(ui0, ui1):
+                            n0 = nrm[0, j, i]; n1 = nrm[1, j, i]; n2 = nrm[2, j, i]
+                            ok, fx, fy, fz = _parent_elastic(
+                                ux[l, j, i] - ux[l - 1, j, i], uy[l, j, i] - uy[l - 1, j, i],
+                                uz[l, j, i] - uz[l - 1, j, i], n0, n1, n2, S[l, j, i],
+                                E[l, j, i], H[l, j, i], law)
+                            if rockload:
+                                ok = ok & ~((ck[j, i] > 0.0) & (uz[l, j, i] <= floor[l, j, i]))
+                            fx = fx if ok else 0.0; fy = fy if ok else 0.0; fz = fz if ok else 0.0
+                            bufc[0, l, i] = (lf[1, i + _U1] - lf[1, i]) + fx
+                            bufc[1, l, i] += fy
+                            bufc[2, l, i] += (lf[0, i + _U1] - lf[0, i]) + fz
+                            bufc[3, l, i] = dampv if ok else _PLASTIC
+                            bufn[0, l, i] = fx; bufn[3, l, i] = fy; bufn[4, l, i] = fz
+                            nplastic += not ok
+                            nflat += (n0 == 0.0) & (n1 == 0.0) & (n2 == 1.0)
+                    for i in range(ui0, ui1):
+                        bufc[0, l - 1, i] -= bufn[0, l, i]
+                        bufc[1, l - 1, i] -= bufn[3, l, i]
+                        bufc[2, l - 1, i] -= bufn[4, l, i]
+                flat = flat and (flat_all or nflat == i1 - i0)
+                if nplastic > 0:
+                    # the parent links that yield or slip, in full (scalar)
+                    kv = kv_l[l]
+                    kpa = kphia_l[l]
+                    pre = preload_l[l]
+                    inv_kv = 1.0 / kv
+                    for i in range(ui0, ui1):
+                        if bufc[3, l, i] != _PLASTIC:
+                            continue
+                        n0 = nrm[0, j, i]; n1 = nrm[1, j, i]; n2 = nrm[2, j, i]
+                        if l > 0:
+                            rx = ux[l, j, i] - ux[l - 1, j, i]
+                            ry = uy[l, j, i] - uy[l - 1, j, i]
+                            rz = uz[l, j, i] - uz[l - 1, j, i]
+                        else:
+                            rx = ux[l, j, i]; ry = uy[l, j, i]; rz = uz[l, j, i]
+                        w = -(rx * n0 + ry * n1 + rz * n2)       # sinkage along the normal
+                        s = S[l, j, i]
+                        e = E[l, j, i]
+                        fe = kv * (w - s - e)
+                        qc = kpa * H[l, j, i]
+                        capij = cap[l, j, i]
+                        # viscosity belongs to the elastic branch: a yielding link is
+                        # rate-independent (ideal plasticity), so its damper is off
+                        dv = dampv
+                        dh = damph
+                        if fe > qc:
+                            # plastic compaction along the hardening curve, until the
+                            # soil depth is used up (then the substratum carries it)
+                            s_new = w - e - qc * inv_kv
+                            if s_new >= capij - e:
+                                s_new = capij - e
+                                fe = kv * (w - s_new - e)
+                            else:
+                                fe = qc
+                                dv = 1.0
+                            S[l, j, i] = s_new
+                            H[l, j, i] = _hvar(s_new, n_exp, s0, expo)
+                        elif fe < -tensa:
+                            fe = -tensa
+                            s_new = w - e + tensa * inv_kv
+                            S[l, j, i] = s_new
+                            H[l, j, i] = _hvar(s_new, n_exp, s0, expo)
+                        fn = pre * n2 + fe
+                        # tangential displacement and Mohr–Coulomb cap
+                        tx = rx + w * n0; ty = ry + w * n1; tz = rz + w * n2
+                        tn2 = tx * tx + ty * ty + tz * tz
+                        # normal stress on the shear plane: the anchor's, plus, for a
+                        # surface mass resting on the rock, the load the rock carries
+                        # (the contact's last force, which then goes to the floor)
+                        sig = fn
+                        if l == top and uz[l, j, i] <= floor[l, j, i] and ck[j, i] > 0.0:
+                            sig += fc[j, i] * (-cn[2, j, i] if cn[2, j, i] < 0.0 else 0.0)
+                        capt = coha + (sig if sig > 0.0 else 0.0) * tanphi
+                        if kh * kh * tn2 > capt * capt:
+                            tn = math.sqrt(tn2)
+                            d_slip = tn - capt * inv_kh
+                            sc = d_slip / tn
+                            # material flows past: move the node back to the yield surface
+                            ux[l, j, i] -= tx * sc; uy[l, j, i] -= ty * sc; uz[l, j, i] -= tz * sc
+                            tx -= tx * sc; ty -= ty * sc; tz -= tz * sc
+                            dh = 1.0
+                            slip[l, j, i] += d_slip
+                            # excavation: the slip carries soil away, the surface (and
+                            # the mass with it) drops, the compression stays as it was
+                            room = capij - S[l, j, i] - e
+                            de = dig * d_slip
+                            de = de if de < room else (room if room > 0.0 else 0.0)
+                            E[l, j, i] = e + de
+                            ux[l, j, i] -= de * n0; uy[l, j, i] -= de * n1; uz[l, j, i] -= de * n2
+                        fx = fn * n0 - kh * tx
+                        fy = fn * n1 - kh * ty
+                        fz = fn * n2 - kh * tz
+                        bufc[0, l, i] += fx; bufc[1, l, i] += fy; bufc[2, l, i] += fz
+                        bufc[3, l, i] = -dv; bufc[4, l, i] = dh
+                        if l > 0:
+                            bufc[0, l - 1, i] -= fx; bufc[1, l - 1, i] -= fy
+                            bufc[2, l - 1, i] -= fz
+                        else:
+                            dgx += fx; dgy += fy; dgz += fz
+            # --- integrate the row, layer by layer: velocity (explicit forces,
+            # the contact, the anchors' viscosity), position, the substratum;
+            # the speeds go to bufn[0] for the divergence check
+            nbad = 0
+            for l in range(nl):
+                # the external force acts on the surface masses only
+                sf = inv_m if l == top else 0.0
+                if l == top and ncontact > 0:
+                    # a row touching a body (branch-free, so that it vectorises)
+                    for i in range(ui0, ui1):
+                        wx = vx[l, j, i] + h * (bufc[0, l, i] * inv_m + fext[0, j, i] * inv_m)
+                        wy = vy[l, j, i] + h * (bufc[1, l, i] * inv_m + fext[1, j, i] * inv_m)
+                        wz = vz[l, j, i] + h * (bufc[2, l, i] * inv_m - g + fext[2, j, i] * inv_m)
+                        # contact first, on the undamped velocity: backward Euler
+                        # on the penetration along the contact normal
+                        kc = ck[j, i]; c0 = cn[0, j, i]; c1 = cn[1, j, i]; c2 = cn[2, j, i]
+                        wx, wy, wz, fcn = _contact(wx, wy, wz, kc, c0, c1, c2, cc[j, i],
+                                                   cpen[j, i], cvn[j, i], h, m)
+                        # then the viscosity of the anchors, implicit (unconditionally
+                        # stable); the contact answers it at the next step
+                        qx, qy, qz = _damp(wx, wy, wz, nrm[0, j, i], nrm[1, j, i], nrm[2, j, i],
+                                           bufc[3, l, i], bufc[4, l, i], damph, False)
+                        fl = floor[l, j, i]
+                        rock = fl >= 0.0
+                        on_rock = rock | (uz[l, j, i] + h * qz < fl)
+                        zn, qx, qy, qz = _move(uz[l, j, i], qx, qy, qz, fl, rock, h)
+                        # a body pressing a mass that lies on the rock presses the
+                        # rock: the mass does not move, so the contact is its
+                        # penalty on the body's motion, and the rock's reaction
+                        # (in diag) grows by as much
+                        fr = kc * (cpen[j, i] + h * cvn[j, i]) + cc[j, i] * cvn[j, i]
+                        press = on_rock & (kc > 0.0) & (fr > fcn)
+                        dfr = fr - fcn
+                        wx = wx + dfr * c0 * h * inv_m if press else wx
+                        wy = wy + dfr * c1 * h * inv_m if press else wy
+                        wz = wz + dfr * c2 * h * inv_m if press else wz
+                        fc[j, i] = fr if press else fcn
+                        dgx += (qx - wx) * m_h; dgy += (qy - wy) * m_h; dgz += (qz - wz) * m_h
+                        ux[l, j, i] += h * qx; uy[l, j, i] += h * qy; uz[l, j, i] = zn
+                        vx[l, j, i] = qx; vy[l, j, i] = qy; vz[l, j, i] = qz
+                        sp = abs(qx) + abs(qy) + abs(qz)
+                        bufn[0, l, i] = sp
+                        nbad += not (sp < vmax)
+                elif flat:
+                    for i in range(ui0, ui1):
+                        wx = vx[l, j, i] + h * (bufc[0, l, i] * inv_m + fext[0, j, i] * sf)
+                        wy = vy[l, j, i] + h * (bufc[1, l, i] * inv_m + fext[1, j, i] * sf)
+                        wz = vz[l, j, i] + h * (bufc[2, l, i] * inv_m - g + fext[2, j, i] * sf)
+                        qx, qy, qz = _damp(wx, wy, wz, 0.0, 0.0, 1.0,
+                                           bufc[3, l, i], bufc[4, l, i], damph, True)
+                        zn, qx, qy, qz = _move(uz[l, j, i], qx, qy, qz, floor[l, j, i],
+                                               floor[l, j, i] >= 0.0, h)
+                        dgx += (qx - wx) * m_h; dgy += (qy - wy) * m_h; dgz += (qz - wz) * m_h
+                        ux[l, j, i] += h * qx; uy[l, j, i] += h * qy; uz[l, j, i] = zn
+                        vx[l, j, i] = qx; vy[l, j, i] = qy; vz[l, j, i] = qz
+                        sp = abs(qx) + abs(qy) + abs(qz)
+                        bufn[0, l, i] = sp
+                        nbad += not (sp < vmax)
+                else:
+                    for i in range(ui0, ui1):
+                        wx = vx[l, j, i] + h * (bufc[0, l, i] * inv_m + fext[0, j, i] * sf)
+                        wy = vy[l, j, i] + h * (bufc[1, l, i] * inv_m + fext[1, j, i] * sf)
+                        wz = vz[l, j, i] + h * (bufc[2, l, i] * inv_m - g + fext[2, j, i] * sf)
+                        qx, qy, qz = _damp(wx, wy, wz, nrm[0, j, i], nrm[1, j, i], nrm[2, j, i],
+                                           bufc[3, l, i], bufc[4, l, i], damph, False)
+                        zn, qx, qy, qz = _move(uz[l, j, i], qx, qy, qz, floor[l, j, i],
+                                               floor[l, j, i] >= 0.0, h)
+                        dgx += (qx - wx) * m_h; dgy += (qy - wy) * m_h; dgz += (qz - wz) * m_h
+                        ux[l, j, i] += h * qx; uy[l, j, i] += h * qy; uz[l, j, i] = zn
+                        vx[l, j, i] = qx; vy[l, j, i] = qy; vz[l, j, i] = qz
+                        sp = abs(qx) + abs(qy) + abs(qz)
+                        bufn[0, l, i] = sp
+                        nbad += not (sp < vmax)
+            if ncontact == 0 and nstale > 0:
+                for i in range(ui0, ui1):
+                    fc[j, i] = 0.0
+            if nbad > 0 and bad < 0:
+                # the first diverged node, in the order of the plain loop
+                for l in range(nl):
+                    for i in range(i0, i1):
+                        if not (bufn[0, l, i] < vmax):
+                            bad = (l * ny + j) * nx + i
+                            break
+                    if bad >= 0:
                         break
-                if bad >= 0:
-                    break
     diag[0] += dgx
     diag[1] += dgy
     diag[2] += dgz

@@ -20,7 +20,6 @@ import numpy as np
 from . import _validate as v
 from . import _carpet_kernel as K
 from .params import SoilParams
-from ._numba import njit
 from . import terrain as _terrain
 
 #: speed [m/s] above which a soil mass is declared diverged
@@ -29,16 +28,11 @@ V_DIVERGED = 200.0
 SAFETY = 0.9
 
 
-@njit
-def carpet_region(h, cs, j0, j1, i0, i1, diag):
-    """Step the masses of rows ``j0:j1``, columns ``i0:i1`` by ``h`` [s]
-    (an active domain; the rest sleeps). ``cs`` is :meth:`Carpet.kernel_args`.
-    Returns -1, or the flat index (layer, row, column) of a diverged mass."""
-    (c, kv_l, kphia_l, preload_l, nrm, cap, floor, u, vel, S, H, E, slip, px, py, hx, hy,
-     fext, cn, ck, cc, cpen, cvn, fc, bufc, bufn, lf) = cs
-    return K.carpet_step(h, c, kv_l, kphia_l, preload_l, nrm, cap, floor,
-                         u[0], u[1], u[2], vel[0], vel[1], vel[2], S, H, E, slip, px, py, hx, hy,
-                         fext, cn, ck, cc, cpen, cvn, fc, bufc, bufn, lf, diag, j0, j1, i0, i1)
+#: step rows ``j0:j1``, columns ``i0:i1`` of a carpet by ``h`` [s]:
+#: ``carpet_region(h, cs, j0, j1, i0, i1, diag)`` with ``cs`` from
+#: :meth:`Carpet.kernel_args` (see :mod:`mjsoil._carpet_kernel`); callable
+#: from other numba functions
+carpet_region = K.carpet_region
 
 
 class SoilDivergenceError(RuntimeError):
@@ -206,6 +200,10 @@ def build_model(params: SoilParams, terrain=None, *, extent=(-1.0, 1.0, -1.0, 1.
     rest_z = sub[None] + depth[None] * frac[:, None, None]
     capacity = np.broadcast_to(depth / nl, (nl,) + depth.shape).copy()
     floor = sub[None] - rest_z                       # uz at which a node touches rock
+    # a node already at the substratum (no soil, or less than the height's
+    # round-off) is rock: the kernel knows it by floor >= 0, without reading
+    # its capacity
+    capacity[floor >= 0.0] = 0.0
 
     area = dx * dy
     mass = p.areal_density * area
@@ -246,6 +244,8 @@ def build_model(params: SoilParams, terrain=None, *, extent=(-1.0, 1.0, -1.0, 1.
     c[K.C_S0] = s0
     c[K.C_EXPO] = 1.0 if p.hardening == "exponential" else 0.0
     c[K.C_VMAX] = V_DIVERGED
+    c[K.C_FLAT] = 1.0 if (np.all(nrm[0] == 0.0) and np.all(nrm[1] == 0.0)
+                          and np.all(nrm[2] == 1.0)) else 0.0
     preload = mass * gravity * (nl - np.arange(nl, dtype=float))
     arrs = dict(x=x, y=y, rest_z=rest_z, substratum=sub, normal=nrm, capacity=capacity,
                 floor=floor, const=c, kv_l=np.full(nl, kv), kphia_l=np.full(nl, kphia),
@@ -285,7 +285,7 @@ class Carpet:
         self._pristine = self.state.copy()
         self.f_ext = np.zeros((3, m.ny, m.nx))
         self.world_force = np.zeros(3)   # force of anchors/substratum on the soil, last step [N]
-        # implicit contacts of the surface masses (see carpet_step): written by
+        # implicit contacts of the surface masses (see carpet_region): written by
         # whoever presses the soil (a plate, the MuJoCo coupler)
         shp = (m.ny, m.nx)
         self.contact = dict(n=np.zeros((3,) + shp), k=np.zeros(shp), c=np.zeros(shp),
@@ -318,17 +318,10 @@ class Carpet:
         self.world_force /= substeps
 
     def _substep(self, h: float) -> None:
-        m, s = self.model, self.state
-        ct = self.contact
-        diag = np.zeros(3)
-        bad = K.carpet_step(h, m.const, m.kv_l, m.kphia_l, m.preload_l, m.normal,
-                            m.capacity, m.floor,
-                            s.u[0], s.u[1], s.u[2], s.vel[0], s.vel[1], s.vel[2],
-                            s.S, s.H, s.E, s.slip, s.px, s.py, s.hx, s.hy,
-                            self.f_ext, ct["n"], ct["k"], ct["c"], ct["pen"], ct["vn"], ct["f"],
-                            self._bufc, self._bufn, self._lf, diag, 0, m.ny, 0, m.nx)
-        self.world_force += diag
-        s.time += h
+        m = self.model
+        # the kernel adds the world's force of the step to world_force
+        bad = K.carpet_region(h, self.kernel_args(), 0, m.ny, 0, m.nx, self.world_force)
+        self.state.time += h
         if bad >= 0:
             self._diverged(bad, h)
 

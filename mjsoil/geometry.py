@@ -73,14 +73,14 @@ def sdf_local(gtype, s0, s1, s2, px, py, pz):
         return n - s0, px / n, py / n, vz / n
 
     if gtype == CYLINDER:
-        rho = math.hypot(px, py)
+        rho = math.sqrt(px * px + py * py)     # (not hypot: a slow libm call)
         ux, uy = (px / rho, py / rho) if rho > 0.0 else (1.0, 0.0)
         dr = rho - s0            # beyond the side (> 0) or under it (< 0)
         dz = abs(pz) - s1        # beyond the caps (> 0) or under them (< 0)
         sz = _sgn(pz)
         if dr > 0.0 and dz > 0.0:
             # outside both: the rim circle is nearest
-            d = math.hypot(dr, dz)
+            d = math.sqrt(dr * dr + dz * dz)
             return d, dr * ux / d, dr * uy / d, dz * sz / d
         if dr > 0.0:
             return dr, ux, uy, 0.0

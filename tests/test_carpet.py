@@ -6,6 +6,7 @@ shear, plane strain in 2D vs 3D, slopes, bad input. Grids are small (at most
 about 30 x 30 masses) so that the whole file runs in seconds once the kernel
 is compiled (numba caches it).
 """
+import dataclasses
 import math
 import re
 
@@ -14,7 +15,8 @@ import pytest
 
 from mjsoil import plate, presets
 from mjsoil import terrain as T
-from mjsoil.carpet import Carpet, SoilDivergenceError
+from mjsoil import _carpet_kernel as K
+from mjsoil.carpet import Carpet, SoilDivergenceError, carpet_region
 from mjsoil.params import SoilParams
 
 G = 9.81
@@ -425,6 +427,111 @@ def test_snapshot_restore_gives_bitwise_identical_continuation():
         soil.step(0.01)
         for name in soil.state.FIELDS:
             np.testing.assert_array_equal(getattr(soil.state, name), getattr(run[k], name))
+
+
+# --- the kernel's fast paths are exact ----------------------------------------------------
+
+def _press(soil, seed, rows, cols):
+    """Random velocities and forces, and a plate pressing into ``rows, cols``
+    (contact, compaction, yielding links, slip)."""
+    m, st, ct = soil.model, soil.state, soil.contact
+    rng = np.random.default_rng(seed)
+    st.vel[:] = rng.normal(0.0, 0.05, st.vel.shape)
+    soil.f_ext[:] = rng.normal(0.0, 2.0, soil.f_ext.shape)
+    soil.f_ext[2] -= rng.uniform(0, 3e4, size=(m.ny, m.nx)) * m.cell_area
+    k_area = 20 * m.params.k_vert
+    w = np.zeros((m.ny, m.nx), bool)
+    w[rows, cols] = True
+    ct["n"][0] = 0.2
+    ct["n"][2] = -np.sqrt(1 - 0.04)
+    ct["k"][:] = k_area * m.cell_area * w
+    ct["c"][:] = 2.0 * np.sqrt(k_area * m.params.areal_density) * m.cell_area * w
+    ct["vn"][:] = 0.05 * w
+    return w, 0.9 * m.stable_dt(k_area)
+
+
+def _pen(soil, w, k, h):
+    soil.contact["pen"][:] = (soil.state.u[2, -1] + 0.05 * h * (k + 1)) * w
+
+
+@pytest.mark.parametrize("dims", [2, 3])
+def test_kernel_arrays_never_share_memory(dims):
+    """The kernel is compiled on the premise that its arrays do not overlap
+    (``_carpet_kernel._NoAlias``): keep it true of what a carpet hands it."""
+    soil = Carpet("lete_sand", extent=(0, 0.2, 0, 0.1) if dims == 3 else (0, 0.2), cell=0.02,
+                  dims=dims, layers=2)
+    arrays = list(soil.kernel_args()) + [soil.world_force]
+    for a in range(len(arrays)):
+        for b in range(a):
+            assert not np.shares_memory(arrays[a], arrays[b]), (a, b)
+
+
+@pytest.mark.parametrize("layers", [1, 3])
+def test_flat_ground_fast_path_equals_the_general_one(layers):
+    """On flat ground the kernel skips reading the normals (C_FLAT): the same
+    soil stepped through the general path ends bit-for-bit the same."""
+    fast = Carpet("dry_sand", extent=(0, 0.4, 0, 0.3), cell=0.02, layers=layers)
+    general = Carpet("dry_sand", extent=(0, 0.4, 0, 0.3), cell=0.02, layers=layers)
+    assert fast.model.const[K.C_FLAT] == 1.0
+    const = general.model.const.copy()
+    const[K.C_FLAT] = 0.0
+    general.model = dataclasses.replace(general.model, const=const)
+    for soil in (fast, general):
+        w, h = _press(soil, 3, slice(4, 10), slice(5, 15))
+        for k in range(150):
+            _pen(soil, w, k, h)
+            soil._substep(h)
+    assert fast.plastic_deformation().max() > 0 and (fast.state.slip > 0).any()
+    for name in fast.state.FIELDS:
+        np.testing.assert_array_equal(getattr(fast.state, name), getattr(general.state, name))
+    np.testing.assert_array_equal(fast.contact["f"], general.contact["f"])
+    slope = Carpet("dry_sand", T.slope(5), extent=(0, 0.4, 0, 0.3), cell=0.02)
+    assert slope.model.const[K.C_FLAT] == 0.0
+
+
+@pytest.mark.parametrize("layers", [1, 3])
+def test_rock_is_exactly_where_the_floor_is_reached(layers):
+    """The kernel tells rock (no soil to move or compact) by ``floor >= 0``,
+    without reading the capacity: the model keeps the two in step, even where
+    the soil is thinner than the height's round-off."""
+    bare = T.flat(depth=lambda x, y: np.where(x < 0.1, 0.0, 0.05))
+    for terr in (bare, T.flat(height=1000.0, depth=1e-14), T.slope(10, depth=0.02)):
+        m = Carpet("lete_sand", terr, extent=(0, 0.2, 0, 0.1), cell=0.02, layers=layers).model
+        np.testing.assert_array_equal(m.floor >= 0.0, m.capacity <= 0.0)
+    assert (Carpet("lete_sand", bare, extent=(0, 0.2, 0, 0.1), cell=0.02).model.capacity == 0).any()
+
+
+@pytest.mark.parametrize("cols", [(0, 2), (3, 6), (2, 9), (0, 19), (6, 21)])
+def test_region_step_equals_a_carpet_cut_to_the_region(cols):
+    """Rows j0:j1, columns i0:i1 of a carpet stepped alone (free edges around
+    them) are a carpet of that size: same arithmetic, to the bit, narrow
+    domains included (the coupler's wheels)."""
+    i0, i1 = cols
+    j0, j1 = 2, 9
+    big = Carpet("dry_sand", extent=(0, 0.4, 0, 0.3), cell=0.02)
+    small = Carpet("dry_sand", extent=(0, (i1 - i0 - 1) * 0.02, 0, (j1 - j0 - 1) * 0.02), cell=0.02)
+    assert (small.model.ny, small.model.nx) == (j1 - j0, i1 - i0)
+    w, h = _press(big, 5, slice(4, 8), slice(i0 + (i1 - i0) // 3, i1))
+    region = (slice(None), slice(j0, j1), slice(i0, i1))
+    for name in big.state.FIELDS:
+        getattr(small.state, name)[...] = getattr(big.state, name)[(Ellipsis,) + region]
+    small.f_ext[...] = big.f_ext[:, j0:j1, i0:i1]
+    for key, arr in big.contact.items():
+        small.contact[key][...] = arr[..., j0:j1, i0:i1]
+    wr = w[j0:j1, i0:i1]
+    cs = big.kernel_args()
+    diag = np.zeros(3)
+    for k in range(100):
+        _pen(big, w, k, h)
+        carpet_region(h, cs, j0, j1, i0, i1, diag)
+        _pen(small, wr, k, h)
+        small._substep(h)
+    assert small.plastic_deformation().max() > 0
+    for name in big.state.FIELDS:
+        np.testing.assert_array_equal(getattr(big.state, name)[(Ellipsis,) + region],
+                                      getattr(small.state, name))
+    np.testing.assert_array_equal(big.contact["f"][j0:j1, i0:i1], small.contact["f"])
+    np.testing.assert_allclose(diag, small.world_force, rtol=1e-12, atol=1e-12)
 
 
 # --- queries --------------------------------------------------------------------------
