@@ -39,11 +39,18 @@ from . import _mjc
 from ._numba import njit
 from .carpet import Carpet, SoilDivergenceError, SAFETY, carpet_region
 
+_U = np.uint64        # unsigned grid indices: no negative-index wrap-around checks
+
 PRIMITIVES = (G.SPHERE, G.CAPSULE, G.ELLIPSOID, G.CYLINDER, G.BOX)
 #: contact stiffness per area, as a multiple of the soil's elastic k_vert
 CONTACT_STIFFNESS_RATIO = 3.0
 #: tangential contact stiffness per area [Pa/m] as a multiple of k_horiz
 TANGENT_STIFFNESS_RATIO = 20.0
+#: cells of soil integrated around the masses in contact. Measured
+#: (bench/bench_rover.py scenes): 4 gives the slip, sinkage and distance of
+#: 8 within their seed-to-seed spread; 2 is enough for rover4 (0.01 %) but
+#: makes a large slipping wheel slip 12 % less (its bow wave is cut off)
+MARGIN_CELLS = 4
 BADQPOS = int(mujoco.mjtWarning.mjWARN_BADQPOS)
 BADQVEL = int(mujoco.mjtWarning.mjWARN_BADQVEL)
 BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
@@ -70,8 +77,8 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
     ng = gtype.shape[0]
     for g in range(ng):
         cbox[g, 0] = 1 << 60; cbox[g, 1] = 0; cbox[g, 2] = 1 << 60; cbox[g, 3] = 0
-        for j in range(grect[g, 0], grect[g, 1]):
-            for i in range(grect[g, 2], grect[g, 3]):
+        for j in range(_U(grect[g, 0]), _U(grect[g, 1])):
+            for i in range(_U(grect[g, 2]), _U(grect[g, 3])):
                 dbest[j, i] = 0.0
                 ck[j, i] = -1.0               # marks "no geom yet"
     for g in range(ng):
@@ -83,8 +90,8 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
         m0, m1, m2, m3, m4, m5, m6, m7, m8 = (gmat[g, 0], gmat[g, 1], gmat[g, 2], gmat[g, 3],
                                               gmat[g, 4], gmat[g, 5], gmat[g, 6], gmat[g, 7],
                                               gmat[g, 8])
-        for j in range(grect[g, 0], grect[g, 1]):
-            for i in range(grect[g, 2], grect[g, 3]):
+        for j in range(_U(grect[g, 0]), _U(grect[g, 1])):
+            for i in range(_U(grect[g, 2]), _U(grect[g, 3])):
                 dx = x[i] + ux[j, i] - cx
                 dy = y[j] + uy[j, i] - cy
                 dz = rest_top[j, i] + uz[j, i] - cz
@@ -101,8 +108,8 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                     cn[1, j, i] = m3 * l0 + m4 * l1 + m5 * l2
                     cn[2, j, i] = m6 * l0 + m7 * l1 + m8 * l2
     for gg in range(ng):
-        for j in range(grect[gg, 0], grect[gg, 1]):
-            for i in range(grect[gg, 2], grect[gg, 3]):
+        for j in range(_U(grect[gg, 0]), _U(grect[gg, 1])):
+            for i in range(_U(grect[gg, 2]), _U(grect[gg, 3])):
                 if dbest[j, i] > 0.0:
                     continue                  # decided under an overlapping footprint
                 g = int(ck[j, i])
@@ -130,8 +137,9 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 sx = gvel[g, 0] + wy * rz - wz * ry
                 sy = gvel[g, 1] + wz * rx - wx * rz
                 sz = gvel[g, 2] + wx * ry - wy * rx
-                cbox[g, 0] = min(cbox[g, 0], j); cbox[g, 1] = max(cbox[g, 1], j + 1)
-                cbox[g, 2] = min(cbox[g, 2], i); cbox[g, 3] = max(cbox[g, 3], i + 1)
+                jj = np.int64(j); ii = np.int64(i)
+                cbox[g, 0] = min(cbox[g, 0], jj); cbox[g, 1] = max(cbox[g, 1], jj + 1)
+                cbox[g, 2] = min(cbox[g, 2], ii); cbox[g, 3] = max(cbox[g, 3], ii + 1)
                 ck[j, i] = kn * area
                 cc[j, i] = cn_visc * area
                 cpen[j, i] = -d
@@ -174,8 +182,8 @@ def _contact_reaction(grect, gbody, xipos, x, y, rest_top, ux, uy, uz,
     by :func:`_contact_prepare`) keeps overlapping footprints from counting
     a mass twice."""
     for gg in range(grect.shape[0]):
-        for j in range(grect[gg, 0], grect[gg, 1]):
-            for i in range(grect[gg, 2], grect[gg, 3]):
+        for j in range(_U(grect[gg, 0]), _U(grect[gg, 1])):
+            for i in range(_U(grect[gg, 2]), _U(grect[gg, 3])):
                 if dbest[j, i] != 1.0:
                     continue
                 dbest[j, i] = 2.0
@@ -306,8 +314,8 @@ def _deepest(grect, cgeom, uz, owner, out):
     inside the footprints ``grect``."""
     out[:] = 0.0
     for gg in range(grect.shape[0]):
-        for j in range(grect[gg, 0], grect[gg, 1]):
-            for i in range(grect[gg, 2], grect[gg, 3]):
+        for j in range(_U(grect[gg, 0]), _U(grect[gg, 1])):
+            for i in range(_U(grect[gg, 2]), _U(grect[gg, 3])):
                 g = cgeom[j, i]
                 if g >= 0 and owner[g] >= 0 and -uz[j, i] > out[owner[g]]:
                     out[owner[g]] = -uz[j, i]
@@ -599,7 +607,7 @@ class SoilCoupling:
     """The soil under a MuJoCo model, advanced with it. Made by :func:`attach`."""
 
     def __init__(self, model, data, carpet: Carpet, geom_ids, *, contact_stiffness=None,
-                 margin_cells=2, report=None, refinement=None, refine_every=1):
+                 margin_cells=MARGIN_CELLS, report=None, refinement=None, refine_every=1):
         self.model = model
         self.data = data
         self.carpet = carpet
@@ -927,7 +935,7 @@ def _select_geoms(model, rule, group):
 
 def attach(model, data, preset=None, terrain=None, *, cell=None, extent=None, dims=None,
            width=None, geoms=None, group=None, layers=1, contact_stiffness=None,
-           margin_cells=2, dtype=np.float64, refinement=None) -> SoilCoupling:
+           margin_cells=None, dtype=np.float64, refinement=None) -> SoilCoupling:
     """Lay a soil under a MuJoCo model and couple them.
 
     Settings may come from the MJCF (``<custom>`` fields ``mjsoil/preset``,
@@ -948,6 +956,8 @@ def attach(model, data, preset=None, terrain=None, *, cell=None, extent=None, di
     ``params``, ``mass``) plus ``rate`` [Hz], its sampling rate (default:
     every physics step; the paper ran it at 150 Hz): the paper's fine surface
     between carpet and geoms (§6), used for rendering and height queries.
+    ``margin_cells``: cells of soil integrated around the masses in contact
+    (default :data:`MARGIN_CELLS`); the rest of the soil sleeps.
     """
     if model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
         raise ValueError("model.opt.integrator is RK4, which cannot be split into mj_step1/"
@@ -1026,7 +1036,8 @@ def attach(model, data, preset=None, terrain=None, *, cell=None, extent=None, di
         report["refinement"] = dict(shape=refine.shape, rate_hz=1.0 / (every * model.opt.timestep),
                                     mass_kg=refine.model.mass)
     soil = SoilCoupling(model, data, carpet, ids, contact_stiffness=contact_stiffness,
-                        margin_cells=margin_cells, report=report, refinement=refine,
+                        margin_cells=MARGIN_CELLS if margin_cells is None else margin_cells,
+                        report=report, refinement=refine,
                         refine_every=every if refinement else 1)
     report["substeps"] = soil.substeps
     return soil

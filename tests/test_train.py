@@ -72,3 +72,19 @@ def test_scripted_baselines_run():
     assert 0.0 <= ep["slip_mean"] < 0.5
     with pytest.raises(ValueError, match="constant_drive"):
         b.evaluate_baseline("traverse", "moonwalk", episodes=1)
+
+
+def test_behaviour_clone_fits_the_baseline(tmp_path):
+    """--bc-init: the clone's mean action reproduces the scripted baseline's
+    recorded actions (the fit's error drops by orders of magnitude)."""
+    cfg = tmp_path / "small.yaml"
+    cfg.write_text(SMALL_PPO.replace("goal_distance: 0.6", "goal_distance: 0.3"))
+    out = tmp_path / "bc"
+    train = _script("train")
+    s = train.main(["--task", "traverse", "--algo", "ppo", "--config", str(cfg), "--n-envs", "1",
+                    "--out", str(out), "--no-progress", "--bc-init", "constant_drive",
+                    "--bc-episodes", "1", "--bc-only"])
+    fit = s["behaviour_cloning"]
+    assert fit["samples"] > 5 and fit["baseline"] == "constant_drive"
+    assert fit["mse_after"] < 1e-2 * fit["mse_before"]
+    assert (out / "model.zip").is_file() and (out / "vecnormalize.pkl").is_file()

@@ -79,6 +79,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--start-method", default="forkserver", choices=("fork", "forkserver", "spawn"))
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-tensorboard", action="store_true")
+    p.add_argument("--bc-init", default=None, metavar="BASELINE",
+                   help="start from a behaviour clone of this scripted baseline "
+                        "(train/baselines.py names, e.g. wheels_only for climb)")
+    p.add_argument("--bc-episodes", type=int, default=10, help="demonstration episodes for --bc-init")
+    p.add_argument("--bc-only", action="store_true", help="save the behaviour clone, no RL")
     p.add_argument("--resume", default=None,
                    help="continue from a saved model.zip (its vecnormalize.pkl beside it is loaded)")
     return p
@@ -126,6 +131,26 @@ def main(argv=None) -> dict:
         if normalize:
             venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=cfg.get("gamma", 0.99))
         model = Algo(policy, venv, seed=args.seed, verbose=0, device="cpu", tensorboard_log=tb, **cfg)
+    if args.bc_init:
+        import bc
+        t_bc = time.perf_counter()
+        obs, acts, demo = bc.demonstrations(args.task, args.bc_init, env_kwargs,
+                                            args.bc_episodes, args.seed)
+        fit = bc.clone(model, venv, obs, acts, seed=args.seed)
+        run_cfg["behaviour_cloning"] = dict(
+            fit, baseline=args.bc_init, episodes=demo, wall_s=time.perf_counter() - t_bc,
+            demo_successes=sum(e["success"] for e in demo))
+        C.write_json(out / "config.json", run_cfg)
+        print(f"behaviour clone of {args.bc_init}: {fit['samples']} samples from "
+              f"{len(demo)} episodes ({run_cfg['behaviour_cloning']['demo_successes']} "
+              f"successes), action MSE {fit['mse_before']:.3g} -> {fit['mse_after']:.3g}")
+        if args.bc_only:
+            model.save(out / "model.zip")
+            if normalize:
+                venv.save(str(out / "vecnormalize.pkl"))
+            venv.close()
+            C.write_json(out / "train_summary.json", dict(run_cfg, timesteps_done=0))
+            return dict(run_cfg, timesteps_done=0)
     cbs = []
     if args.checkpoint_freq > 0:
         cbs.append(CheckpointCallback(save_freq=max(args.checkpoint_freq // n_envs, 1),
