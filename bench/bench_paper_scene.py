@@ -3,9 +3,16 @@
 rover4 drives across a 28 x 28 carpet (2.7 m square, 0.1 m cells) on dry
 sand; the refinement surface of 175 x 175 masses with the paper's parameters
 samples at 150 Hz (physics step 1/600 s, refinement every 4th step). Prints
-the real-time factor with and without refinement in the same run, the time
-per refinement mass per step, and writes docs/paper_scene.png (shaded relief
-of the marked surface, like the paper's Fig. 15).
+the real-time factor with and without refinement in the same run; the
+refinement's share of the coupled step (the coupler's timer: the surface's
+own step plus the coupler's glue around it, which adds the surface's pushes
+to the bodies on every physics step), and the surface's own step
+(:meth:`RefinementSurface.step`, timed around each call) against the target
+of 100 x real time on one core; and writes docs/paper_scene.png (shaded
+relief of the marked surface, like the paper's Fig. 15). The surface's step
+costs more here than in bench_refinement.py: the rover sinks until its
+chassis rests on the surface too (more footprint entries than four wheels),
+and the physics between two refinement steps runs through the caches.
 
     python bench/bench_paper_scene.py [--seconds 4]
 """
@@ -42,12 +49,22 @@ def run(seconds, refinement):
     settle = int(round(0.5 / DT))
     soil.step(settle)                       # compile and settle, not timed
     soil.timers.reset()
+    own = []                                # the surface's own steps [s]
+    if refinement:
+        surface_step = soil.refinement.step
+
+        def timed_step(*args, **kw):
+            t = time.perf_counter()
+            out = surface_step(*args, **kw)
+            own.append(time.perf_counter() - t)
+            return out
+        soil.refinement.step = timed_step
     t0 = time.perf_counter()
     for _ in range(n):
         d.ctrl[:] = ctrl(d.time, m, d)
         soil.step()
     wall = time.perf_counter() - t0
-    return soil, wall, n
+    return soil, wall, n, np.array(own)
 
 
 def main(argv=None):
@@ -55,11 +72,12 @@ def main(argv=None):
     ap.add_argument("--seconds", type=float, default=3.0)
     ap.add_argument("--png", default="docs/paper_scene.png")
     a = ap.parse_args(argv)
-    base, wall0, n = run(a.seconds, False)
-    soil, wall1, _ = run(a.seconds, True)
+    base, wall0, n, _ = run(a.seconds, False)
+    soil, wall1, _, own = run(a.seconds, True)
     r = soil.refinement
     ref_steps = n / soil.refine_every
     per_mass = soil.timers.refinement / ref_steps / r.model.n_masses
+    dt_ref = DT * soil.refine_every
     print(f"paper scene: rover4 on a 28x28 carpet (dry_sand, 0.1 m cells), {a.seconds:.1f} s "
           f"simulated, physics step {DT * 1e3:.3f} ms")
     print(f"  without refinement: wall/sim = {wall0 / a.seconds:.3f}  "
@@ -67,9 +85,18 @@ def main(argv=None):
     print(f"  with 175x175 refinement at {soil.report['refinement']['rate_hz']:.0f} Hz "
           f"(mass {r.model.mass * 1e3:.3f} g, {r.substeps_for(DT * soil.refine_every)} substep(s)): "
           f"wall/sim = {wall1 / a.seconds:.3f}  ({a.seconds / wall1:.1f}x faster than real time)")
-    print(f"  refinement alone: {soil.timers.refinement / a.seconds:.3f} s per simulated s "
+    print(f"  refinement share (coupler's timer, glue included): "
+          f"{soil.timers.refinement / a.seconds:.3f} s per simulated s "
           f"({a.seconds / soil.timers.refinement:.0f}x faster than real time), "
-          f"{per_mass * 1e9:.2f} ns per mass per step")
+          f"{per_mass * 1e9:.2f} ns per mass per step, "
+          f"{soil.timers.refinement / wall1 * 100:.0f} % of the coupled run's wall time")
+    for what, t in (("mean", float(own.mean())), ("median", float(np.median(own)))):
+        rtf = dt_ref / t
+        print(f"  RefinementSurface.step alone ({len(own)} steps, {what}): {t * 1e6:.1f} us per "
+              f"step, {t / r.model.n_masses * 1e9:.2f} ns per mass, {rtf:.0f}x faster than real "
+              f"time: target 100x {'met' if rtf >= 100 else 'MISSED'}")
+    print(f"  footprint entries (geoms' cells over the surface) in the last step: "
+          f"{int(r._diag[2])}")
     print("  paper (SGI Indigo, 1995): 25 s per 150 Hz frame off-line, i.e. wall/sim = 3750")
     try:
         import matplotlib

@@ -37,6 +37,21 @@ stay where they are during one step (the caller advances them), and the
 reported forces are averages over the substeps, so that their impulse is the
 refinement's.
 
+Speed (the target: the paper's 175 x 175 at 150 Hz, wheels pressing, 100 x
+faster than real time on one core; ``bench/bench_refinement.py`` measures
+it). A step is one numba call (:func:`step_kernel`) that allocates nothing.
+The masses are updated in place, row by row: the neighbour links act through
+``y = k_p x + z_p v`` (their force is its discrete Laplacian), kept for
+three rows in a ring so that a row reads its neighbours' values from before
+the substep. The carpet's surface is interpolated along x once per step onto
+the refinement's columns (:func:`carpet_rows`), and along y inside the row
+loop. The geoms' undersides are evaluated once per step over their
+footprints, as flat lists of entries (:func:`geom_fill`), and only for geoms
+that can reach the surface within the step; the hot loops are branch-free
+over a row, with unsigned indices, so that they vectorise. The external
+force ``f_ext`` is read only once it has been handed out, and the carpet's
+rest surface per mass only where it is not uniform.
+
 Units and scaling. :class:`RefinementParams` are the paper's: per link and
 per mass (N/m, N s/m, m), not per area. They are used as given on the grid
 you choose; nothing is rescaled with the cell size. If you want a surface
@@ -178,78 +193,188 @@ def default_mass(params: RefinementParams, shape) -> float:
 
 
 # -- kernels --------------------------------------------------------------
+#
+# One step is one call of :func:`step_kernel`: the geoms' footprints and
+# undersides, the carpet's surface on the refinement's columns, the
+# substeps, the reaction on the carpet and the geoms' wrenches. Raw arrays,
+# written in place; nothing is allocated. Column indices are unsigned in the
+# hot loops: numba then skips its negative-index wrap-around, and the loops
+# over a row vectorise (each loop touches few arrays, so that the compiler's
+# run-time overlap checks stay cheap). Optional arrays (the external force,
+# a rest surface that is not uniform) are None when absent: None is a type of
+# its own, so that numba compiles the step without their reads, rather than
+# with a test per mass.
+
+_U0 = np.uint64(0)
+_U1 = np.uint64(1)
+_U2 = np.uint64(2)
+#: step_kernel's return codes
+OK, DIVERGED, BAD_GEOMS, MORE_ROOM = 0, 1, 2, 3
+#: packed constants (RefinementSurface._k)
+K_KP, K_ZP, K_KG, K_ZG, K_KC, K_ZC, K_RC, K_MASS, K_DX, K_DY = range(10)
+
 
 @njit(fastmath=_FM)
-def carpet_rows(rest, uz, vz, seg, tx, rz, rv):
-    """The carpet's surface interpolated along x onto the refinement's
-    columns, for every carpet row: ``rz (ny, m)`` height [m], ``rv`` vertical
-    velocity [m/s]. ``rest, uz, vz (ny, nx)``: the carpet's rest height,
-    vertical displacement and velocity; refinement columns ``seg[ic] <= i <
-    seg[ic+1]`` lie between carpet columns ``ic`` and ``ic+1``, at weight
-    ``tx[i]`` from ``ic``. The y half of the bilinear interpolation is done per
-    refinement row (:func:`sample_carpet`, and inside the step)."""
-    ny, nx = rest.shape
+def carpet_rows(uz, vz, seg, txp, L, s0, zc, f0, rows):
+    """The carpet's surface on the refinement's columns, for every carpet
+    row ``jc``, as the step uses it: ``rows[0, jc, i]`` its height above the
+    refinement's rest level [m], ``s0`` plus its vertical displacement; and
+    ``rows[2, jc, i]`` the part of a collision's force that does not depend
+    on the mass [N], ``f0 + zc`` times the surface's vertical velocity (the
+    collision force is ``k_c (r_c - gap) - z_c (v - v_carpet)``: ``f0 = k_c
+    r_c``). ``rows[1]``, ``rows[3]``: their rise to the next carpet row (zero
+    on the last), so that under a refinement row at weight ``wy`` from carpet
+    row ``jc`` the height is ``rows[0, jc] + wy rows[1, jc]`` (bilinear).
+    ``uz, vz (ny, nx)``: the carpet's surface displacement [m] and velocity
+    [m/s]. Along x, linear between carpet columns: the refinement columns
+    ``seg[ic] <= i < seg[ic + 1]`` lie between carpet columns ``ic`` and ``ic +
+    1``, at weight ``txp[i]`` from ``ic``. Every segment writes the same
+    number ``L`` of columns from its first (the next segment overwrites those
+    past its end; ``txp`` and ``rows`` have ``L`` columns of padding), so that
+    the inner loops have one length."""
+    ny, nx = uz.shape
+    uL = np.uint64(L)
     for jc in range(ny):
+        jn = jc + 1 if jc + 1 < ny else jc      # the last row: no rise
+        zr = rows[0, jc]
+        dzr = rows[1, jc]
+        fr = rows[2, jc]
+        dfr = rows[3, jc]
         for ic in range(nx - 1):
-            a = rest[jc, ic] + uz[jc, ic]
-            d = rest[jc, ic + 1] + uz[jc, ic + 1] - a
-            b = vz[jc, ic]
-            e = vz[jc, ic + 1] - b
-            for i in range(seg[ic], seg[ic + 1]):
-                rz[jc, i] = a + tx[i] * d
-                rv[jc, i] = b + tx[i] * e
+            # displacement and velocity at the segment's first carpet column,
+            # their increase along x, and the same on the next carpet row
+            a = uz[jc, ic]
+            d = uz[jc, ic + 1] - a
+            an = uz[jn, ic]
+            dn = uz[jn, ic + 1] - an
+            b = zc * vz[jc, ic]
+            e = zc * vz[jc, ic + 1] - b
+            bn = zc * vz[jn, ic]
+            en = zc * vz[jn, ic + 1] - bn
+            da = an - a
+            dd = dn - d
+            db = bn - b
+            de = en - e
+            i0 = np.uint64(seg[ic])
+            for k in range(_U0, uL):
+                t = txp[i0 + k]
+                zr[i0 + k] = s0 + (a + t * d)
+                dzr[i0 + k] = da + t * dd
+                fr[i0 + k] = f0 + (b + t * e)
+                dfr[i0 + k] = db + t * de
 
 
 @njit(fastmath=_FM)
-def sample_carpet(rz, rv, iy, ty, z0, sb, sd):
-    """Carpet surface under each refinement mass (bilinear between the
-    carpet's surface masses): ``sb (n, m)`` its height above the rest level
-    ``z0`` [m], ``sd`` its vertical velocity [m/s], from the rows of
-    :func:`carpet_rows` and the lower carpet row and weight ``iy, ty (n,)``
-    of each refinement row."""
+def sample_carpet(rows, iy, ty, off, sb):
+    """The carpet's surface under each refinement mass, from
+    :func:`carpet_rows`: ``sb (n, m)`` its height above the mass's rest level
+    [m], plus ``off``; refinement row ``j`` lies at weight ``ty[j]`` above
+    carpet row ``iy[j]``. The step evaluates the same sums."""
     n, m = sb.shape
-    ny = rz.shape[0]
     for j in range(n):
-        j0 = iy[j]
-        j1 = j0 + 1 if j0 + 1 < ny else j0
+        jc = iy[j]
         wy = ty[j]
         for i in range(m):
-            sb[j, i] = (1.0 - wy) * rz[j0, i] + wy * rz[j1, i] - z0[j, i]
-            sd[j, i] = (1.0 - wy) * rv[j0, i] + wy * rv[j1, i]
+            sb[j, i] = rows[0, jc, i] + wy * rows[1, jc, i] + off[j, i]
 
 
 @njit(fastmath=_FM)
-def rows_to_carpet(rr, scale, seg, tx, out):
-    """Reaction on the carpet: ``out (ny, nx)`` [N, up] receives ``-scale`` times
-    the pushes ``rr (ny, m)`` already spread onto carpet rows (y weights),
-    spread onto carpet columns with the x weights of :func:`carpet_rows`."""
+def rows_to_carpet(rr, scale, seg, w, out):
+    """Reaction on the carpet: ``out (ny, nx)`` [N, up] receives ``-scale``
+    times the pushes ``rr (ny, m + L)`` already spread onto carpet rows (y
+    weights), spread onto carpet columns: the columns ``seg[ic] + k``, ``k <
+    L``, go to carpet columns ``ic`` and ``ic + 1`` with the weights ``w[0, ic,
+    k]`` and ``w[1, ic, k]`` (:func:`_segments`: the x weights of
+    :func:`carpet_rows`, zero past the segment; the ``L`` extra columns of
+    ``rr`` are zero), so that every inner loop has one length. ``rr`` is left
+    zero. Returns the sum of ``out``."""
     ny, nx = out.shape
-    out[:, :] = 0.0
+    nseg = w.shape[1]
+    uL = np.uint64(w.shape[2])
+    w0 = w[0]
+    w1 = w[1]
+    total = 0.0
     for jc in range(ny):
         r = rr[jc]
         o = out[jc]
-        for ic in range(nx - 1):
+        for ic in range(nx):
+            o[ic] = 0.0
+        for ic in range(nseg):
+            i0 = np.uint64(seg[ic])
+            a0 = w0[ic]
+            a1 = w1[ic]
             s0 = 0.0
             s1 = 0.0
-            for i in range(seg[ic], seg[ic + 1]):
-                s0 += (1.0 - tx[i]) * r[i]
-                s1 += tx[i] * r[i]
+            for k in range(_U0, uL):
+                c = r[i0 + k]
+                s0 += a0[k] * c
+                s1 += a1[k] * c
             o[ic] -= scale * s0
             o[ic + 1] -= scale * s1
+            total -= scale * (s0 + s1)
+        for i in range(r.shape[0]):
+            r[i] = 0.0
+    return total
+
+
+def _segments(tx, seg, nx):
+    """The fixed segment length ``L`` of :func:`carpet_rows` and
+    :func:`rows_to_carpet` (the longest segment of refinement columns between
+    two carpet columns, rounded up to a multiple of 4 for the vector units),
+    ``tx`` padded with ``L`` zeros, and the ``(2, nx - 1, L)`` weights of the
+    columns ``seg[ic] + k`` toward carpet columns ``ic`` and ``ic + 1``."""
+    m = tx.shape[0]
+    lens = np.diff(np.append(seg, m))[:max(nx - 1, 0)]
+    L = 4 * max(1, -(-int(lens.max(initial=1)) // 4))
+    w = np.zeros((2, max(nx - 1, 0), L))
+    for ic, n_i in enumerate(lens):
+        cols = seg[ic] + np.arange(n_i)
+        w[0, ic, :n_i] = 1.0 - tx[cols]
+        w[1, ic, :n_i] = tx[cols]
+    return L, np.concatenate([tx, np.zeros(L)]), w
 
 
 @njit
-def geom_boxes(types, size, pos, mat, x0, dx, nx, y0, dy, ny, x, v, z0, reach, box):
+def geoms_valid(types, size, pos, mat, vel, lut):
+    """Whether the geoms' arrays are what :func:`step_kernel` takes: shapes
+    ``(G,)``, ``(G, 3)``, ``(G, 3)``, ``(G, 9)``, ``(G, 3 or 6)``, supported
+    type codes (``lut[t] >= 0`` entries of ``size`` in use, which must be
+    positive; none negative) and finite values. Otherwise the caller's
+    checks (:func:`_as_geoms`) say what is wrong."""
+    ng = types.shape[0]
+    if (size.shape[0] != ng or size.shape[1] != 3 or pos.shape[0] != ng or pos.shape[1] != 3
+            or mat.shape[0] != ng or mat.shape[1] != 9 or vel.shape[0] != ng
+            or (vel.shape[1] != 3 and vel.shape[1] != 6)):
+        return False
+    for g in range(ng):
+        t = types[g]
+        if t < 0 or t >= lut.shape[0] or lut[t] < 0:
+            return False
+        for a in range(3):
+            s = size[g, a]
+            if not (math.isfinite(s) and s >= 0.0 and (s > 0.0 or a >= lut[t])):
+                return False
+            if not math.isfinite(pos[g, a]):
+                return False
+        for a in range(9):
+            if not math.isfinite(mat[g, a]):
+                return False
+        for a in range(vel.shape[1]):
+            if not math.isfinite(vel[g, a]):
+                return False
+    return True
+
+
+@njit
+def geom_boxes(types, size, pos, mat, x0, dx, nx, y0, dy, ny, x, v, z0, r_c, horizon, box):
     """Footprint of each geom on the refinement grid: ``box[g] = (i0, i1, j0,
     j1, k0)``, columns ``i0 <= i < i1`` and rows ``j0 <= j < j1`` whose points
     lie in the geom's bounding box (``ny == 1``: the chain's row at ``y0``),
     and the offset ``k0`` of its entries in the flat per-entry buffers. A
     geom whose lowest point stays above every mass of its footprint by more
-    than ``reach`` [m] (plus what the mass can travel, ``|v| * horizon``,
-    folded into ``reach`` by the caller as ``r_c + |v| T`` per mass) gets an
-    empty box. Returns the total number of entries."""
+    than ``r_c`` plus what the mass can travel in ``horizon`` [s] (``|v|
+    horizon``) gets an empty box. Returns the total number of entries."""
     total = 0
-    r_c, horizon = reach[0], reach[1]
     for g in range(types.shape[0]):
         xmin, xmax, ymin, ymax, zmin, zmax = G.aabb(types[g], size[g], pos[g], mat[g])
         i0 = max(0, int(math.ceil((xmin - x0) / dx)))
@@ -264,12 +389,16 @@ def geom_boxes(types, size, pos, mat, x0, dx, nx, y0, dy, ny, x, v, z0, reach, b
             j1 = min(ny, int(math.floor((ymax - y0) / dy)) + 1)
         near = False
         if i1 > i0 and j1 > j0:
+            ui0 = np.uint64(i0)
+            uw = np.uint64(i1 - i0)
             for j in range(j0, j1):
-                for i in range(i0, i1):
-                    if z0[j, i] + x[j, i] + r_c + abs(v[j, i]) * horizon >= zmin:
-                        near = True
-                        break
-                if near:
+                # a count, not a search: the loop over the row vectorises
+                reach = 0
+                for t in range(_U0, uw):
+                    i = ui0 + t
+                    reach += z0[j, i] + x[j, i] + r_c + abs(v[j, i]) * horizon >= zmin
+                if reach > 0:
+                    near = True
                     break
         if not near:
             i0 = 0; i1 = 0; j0 = 0; j1 = 0
@@ -278,191 +407,323 @@ def geom_boxes(types, size, pos, mat, x0, dx, nx, y0, dy, ny, x, v, z0, reach, b
     return total
 
 
+@njit(inline="always")
+def _slab(o, u, h, flat):
+    """:func:`mjsoil.geometry._slab` with selects instead of branches (``flat``:
+    ``u == 0``, the line parallel to the slab): the interval of s with
+    ``|o + s u| <= h``, empty as (inf, -inf)."""
+    t1 = (-h - o) / u
+    t2 = (h - o) / u
+    inside = abs(o) <= h
+    lo = (-math.inf if inside else math.inf) if flat else min(t1, t2)
+    hi = (math.inf if inside else -math.inf) if flat else max(t1, t2)
+    return lo, hi
+
+
+@njit(inline="always")
+def _quad(a, b, c, axial):
+    """:func:`mjsoil.geometry._quad` with selects instead of branches
+    (``axial``: ``a == 0``): the interval of s with ``a s² + 2 b s + c <= 0``."""
+    inf = math.inf
+    disc = b * b - a * c
+    q = -(b + (1.0 if b >= 0.0 else -1.0) * math.sqrt(disc))
+    t1 = q / a
+    t2 = c / q
+    # all of the line or none (axial), none (disc < 0), grazing at 0 (q = 0)
+    lo = ((-inf if c <= 0.0 else inf) if axial else
+          (inf if disc < 0.0 else (0.0 if q == 0.0 else min(t1, t2))))
+    hi = ((inf if c <= 0.0 else -inf) if axial else
+          (-inf if disc < 0.0 else (0.0 if q == 0.0 else max(t1, t2))))
+    return lo, hi
+
+
+@njit(inline="always")
+def underside(gtype, size, pos, mat, px_, py_, out):
+    """Lowest z [m] where the vertical lines through the points ``(px_[t],
+    py_[t])`` meet the geom, into ``out[t]`` (+inf where a line misses):
+    :func:`mjsoil.geometry.bottom_z`, bit for bit. For the sphere, the
+    cylinder (the vehicles' wheels) and the box (their chassis) its
+    arithmetic is repeated here operation for operation, with selects instead
+    of branches, so that the loop over the points vectorises (numba's call of
+    ``bottom_z`` costs more than its arithmetic); the capsule and the
+    ellipsoid call it per point. Not fast-math: the operations and their
+    order are ``bottom_z``'s."""
+    inf = math.inf
+    un = np.uint64(out.shape[0])
+    r, h = size[0], size[1]
+    px, py, pz = pos[0], pos[1], pos[2]
+    # the vertical line in the local frame: o + s u, u = R^T e_z, s = z - pz
+    m0, m1, m2, m3, m4, m5 = mat[0], mat[1], mat[2], mat[3], mat[4], mat[5]
+    ux, uy, uz = mat[6], mat[7], mat[8]
+    if gtype == G.SPHERE:
+        for t in range(_U0, un):
+            dx = px_[t] - px
+            dy = py_[t] - py
+            rr = r * r - dx * dx - dy * dy
+            out[t] = pz - math.sqrt(rr) if rr >= 0.0 else inf
+    elif gtype == G.CYLINDER:
+        # the side: |o + s u|_xy = r; the caps: |o_z + s u_z| <= h
+        a = ux * ux + uy * uy
+        r2 = r * r
+        axial = a == 0.0
+        flat = uz == 0.0
+        for t in range(_U0, un):
+            dx = px_[t] - px
+            dy = py_[t] - py
+            ox = m0 * dx + m3 * dy
+            oy = m1 * dx + m4 * dy
+            oz = m2 * dx + m5 * dy
+            lo0, hi0 = _quad(a, ox * ux + oy * uy, ox * ox + oy * oy - r2, axial)
+            lo1, hi1 = _slab(oz, uz, h, flat)
+            lo, hi = max(lo0, lo1), min(hi0, hi1)
+            out[t] = pz + lo if lo <= hi else inf
+    elif gtype == G.BOX:
+        d = size[2]
+        fx, fy, fz = ux == 0.0, uy == 0.0, uz == 0.0
+        for t in range(_U0, un):
+            dx = px_[t] - px
+            dy = py_[t] - py
+            ox = m0 * dx + m3 * dy
+            oy = m1 * dx + m4 * dy
+            oz = m2 * dx + m5 * dy
+            lo0, hi0 = _slab(ox, ux, r, fx)
+            lo1, hi1 = _slab(oy, uy, h, fy)
+            lo2, hi2 = _slab(oz, uz, d, fz)
+            lo, hi = max(lo0, lo1, lo2), min(hi0, hi1, hi2)
+            out[t] = pz + lo if lo <= hi else inf
+    else:
+        for t in range(out.shape[0]):
+            out[t] = G.bottom_z(gtype, size, pos, mat, px_[t], py_[t])
+
+
 @njit
-def geom_fill(types, size, pos, mat, vel, box, xs, ys, z0, bz, vzg):
-    """Underside of each geom over its footprint: ``bz[k]`` its height above
-    the rest level [m] (+inf where the vertical line misses the geom),
-    ``vzg[k]`` the vertical velocity of that underside point [m/s] from the
-    geom's (linear, angular) velocity ``vel (G, 6)``."""
+def geom_fill(types, size, pos, mat, vel, box, xs, ys, z0, ent, idx):
+    """The entries of the footprints ``box`` (:func:`geom_boxes`), geom by
+    geom and row by row: ``idx[e]`` the flat index ``j m + i`` of the mass,
+    and in the rows of ``ent``: 4 and 5 its x and y [m], 0 the geom's
+    underside above the mass's rest level [m] (+inf where the vertical line
+    misses the geom, and the entry never pushes), 1 the vertical velocity of
+    that underside point [m/s] from the geom's linear and (when ``vel`` has 6
+    columns) angular velocity ``vel``."""
+    m = z0.shape[1]
+    bz, vg, zr, ex, ey = ent[0], ent[1], ent[2], ent[4], ent[5]     # row 2: the rest level, here
     for g in range(types.shape[0]):
         i0, i1, j0, j1, k0 = box[g, 0], box[g, 1], box[g, 2], box[g, 3], box[g, 4]
         w = i1 - i0
+        k1 = k0 + w * (j1 - j0)
+        if k1 <= k0:
+            continue
+        vz = vel[g, 2]
+        wx = vel[g, 3] if vel.shape[1] >= 6 else 0.0
+        wy = vel[g, 4] if vel.shape[1] >= 6 else 0.0
+        px, py = pos[g, 0], pos[g, 1]
+        ui0 = np.uint64(i0)
+        uw = np.uint64(w)
         for j in range(j0, j1):
-            for i in range(i0, i1):
-                k = k0 + (j - j0) * w + (i - i0)
-                b = G.bottom_z(types[g], size[g], pos[g], mat[g], xs[i], ys[j])
-                if b == math.inf:
-                    bz[k] = math.inf
-                    vzg[k] = 0.0
-                    continue
-                bz[k] = b - z0[j, i]
-                rx = xs[i] - pos[g, 0]
-                ry = ys[j] - pos[g, 1]
-                vzg[k] = vel[g, 2] + vel[g, 3] * ry - vel[g, 4] * rx
+            e = np.uint64(k0 + (j - j0) * w)
+            q = np.uint64(j * m) + ui0
+            yj = ys[j]
+            for t in range(_U0, uw):
+                xi = xs[ui0 + t]
+                ex[e + t] = xi
+                ey[e + t] = yj
+                zr[e + t] = z0[j, ui0 + t]
+                vg[e + t] = vz + wx * (yj - py) - wy * (xi - px)
+                idx[e + t] = q + t
+        underside(types[g], size[g], pos[g], mat[g], ex[k0:k1], ey[k0:k1], bz[k0:k1])
+        for e in range(np.uint64(k0), np.uint64(k1)):
+            bz[e] = bz[e] - zr[e]                       # +inf (no underside) stays +inf
 
 
 @njit(fastmath=_FM, inline="always")
-def _mass(xi, vi, lx, lv, s, sdot, fe, h, hm, den, kp, zp, kg, kc, zc, rc):
-    """One mass: its forces at the start of the substep, then symplectic
-    Euler with the ground viscosity implicit. ``s, sdot``: the carpet's
-    height above the rest level and its velocity. Returns (x, v, push of the
-    carpet on the mass)."""
-    gap = xi - s
-    c = kc * (rc - gap) - zc * (vi - sdot)
-    c = max(c, 0.0) if gap < rc else 0.0
-    f = fe + kp * lx + zp * lv - kg * xi + c
-    vv = (vi + hm * f) * den
-    return xi + h * vv, vv, c
+def _link_row(x, v, j, kp, zp, y):
+    """``y[1 + i] = kp x[j, i] + zp v[j, i]``, the row's neighbour-link
+    potential: a mass's link force is ``kp Δx + zp Δv``, the discrete
+    Laplacian of y. The ends repeat the edge masses (a free edge: the
+    missing link pulls with zero force)."""
+    m = x.shape[1]
+    for i in range(_U0, np.uint64(m)):
+        y[i + _U1] = kp * x[j, i] + zp * v[j, i]
+    y[0] = y[1]
+    y[m + 1] = y[m]
 
 
 @njit(fastmath=_FM)
-def _pass(h, hm, den, kp, zp, kg, kc, zc, rc, xs, vs, xo, vo, z0, rz, rv, iy, ty, fext,
-          rr, cb):
-    """One substep of every mass from ``(xs, vs)`` into ``(xo, vo)``, row by
-    row. A missing neighbour (free edge) is the mass itself, which gives that
-    link no force. The carpet's push on each mass (``cb``, a row buffer) is
-    spread onto the carpet rows ``rr (ny, m)`` with the y weights. Returns
-    (sum of v², total push of the carpet [N])."""
-    n, m = xs.shape
-    ny = rz.shape[0]
+def _pass(h, hm, den, kp, zp, kg, kc, zc, rc, x, v, off, fext, rows, iy, ty, Y, cb, rr):
+    """One substep of every mass from the state ``(x, v)`` in place, row by
+    row. The neighbour links act through the potential ``y`` of the rows
+    above, at and below the current one, kept in the ring ``Y (3, m + 2)``
+    (:func:`_link_row`, computed before the rows change). The carpet:
+    ``rows`` (:func:`carpet_rows`), with ``off (n, m)`` added to its height
+    (a rest surface that is not uniform) unless ``off`` is None; ``fext (n,
+    m)`` [N], None for none. The carpet's push on each mass (``cb``, a row
+    buffer) is spread onto the carpet rows ``rr (ny, m + L)`` with the y
+    weights. Returns the sum of v²."""
+    n, m = x.shape
+    ny = rows.shape[1]
+    um = np.uint64(m)
     ss = 0.0
-    cs = 0.0
+    _link_row(x, v, 0, kp, zp, Y[0])
     for j in range(n):
-        jm = j - 1 if j > 0 else j
-        jp = j + 1 if j < n - 1 else j
-        xr = xs[j]; xu = xs[jm]; xd = xs[jp]
-        vr = vs[j]; vu = vs[jm]; vd = vs[jp]
-        j0 = iy[j]
-        j1 = j0 + 1 if j0 + 1 < ny else j0
+        bc = j % 3
+        bu = (j - 1) % 3 if j > 0 else bc
+        bd = bc
+        if j + 1 < n:
+            bd = (j + 1) % 3
+            _link_row(x, v, j + 1, kp, zp, Y[bd])
+        jc = iy[j]
         wy = ty[j]
-        wy0 = 1.0 - wy
-        rz0 = rz[j0]; rz1 = rz[j1]; rv0 = rv[j0]; rv1 = rv[j1]
-        zr = z0[j]; fer = fext[j]; xor = xo[j]; vor = vo[j]
-        for i in range(1, m - 1):
-            lx = xu[i] + xd[i] + xr[i - 1] + xr[i + 1] - 4.0 * xr[i]
-            lv = vu[i] + vd[i] + vr[i - 1] + vr[i + 1] - 4.0 * vr[i]
-            s = wy0 * rz0[i] + wy * rz1[i] - zr[i]
-            sdot = wy0 * rv0[i] + wy * rv1[i]
-            a, b, c = _mass(xr[i], vr[i], lx, lv, s, sdot, fer[i], h, hm, den, kp, zp, kg, kc, zc, rc)
-            xor[i] = a
-            vor[i] = b
+        yu = Y[bu]; yc = Y[bc]; yd = Y[bd]
+        for i in range(_U0, um):
+            xi = x[j, i]
+            vi = v[j, i]
+            lap = yu[i + _U1] + yd[i + _U1] + yc[i] + yc[i + _U2] - 4.0 * yc[i + _U1]
+            # the carpet: its surface s under the mass, the gap, and the push
+            # k_c (r_c - gap) - z_c (v - v_carpet) while the gap is below r_c
+            s = rows[0, jc, i] + wy * rows[1, jc, i]
+            if off is not None:
+                s += off[j, i]
+            gap = xi - s
+            c = rows[2, jc, i] + wy * rows[3, jc, i] - kc * gap - zc * vi
+            c = max(c, 0.0) if gap < rc else 0.0
+            f = lap - kg * xi + c
+            if fext is not None:
+                f += fext[j, i]
+            vv = (vi + hm * f) * den
+            x[j, i] = xi + h * vv
+            v[j, i] = vv
             cb[i] = c
-            ss += b * b
-        for i in (0, m - 1):
-            im = i - 1 if i > 0 else i
-            ip = i + 1 if i < m - 1 else i
-            lx = xu[i] + xd[i] + xr[im] + xr[ip] - 4.0 * xr[i]
-            lv = vu[i] + vd[i] + vr[im] + vr[ip] - 4.0 * vr[i]
-            s = wy0 * rz0[i] + wy * rz1[i] - zr[i]
-            sdot = wy0 * rv0[i] + wy * rv1[i]
-            a, b, c = _mass(xr[i], vr[i], lx, lv, s, sdot, fer[i], h, hm, den, kp, zp, kg, kc, zc, rc)
-            xor[i] = a
-            vor[i] = b
-            cb[i] = c
-            ss += b * b
-        cs += _spread(rr[j0], rr[j1], cb, wy0, wy)
-    return ss, cs
+            ss += vv * vv
+        if jc + 1 < ny:
+            wy0 = 1.0 - wy
+            for i in range(_U0, um):
+                c = cb[i]
+                rr[jc, i] += wy0 * c
+                rr[jc + 1, i] += wy * c
+        else:                               # a chain: one carpet row
+            for i in range(_U0, um):
+                rr[jc, i] += cb[i]
+    return ss
 
 
 @njit(fastmath=_FM)
-def _spread(r0, r1, cb, w0, w1):
-    """Add the row of pushes ``cb`` to carpet rows ``r0, r1`` with weights
-    ``w0, w1``; returns their sum."""
-    s = 0.0
-    for i in range(cb.shape[0]):
-        c = cb[i]
-        r0[i] += w0 * c
-        r1[i] += w1 * c
-        s += c
-    return s
-
-
-@njit(fastmath=_FM)
-def _step_kernel(nsub, h, mass, kp, zp, kg, zg, kc, zc, rc, x, v, xw, vw, z0, rz, rv, iy, ty,
-                 fext, box, bz, vzg, fk, facc, rr, cb):
-    """``nsub`` substeps of ``h`` [s] from the state ``x, v (n, m)``,
-    ping-ponging with the work arrays ``xw, vw``: after an odd count the new
-    state is in ``xw, vw`` (the caller swaps them).
-
-    Carpet below: rows ``rz, rv`` (:func:`carpet_rows`), row weights ``iy,
-    ty``; its pushes are summed into ``rr (ny, m)`` (y-spread); ``cb (m,)`` a
-    work row. ``fext (n, m)`` [N, up]. Geoms above: ``box``, ``bz``, ``vzg``
-    (:func:`geom_boxes`, :func:`geom_fill`); ``fk`` a per-entry work buffer,
-    ``facc`` the per-entry pushes summed over the substeps (down on the
-    mass). A geom's push is computed from the state at the start of the
-    substep and applied after the pass, exactly as if it were in the sum of
-    forces (the update is linear in the force). Returns (sum of the final
-    v², summed total push of the carpet [N])."""
+def _substeps(nsub, h, k, x, v, off, fext, rows, iy, ty, Y, cb, rr, ne, ent, idx):
+    """``nsub`` substeps of ``h`` [s] in place. Geoms above: ``ne`` entries
+    (:func:`geom_fill`), on the masses ``idx[e]``, with rows of ``ent``: 0 the
+    underside above the rest level, 1 its vertical velocity, 2 the push of
+    the substep, 3 the pushes summed over the substeps (down on the mass);
+    entries of several geoms on one mass push it each. A geom's push is
+    computed from the state at the start of the substep and applied after
+    the pass, exactly as if it were in the sum of forces (the update is
+    linear in the force). Returns the sum of the final v²."""
+    kp, zp, kg, zg, kc, zc, rc, mass = (k[K_KP], k[K_ZP], k[K_KG], k[K_ZG], k[K_KC], k[K_ZC],
+                                       k[K_RC], k[K_MASS])
     hm = h / mass
     den = 1.0 / (1.0 + h * zg / mass)
     dv = hm * den
-    G_ = box.shape[0]
     ss = 0.0
-    ctot = 0.0
-    xs, vs, xo, vo = x, v, xw, vw
+    n, m = x.shape
+    xf = x.reshape(n * m)
+    vf = v.reshape(n * m)
+    bz, vg, fk, fa = ent[0], ent[1], ent[2], ent[3]
     for s in range(nsub):
-        for g in range(G_):
-            i0, i1, j0, j1, k0 = box[g, 0], box[g, 1], box[g, 2], box[g, 3], box[g, 4]
-            w = i1 - i0
-            for j in range(j0, j1):
-                for i in range(i0, i1):
-                    k = k0 + (j - j0) * w + (i - i0)
-                    f = 0.0
-                    gap = bz[k] - xs[j, i]
-                    if gap < rc:
-                        f = kc * (rc - gap) - zc * (vzg[k] - vs[j, i])
-                        if f < 0.0:
-                            f = 0.0
-                    fk[k] = f
-                    facc[k] += f
-        ss, cs = _pass(h, hm, den, kp, zp, kg, kc, zc, rc, xs, vs, xo, vo, z0, rz, rv, iy, ty,
-                       fext, rr, cb)
-        ctot += cs
-        for g in range(G_):
-            i0, i1, j0, j1, k0 = box[g, 0], box[g, 1], box[g, 2], box[g, 3], box[g, 4]
-            w = i1 - i0
-            for j in range(j0, j1):
-                for i in range(i0, i1):
-                    f = fk[k0 + (j - j0) * w + (i - i0)]
-                    if f != 0.0:
-                        vo[j, i] -= dv * f
-                        xo[j, i] -= h * dv * f
-        xs, xo = xo, xs
-        vs, vo = vo, vs
-    return ss, ctot
+        # the geoms' pushes from the state at the start of the substep
+        for e in range(ne):
+            q = idx[e]
+            gap = bz[e] - xf[q]
+            f = kc * (rc - gap) - zc * (vg[e] - vf[q])
+            f = max(f, 0.0) if gap < rc else 0.0
+            fk[e] = f
+            fa[e] += f
+        ss = _pass(h, hm, den, kp, zp, kg, kc, zc, rc, x, v, off, fext, rows, iy, ty, Y, cb, rr)
+        # ... applied as part of the substep's force (a zero push changes nothing)
+        for e in range(ne):
+            q = idx[e]
+            vf[q] -= dv * fk[e]
+            xf[q] -= h * dv * fk[e]
+    return ss
 
 
-@njit
-def clear_boxes(box, a):
-    """Zero ``a (n, m)`` over the footprints ``box``."""
-    for g in range(box.shape[0]):
-        for j in range(box[g, 2], box[g, 3]):
-            for i in range(box[g, 0], box[g, 1]):
-                a[j, i] = 0.0
-
-
-@njit
-def geom_wrench(box, facc, scale, xs, ys, pos, force, torque, fabove):
+@njit(fastmath=_FM)
+def geom_wrench(box, ent, idx, scale, pos, force, torque, fabove):
     """Per-geom force and torque about its centre [N, N m] from the summed
-    pushes ``facc`` (times ``scale``): each push ``f`` acts down on a mass
-    and up on the geom at that mass's (x, y). ``fabove (n, m)``, zero outside
-    the footprints, receives the total (downward) push on each mass."""
-    clear_boxes(box, fabove)
+    pushes ``ent[3]`` (times ``scale``) of its entries (:func:`geom_fill`):
+    each push ``f`` acts down on a mass and up on the geom at that mass's
+    (x, y) ``ent[4], ent[5]``. ``fabove`` (flat, zero outside the
+    footprints) receives the total (downward) push on each mass."""
+    fa, ex, ey = ent[3], ent[4], ent[5]
     for g in range(box.shape[0]):
-        i0, i1, j0, j1, k0 = box[g, 0], box[g, 1], box[g, 2], box[g, 3], box[g, 4]
-        w = i1 - i0
+        k0 = box[g, 4]
+        k1 = k0 + (box[g, 1] - box[g, 0]) * (box[g, 3] - box[g, 2])
+        px, py = pos[g, 0], pos[g, 1]
         F = 0.0; TX = 0.0; TY = 0.0
-        for j in range(j0, j1):
-            for i in range(i0, i1):
-                f = scale * facc[k0 + (j - j0) * w + (i - i0)]
-                if f == 0.0:
-                    continue
-                fabove[j, i] += f
-                F += f
-                TX += (ys[j] - pos[g, 1]) * f
-                TY -= (xs[i] - pos[g, 0]) * f
+        for e in range(np.uint64(k0), np.uint64(k1)):
+            f = scale * fa[e]
+            F += f
+            TX += (ey[e] - py) * f
+            TY -= (ex[e] - px) * f
+        for e in range(np.uint64(k0), np.uint64(k1)):
+            fabove[idx[e]] += scale * fa[e]
         force[g, 0] = 0.0; force[g, 1] = 0.0; force[g, 2] = F
         torque[g, 0] = TX; torque[g, 1] = TY; torque[g, 2] = 0.0
+
+
+@njit
+def step_kernel(h, nsub, x, v, fext, cu, cvel, types, size, pos, mat, vel, box, ent, idx,
+                force, torque, k, z0, off, off0, xs, ys, iy, ty, seg, txp, segw,
+                rows, Y, cb, rr, reaction, lut, last, fabove, diag):
+    """One step of the surface: ``nsub`` substeps of ``h`` [s] from the state
+    ``x, v (n, m)``, in place, against the carpet's current surface (its
+    state ``cu, cvel (3, nl, ny, nx)``) and the geoms at their current poses
+    (``types, size, pos, mat, vel``, checked by :func:`geoms_valid` against
+    the table ``lut``). The arguments that change from step to step come
+    first, then those that stay the same objects (``RefinementSurface``
+    keeps them in one tuple).
+
+    Constants ``k`` (``K_*``); model arrays as in :class:`RefinementModel`;
+    the carpet's rest surface above the rest level: ``off0`` where it is
+    uniform (``off`` None), else plus ``off (n, m)``; ``fext (n, m)`` [N], or
+    None (zero); ``seg, txp, segw`` the segments of
+    :func:`carpet_rows` and :func:`rows_to_carpet` (``L = segw.shape[2]``).
+    Work arrays: ``rows (4, ny, m + L)``, ``Y (3, m + 2)``, ``cb (m,)``, ``rr
+    (ny, m + L)`` (zero between steps); per geom ``box (G, 5)``; per
+    footprint entry ``ent (6, capacity)`` and ``idx (capacity,)``, uint64
+    (:func:`geom_fill`); ``last[0]`` the number of entries of the previous
+    step, still in ``idx``.
+
+    Writes ``reaction (ny, nx)`` [N, up], ``force, torque (G, 3)`` [N, N m],
+    ``fabove (n, m)`` [N], and ``diag``: (sum of the final v², mean total
+    push of the carpet [N], entries needed). Returns OK, DIVERGED (the state
+    has moved), BAD_GEOMS or MORE_ROOM (``ent`` is too small; the state has
+    not moved)."""
+    n, m = x.shape
+    if not geoms_valid(types, size, pos, mat, vel, lut):
+        return BAD_GEOMS
+    # the previous footprints are cleared while their entries are known
+    ff = fabove.reshape(n * m)
+    for e in range(last[0]):
+        ff[idx[e]] = 0.0
+    last[0] = 0
+    total = geom_boxes(types, size, pos, mat, xs[0], k[K_DX], m, ys[0], k[K_DY], n, x, v, z0,
+                       k[K_RC], h * nsub, box)
+    diag[2] = total
+    if total > ent.shape[1]:
+        return MORE_ROOM
+    last[0] = total
+    geom_fill(types, size, pos, mat, vel, box, xs, ys, z0, ent, idx)
+    for e in range(total):
+        ent[3, e] = 0.0
+    carpet_rows(cu[2, -1], cvel[2, -1], seg, txp, segw.shape[2], off0, k[K_ZC], k[K_KC] * k[K_RC],
+                rows)
+    ss = _substeps(nsub, h, k, x, v, off, fext, rows, iy, ty, Y, cb, rr,
+                   total, ent, idx)
+    scale = 1.0 / nsub
+    diag[1] = 0.0 - rows_to_carpet(rr, scale, seg, segw, reaction)   # the carpet's mean push
+    geom_wrench(box, ent, idx, scale, pos, force, torque, ff)
+    diag[0] = ss
+    if not math.isfinite(ss) or math.sqrt(ss / (n * m)) > V_DIVERGED:
+        return DIVERGED
+    return OK
 
 
 # -- geoms ----------------------------------------------------------------
@@ -527,6 +788,36 @@ def _geom_array(name, a, shape):
     if a.shape != shape or not np.isfinite(a).all():
         return np.ascontiguousarray(v.finite_array(name, a, shape))
     return a
+
+
+_I8, _F8 = np.dtype(np.int64), np.dtype(np.float64)
+_ZERO_VEL = {}
+
+
+def _geom_arrays(geoms):
+    """The geoms as the step kernel takes them: the caller's own arrays when
+    they already are int64 / float64, C-contiguous, of the kernel's
+    dimensions (what MuJoCo's and the coupler's are; their shapes and values
+    are checked in the kernel, :func:`geoms_valid`), else converted and
+    checked by :func:`_as_geoms`. A missing ``vel`` is zero. (Checked one by
+    one, not in a loop: this runs every step.)"""
+    nd = np.ndarray
+    if (type(geoms) is Geoms or type(geoms) is tuple) and 4 <= len(geoms) <= 5:
+        t, size, pos, mat = geoms[0], geoms[1], geoms[2], geoms[3]
+        vel = geoms[4] if len(geoms) == 5 else None
+        if vel is None and type(t) is nd and t.ndim == 1:
+            vel = _ZERO_VEL.get(t.shape[0])
+            if vel is None:
+                vel = _ZERO_VEL.setdefault(t.shape[0], np.zeros((t.shape[0], 3)))
+        if (type(t) is nd and type(size) is nd and type(pos) is nd and type(mat) is nd
+                and type(vel) is nd and t.dtype is _I8 and size.dtype is _F8
+                and pos.dtype is _F8 and mat.dtype is _F8 and vel.dtype is _F8
+                and t.ndim == 1 and size.ndim == 2 and pos.ndim == 2 and mat.ndim == 2
+                and vel.ndim == 2 and t.flags.c_contiguous and size.flags.c_contiguous
+                and pos.flags.c_contiguous and mat.flags.c_contiguous
+                and vel.flags.c_contiguous):
+            return t, size, pos, mat, vel
+    return _as_geoms(geoms)
 
 
 # -- model and state ------------------------------------------------------
@@ -629,8 +920,9 @@ class RefinementSurface:
     carpet's total upward push on the surface); ``force_above (n, m)`` [N]
     the geoms' (downward) push on each mass; ``geom_force``,
     ``geom_torque (G, 3)`` [N, N m] on each geom, about its centre. All are
-    averages over the substeps. ``f_ext (n, m)`` [N, up] is an external force
-    on the masses; it persists between steps: overwrite it.
+    averages over the substeps, in arrays that the next step overwrites.
+    ``f_ext (n, m)`` [N, up] is an external force on the masses; it persists
+    between steps: overwrite it.
     """
 
     def __init__(self, carpet, shape=None, params: RefinementParams | None = None,
@@ -675,10 +967,11 @@ class RefinementSurface:
 
         # the carpet's rest surface under each refinement mass
         crest = np.ascontiguousarray(cm.rest_z[-1])
-        rz, rv = np.empty((cm.ny, m)), np.empty((cm.ny, m))
-        carpet_rows(crest, np.zeros_like(crest), np.zeros_like(crest), xseg, tx, rz, rv)
-        sb_rest, sd = np.empty((n, m)), np.empty((n, m))
-        sample_carpet(rz, rv, iy, ty, np.zeros((n, m)), sb_rest, sd)
+        L, txp, segw = _segments(tx, xseg, cm.nx)
+        rows = np.zeros((4, cm.ny, m + L))
+        carpet_rows(crest, np.zeros_like(crest), xseg, txp, L, 0.0, 0.0, 0.0, rows)   # heights
+        sb_rest = np.empty((n, m))
+        sample_carpet(rows, iy, ty, np.zeros((n, m)), sb_rest)
         if rest_level is None:
             z0 = sb_rest + params.r_c
         else:
@@ -688,28 +981,54 @@ class RefinementSurface:
             else:
                 z0 = v.finite_array("rest_level", rl, (n, m)).copy()
         z0 = np.ascontiguousarray(z0)
-        for a in (xs, ys, z0, ix, tx, xseg, iy, ty):
+        # the carpet's rest surface above the rest level: -r_c by default;
+        # where it is not uniform the step adds off - off0
+        off = sb_rest - z0
+        off0 = float(off.flat[0])
+        use_off = bool(np.any(off != off0))
+        off = np.ascontiguousarray(off - off0)
+        for a in (xs, ys, z0, ix, tx, xseg, iy, ty, off):
             a.setflags(write=False)
         self.model = RefinementModel(params=params, dims=dims, mass=mass, x=xs, y=ys,
                                      dx=dx, dy=dy, z0=z0, ix=ix, tx=tx, xseg=xseg, iy=iy, ty=ty)
         self._dt_stable = self.model.stable_dt()
 
-        self.f_ext = np.zeros((n, m))
+        self._fext = np.zeros((n, m))
+        self._fext_used = False
+        self._off = off
+        self._off0 = off0
         self.force_above = np.zeros((n, m))
         self.carpet_force = 0.0
         self.reaction_on_carpet = np.zeros((cm.ny, cm.nx))
         self.geom_force = self.geom_torque = _NO_WRENCH
         self.last_substeps = 0
-        self._crest = crest
-        self._rz = np.empty((cm.ny, m))
-        self._rv = np.empty((cm.ny, m))
-        self._rr = np.zeros((cm.ny, m))
-        self._cb = np.empty(m)
-        self._xw = np.empty((n, m))
-        self._vw = np.empty((n, m))
-        self._nobox = np.zeros((0, 5), np.int64)
-        self._last_box = self._nobox
-        self._noflt = np.zeros(0)
+        # the kernel's constants and work arrays (step_kernel)
+        self._k = np.zeros(10)
+        for i, val in ((K_KP, params.k_p), (K_ZP, params.z_p), (K_KG, params.k_g),
+                       (K_ZG, params.z_g), (K_KC, params.k_c), (K_ZC, params.z_c),
+                       (K_RC, params.r_c), (K_MASS, mass), (K_DX, dx), (K_DY, dy)):
+            self._k[i] = val
+        self._seg = (xseg, txp, segw)
+        self._rows = rows
+        self._Y = np.zeros((3, m + 2))
+        self._cb = np.zeros(m)
+        self._rr = np.zeros((cm.ny, m + L))
+        self._box = np.zeros((0, 5), np.int64)
+        self._last = np.zeros(1, np.int64)
+        self._ent = np.zeros((6, 1024))
+        self._idx = np.zeros(1024, np.uint64)
+        self._diag = np.zeros(3)
+        self._no_geoms = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)),
+                          np.zeros((0, 9)), np.zeros((0, 3)))
+        self._wrench = (np.zeros((0, 3)), np.zeros((0, 3)))
+        # the step kernel's arguments that stay the same objects
+        self._static = (self._k, z0, off if use_off else None, off0, xs, ys, iy, ty,
+                        xseg, txp, segw, self._rows, self._Y, self._cb, self._rr,
+                        self.reaction_on_carpet, _SIZE_LUT, self._last, self.force_above,
+                        self._diag)
+        self._bound_note = (f"mass {mass:.4g} kg, lambda_max {self.model.lam_max:.5g}, "
+                            f"contacts included")
+        self._dt_checked = (None, None)
         self.state = RefinementState(np.zeros((n, m)), np.zeros((n, m)))
         self.seat()
         self._pristine = self.state.copy()
@@ -740,6 +1059,19 @@ class RefinementSurface:
                              f"refinement surface must be at least as dense, valid range [{nx}, inf)")
         return n, m
 
+    @property
+    def f_ext(self) -> np.ndarray:
+        """External force on the masses, (n, m) [N, up]; it persists between
+        steps: overwrite it (in place, or by assigning an array). The step
+        reads it only once it has been handed out: until then it is zero."""
+        self._fext_used = True
+        return self._fext
+
+    @f_ext.setter
+    def f_ext(self, value):
+        self._fext_used = True
+        self._fext[...] = value
+
     # -- time stepping ---------------------------------------------------
     @property
     def dt_stable(self) -> float:
@@ -756,71 +1088,67 @@ class RefinementSurface:
         geoms at their current poses (``geoms``: a :class:`Geoms`, a tuple
         ``(type, size, pos, mat[, vel])`` or a dict; None: no geoms). Returns
         ``(geom_force, geom_torque)``, each (G, 3) [N, N m], averaged over the
-        substeps (also kept as attributes, with ``reaction_on_carpet``)."""
-        dt, substeps, h = v.substeps(
-            dt, substeps, self._dt_stable, "refinement surface",
-            f"mass {self.model.mass:.4g} kg, lambda_max {self.model.lam_max:.5g}, "
-            f"contacts included", SAFETY)
+        substeps (also kept as attributes, with ``reaction_on_carpet``; all
+        three are overwritten by the next step)."""
+        if type(dt) is float and substeps is None and dt == self._dt_checked[0]:
+            dt, substeps, h = self._dt_checked[1]      # the same step as the last one
+        else:
+            checked = v.substeps(dt, substeps, self._dt_stable, "refinement surface",
+                                 self._bound_note, SAFETY)
+            if type(dt) is float and substeps is None:
+                self._dt_checked = (dt, checked)
+            dt, substeps, h = checked
         self._advance(h, substeps, geoms)
         return self.geom_force, self.geom_torque
 
     def _carpet_rows(self):
-        cm, cs = self.carpet.model, self.carpet.state
-        carpet_rows(self._crest, cs.u[2, -1], cs.vel[2, -1],
-                    self.model.xseg, self.model.tx, self._rz, self._rv)
+        cs = self.carpet.state
+        seg, txp, segw = self._seg
+        p = self.model.params
+        carpet_rows(cs.u[2, -1], cs.vel[2, -1], seg, txp, segw.shape[2], self._off0, p.z_c,
+                    p.k_c * p.r_c, self._rows)
 
     def _below(self):
-        """Carpet under each mass: height above the rest level, velocity (n, m)."""
+        """Carpet under each mass: its height above the rest level (n, m)."""
         self._carpet_rows()
         md = self.model
-        sb, sd = np.empty(md.shape), np.empty(md.shape)
-        sample_carpet(self._rz, self._rv, md.iy, md.ty, md.z0, sb, sd)
-        return sb, sd
+        sb = np.empty(md.shape)
+        sample_carpet(self._rows, md.iy, md.ty, self._off, sb)
+        return sb
 
     def _advance(self, h: float, substeps: int, geoms=None) -> None:
-        """``substeps`` steps of ``h`` [s], unchecked against the bound."""
-        md, p, s = self.model, self.model.params, self.state
-        self._carpet_rows()
-        if geoms is not None:
-            t, size, pos, mat, vel = _as_geoms(geoms)
-            ng = t.shape[0]
-            box = np.zeros((ng, 5), np.int64)
-            # a geom whose lowest point stays out of every mass's reach is skipped
-            reach = np.array([p.r_c, h * substeps])
-            total = geom_boxes(t, size, pos, mat, md.x[0], md.dx, md.shape[1],
-                               md.y[0], md.dy, md.shape[0], s.x, s.v, md.z0, reach, box)
-            bz = np.empty(total)
-            vzg = np.empty(total)
-            geom_fill(t, size, pos, mat, vel, box, md.x, md.y, md.z0, bz, vzg)
-            fk = np.empty(total)
-            facc = np.zeros(total)
-        else:
-            ng = 0
-            box, bz, vzg, fk, facc = self._nobox, self._noflt, self._noflt, self._noflt, self._noflt
-        self._rr[:] = 0.0
-        ss, ctot = _step_kernel(substeps, h, md.mass, p.k_p, p.z_p, p.k_g, p.z_g, p.k_c, p.z_c,
-                                p.r_c, s.x, s.v, self._xw, self._vw, md.z0, self._rz, self._rv,
-                                md.iy, md.ty, self.f_ext, box, bz, vzg, fk, facc,
-                                self._rr, self._cb)
-        if substeps % 2 == 1:
-            # the new state is in the work arrays: swap them in
-            s.x, self._xw = self._xw, s.x
-            s.v, self._vw = self._vw, s.v
-        scale = 1.0 / substeps
-        self.carpet_force = ctot * scale
-        rows_to_carpet(self._rr, scale, md.xseg, md.tx, self.reaction_on_carpet)
-        clear_boxes(self._last_box, self.force_above)
-        self._last_box = box
+        """``substeps`` steps of ``h`` [s], unchecked against the bound: one
+        call of :func:`step_kernel`."""
+        s, cs = self.state, self.carpet.state
+        g = self._no_geoms if geoms is None else _geom_arrays(geoms)
+        ng = g[0].shape[0]
+        if self._box.shape[0] != ng:
+            self._box = np.zeros((ng, 5), np.int64)
+            self._wrench = (np.zeros((ng, 3)), np.zeros((ng, 3)))
+        force, torque = self._wrench
+        checked = False
+        while True:
+            code = step_kernel(h, substeps, s.x, s.v, self._fext if self._fext_used else None,
+                               cs.u, cs.vel, *g,
+                               self._box, self._ent, self._idx, force, torque, *self._static)
+            if code == MORE_ROOM:
+                self._ent = np.zeros((6, 2 * int(self._diag[2])))
+                self._idx = np.zeros(self._ent.shape[1], np.uint64)
+            elif code == BAD_GEOMS and not checked:
+                g = _as_geoms(geoms)            # raises, saying what is wrong
+                checked = True
+            elif code == BAD_GEOMS:
+                raise ValueError("geoms: the step kernel rejects them")   # _as_geoms checks
+            else:
+                break
+        self.carpet_force = float(self._diag[1])
         if ng:
-            self.geom_force = np.zeros((ng, 3))
-            self.geom_torque = np.zeros((ng, 3))
-            geom_wrench(box, facc, scale, md.x, md.y, pos, self.geom_force, self.geom_torque,
-                        self.force_above)
+            self.geom_force, self.geom_torque = force, torque
         else:
             self.geom_force = self.geom_torque = _NO_WRENCH
         s.time += h * substeps
         self.last_substeps = substeps
-        if not math.isfinite(ss) or math.sqrt(ss / md.n_masses) > V_DIVERGED:
+        if code == DIVERGED:
             self._diverged(h)
 
     def _diverged(self, h: float):
@@ -834,7 +1162,7 @@ class RefinementSurface:
             f"refinement surface diverged at t = {s.time:.4f} s: mass (row {j}, col {i}) at "
             f"x = {md.x[i]:.3f} m, y = {md.y[j]:.3f} m has speed {s.v[j, i]:.3g} m/s. Substep "
             f"{h:.3g} s vs stability bound {self._dt_stable:.3g} s; |f_ext| max "
-            f"{np.abs(self.f_ext).max():.3g} N")
+            f"{np.abs(self._fext).max():.3g} N")
 
     # -- state -----------------------------------------------------------
     def seat(self) -> None:
@@ -843,7 +1171,7 @@ class RefinementSurface:
         forces): ``x = 0`` where the rest level is at least ``r_c`` above the
         carpet (to 1e-12 m), else ``x = k_c (s + r_c - z0) / (k_g + k_c)``."""
         p = self.model.params
-        sb, _ = self._below()
+        sb = self._below()
         lift = sb + p.r_c                       # x at which the gap is r_c
         lift[np.abs(lift) < 1e-12] = 0.0        # rounding of z0 - r_c: exactly resting
         if p.k_g + p.k_c > 0.0:
@@ -856,7 +1184,7 @@ class RefinementSurface:
     def reset(self) -> None:
         """Back to the state at construction (external force cleared)."""
         self._pristine.copy_into(self.state)
-        self.f_ext[:] = 0.0
+        self._fext[:] = 0.0
 
     def snapshot(self) -> RefinementState:
         return self.state.copy()
@@ -907,7 +1235,7 @@ class RefinementSurface:
         the collisions with the carpet's current surface (geoms not
         included)."""
         p, s = self.model.params, self.state
-        sb, _ = self._below()
+        sb = self._below()
         x = s.x
         e = self.kinetic_energy() + 0.5 * p.k_g * float((x * x).sum())
         e += 0.5 * p.k_p * float((np.diff(x, axis=1) ** 2).sum() + (np.diff(x, axis=0) ** 2).sum())

@@ -140,6 +140,123 @@ def test_step_matches_numpy_reference(dims):
     assert s.carpet_force == pytest.approx(push, rel=1e-12)
 
 
+def _rotation(rng):
+    """A random rotation matrix (from a uniform unit quaternion)."""
+    w, x, y, z = rng.standard_normal(4) / 1.0
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+@pytest.mark.parametrize("dims", [2, 3])
+def test_step_matches_reference_uneven_rest_level_overlaps_and_conversions(dims):
+    """The same check on the paths the first one does not take: a rest level
+    that is not uniform (read per mass), footprints of several geoms over the
+    same masses, more footprint entries than the step's first buffers hold
+    (3D), geoms given as lists with a linear velocity only (converted), and
+    an external force that was never handed out (zero, never read)."""
+    rng = np.random.default_rng(2)
+    if dims == 3:
+        c = Carpet("dry_sand", extent=(0.0, 0.6, 0.0, 0.4), cell=0.1)
+        shape = (25, 37)
+    else:
+        c = chain(2.0, 0.25)
+        shape = (1, 33)
+    c.state.u[2, -1] = rng.uniform(-0.004, 0.004, c.state.u[2, -1].shape)
+    c.state.vel[2, -1] = rng.uniform(-0.05, 0.05, c.state.vel[2, -1].shape)
+    p = RefinementParams(k_g=0.7, z_g=0.02, k_p=3.0, z_p=0.05, k_c=40.0, z_c=0.03)
+    rest = 0.01 + 0.003 * rng.standard_normal(shape)
+    s, twin = (RefinementSurface(c, shape=shape, params=p, mass=0.004, rest_level=rest)
+               for _ in range(2))
+    x0, v0 = rng.uniform(-0.006, 0.006, s.shape), rng.uniform(-0.05, 0.05, s.shape)
+    for a in (s, twin):
+        a.state.x[:] = x0
+        a.state.v[:] = v0
+    y0 = 0.2 if dims == 3 else 0.0
+    tilt = _rotation(rng)
+    # a box and a sphere over the same masses, and a cylinder across both
+    types = [G.BOX, G.SPHERE, G.CYLINDER]
+    size = [[0.25, 0.18, 0.05], [0.15, 0.0, 0.0], [0.1, 0.3, 0.0]]
+    pos = [[0.3 if dims == 3 else 1.0, y0, 0.06], [0.32 if dims == 3 else 1.05, y0 + 0.01, 0.158],
+           [0.25 if dims == 3 else 0.9, y0, 0.116]]
+    mat = [np.eye(3).ravel().tolist(), tilt.ravel().tolist(), ROT_Y.tolist()]
+    vel = [[0.0, 0.0, -0.02], [0.1, 0.0, 0.01], [0.3, 0.0, -0.01]]
+    ref_geoms = Geoms(np.array(types), np.array(size), np.array(pos), np.array(mat),
+                      np.hstack([np.array(vel), np.zeros((3, 3))]))
+    h = 0.9 * s.dt_stable
+    x1, v1, reaction, fref, tref, push = _reference_substep(twin, h, ref_geoms)
+    force, torque = s.step(h, (types, size, pos, mat, vel), substeps=1)
+    assert np.all(fref[:, 2] > 1e-3)                          # every geom presses
+    if dims == 3:
+        assert s._ent.shape[1] > 1024                       # the entry buffers grew
+    assert np.allclose(s.state.x, x1, rtol=0, atol=1e-14)
+    assert np.allclose(s.state.v, v1, rtol=0, atol=1e-12)
+    assert np.allclose(s.reaction_on_carpet, reaction, rtol=0, atol=1e-13)
+    assert np.allclose(force, fref, rtol=0, atol=1e-13)
+    assert np.allclose(torque, tref, rtol=0, atol=1e-13)
+    assert s.carpet_force == pytest.approx(push, rel=1e-12)
+
+
+def test_geom_undersides_are_bottom_z_bit_for_bit():
+    """The step evaluates the undersides of spheres, cylinders and boxes in
+    loops that repeat geometry.bottom_z's arithmetic without its branches:
+    the same numbers, bit for bit, misses (+inf) included, for any pose;
+    capsules and ellipsoids go through bottom_z itself."""
+    from mjsoil.refinement import underside
+    rng = np.random.default_rng(11)
+    X, Y = np.meshgrid(np.linspace(-0.4, 0.4, 41), np.linspace(-0.35, 0.35, 37))
+    px, py = X.ravel().copy(), Y.ravel().copy()
+    c, s_ = math.cos(0.3), math.sin(0.3)
+    rotations = [np.eye(3), ROT_Y.reshape(3, 3), np.array([[c, -s_, 0], [s_, c, 0], [0, 0, 1]]),
+                 ROT_Y.reshape(3, 3) @ np.array([[c, -s_, 0], [s_, c, 0], [0, 0, 1]])]
+    rotations += [_rotation(rng) for _ in range(6)]
+    sizes = {G.SPHERE: [0.2, 0.0, 0.0], G.CYLINDER: [0.16, 0.05, 0.0], G.BOX: [0.2, 0.12, 0.08],
+             G.CAPSULE: [0.08, 0.15, 0.0], G.ELLIPSOID: [0.25, 0.15, 0.1]}
+    for gtype, size in sizes.items():
+        size = np.array(size)
+        for rot in rotations:
+            pos = np.append(rng.uniform(-0.05, 0.05, 2), 0.3)
+            mat = np.ascontiguousarray(rot.ravel())
+            out = np.empty(px.size)
+            underside(gtype, size, pos, mat, px, py, out)
+            ref = np.array([G.bottom_z(gtype, size, pos, mat, a, b) for a, b in zip(px, py)])
+            hit = np.isfinite(ref)
+            assert hit.any() and not hit.all()
+            assert np.array_equal(out, ref), (gtype, rot)
+
+
+def test_f_ext_is_read_once_handed_out():
+    """The step reads f_ext only once it has been handed out (until then it
+    is zero): the same steps either way, to round-off (the two are compiled
+    apart, and fast math may order a sum differently in each); assigning an
+    array sets it."""
+    c = Carpet("dry_sand", extent=(0.0, 0.6, 0.0, 0.5), cell=0.1)
+    a, b = (RefinementSurface(c, shape=4) for _ in range(2))
+    rng = np.random.default_rng(5)
+    x0 = rng.uniform(-0.003, 0.003, a.shape)
+    for s in (a, b):
+        s.state.x[:] = x0
+    assert np.all(b.f_ext == 0.0)                            # handed out: read from now on
+    for k in range(5):
+        a.step(PAPER_DT, wheel(0.3, 0.25, 0.0, radius=0.15))
+        b.step(PAPER_DT, wheel(0.3, 0.25, 0.0, radius=0.15))
+    assert b.geom_force[0, 2] > 0.0
+    assert np.allclose(a.state.x, b.state.x, rtol=0, atol=1e-16)
+    assert np.allclose(a.state.v, b.state.v, rtol=0, atol=1e-14)
+    f = rng.normal(0.0, 0.01, a.shape)
+    a.f_ext = f                                              # assigning copies into it
+    b.f_ext[:] = f
+    a.step(PAPER_DT)
+    b.step(PAPER_DT)
+    assert np.array_equal(a.f_ext, f)
+    assert np.allclose(a.state.x, b.state.x, rtol=0, atol=1e-16)
+    assert not np.array_equal(a.state.x, x0)
+    a.reset()
+    assert np.all(a.f_ext == 0.0)
+
+
 # -- §7.1: the static response is an exponential kernel --------------------------------
 
 def _settle(s, dt, t_end):
