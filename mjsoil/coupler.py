@@ -321,6 +321,20 @@ def _deepest(grect, cgeom, uz, owner, out):
                     out[owner[g]] = -uz[j, i]
 
 
+@njit(inline="always")
+def point_velocity(cvel, subtree_com, b, r, px, py, pz):
+    """(linear velocity [m/s] at world point p, angular velocity [rad/s]) of
+    body ``b`` after ``mj_step1``: ``cvel`` is its spatial velocity (angular,
+    linear) about the centre of mass of its tree, ``subtree_com[r]`` (r: the
+    tree's root body)."""
+    wx, wy, wz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
+    rx = px - subtree_com[r, 0]
+    ry = py - subtree_com[r, 1]
+    rz = pz - subtree_com[r, 2]
+    return (cvel[b, 3] + wy * rz - wz * ry, cvel[b, 4] + wz * rx - wx * rz,
+            cvel[b, 5] + wx * ry - wy * rx, wx, wy, wz)
+
+
 @njit
 def _geom_state(gids, gbody, rootid, geom_xpos, geom_xmat, cvel, subtree_com,
                 gpos, gmat, gvel, gomg):
@@ -333,14 +347,10 @@ def _geom_state(gids, gbody, rootid, geom_xpos, geom_xmat, cvel, subtree_com,
             gpos[k, a] = geom_xpos[g, a]
         for a in range(9):
             gmat[k, a] = geom_xmat[g, a]
-        wx, wy, wz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
-        rx = gpos[k, 0] - subtree_com[r, 0]
-        ry = gpos[k, 1] - subtree_com[r, 1]
-        rz = gpos[k, 2] - subtree_com[r, 2]
+        vx, vy, vz, wx, wy, wz = point_velocity(cvel, subtree_com, b, r,
+                                                gpos[k, 0], gpos[k, 1], gpos[k, 2])
         gomg[k, 0] = wx; gomg[k, 1] = wy; gomg[k, 2] = wz
-        gvel[k, 0] = cvel[b, 3] + wy * rz - wz * ry
-        gvel[k, 1] = cvel[b, 4] + wz * rx - wx * rz
-        gvel[k, 2] = cvel[b, 5] + wx * ry - wy * rx
+        gvel[k, 0] = vx; gvel[k, 1] = vy; gvel[k, 2] = vz
 
 
 @njit
@@ -353,13 +363,8 @@ def _body_work(sb, rootid, cvel, xipos, subtree_com, twist, last_wrench, have, d
     total = 0.0
     for k in range(sb.shape[0]):
         b = sb[k]; r = rootid[b]
-        wx, wy, wz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
-        rx = xipos[b, 0] - subtree_com[r, 0]
-        ry = xipos[b, 1] - subtree_com[r, 1]
-        rz = xipos[b, 2] - subtree_com[r, 2]
-        vx = cvel[b, 3] + wy * rz - wz * ry
-        vy = cvel[b, 4] + wz * rx - wx * rz
-        vz = cvel[b, 5] + wx * ry - wy * rx
+        vx, vy, vz, wx, wy, wz = point_velocity(cvel, subtree_com, b, r,
+                                                xipos[b, 0], xipos[b, 1], xipos[b, 2])
         if have:
             p = (last_wrench[k, 0] * (twist[k, 0] + vx) + last_wrench[k, 1] * (twist[k, 1] + vy)
                  + last_wrench[k, 2] * (twist[k, 2] + vz) + last_wrench[k, 3] * (twist[k, 3] + wx)

@@ -88,7 +88,7 @@ from .. import presets as _presets  # noqa: E402
 from .. import rovers as _rovers  # noqa: E402
 from .. import terrain as _terrain  # noqa: E402
 from ..carpet import SoilDivergenceError  # noqa: E402
-from ..coupler import attach  # noqa: E402
+from ..coupler import attach, point_velocity  # noqa: E402
 from .._numba import njit  # noqa: E402
 from ..params import SoilParams  # noqa: E402
 from . import tasks as _tasks  # noqa: E402
@@ -130,12 +130,8 @@ def _wheel_slip(cvel, xpos, subtree_com, rootid, xaxis, qvel, wb, wj, wv, radius
         a0 = xaxis[wj[k], 0]; a1 = xaxis[wj[k], 1]
         nf = math.hypot(a0, a1)
         f0, f1 = (a1 / nf, -a0 / nf) if nf > 1e-9 else (1.0, 0.0)
-        wx, wy, wz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
-        rx = xpos[b, 0] - subtree_com[r, 0]
-        ry = xpos[b, 1] - subtree_com[r, 1]
-        rz = xpos[b, 2] - subtree_com[r, 2]
-        vx = cvel[b, 3] + wy * rz - wz * ry
-        vy = cvel[b, 4] + wz * rx - wx * rz
+        vx, vy, _, _, _, _ = point_velocity(cvel, subtree_com, b, r,
+                                            xpos[b, 0], xpos[b, 1], xpos[b, 2])
         v = vx * f0 + vy * f1
         spin[k] = qvel[wv[k]]
         wr = spin[k] * radius
