@@ -706,6 +706,11 @@ class SoilCoupling:
         n = int(n)
         if n <= 0:
             return
+        if self.model.opt.timestep != self._par[P_DT]:
+            raise ValueError(
+                f"model.opt.timestep changed from {self._par[P_DT]} s (at attach) to "
+                f"{self.model.opt.timestep} s: the soil's substeps and stability bound were "
+                f"chosen for the first; attach the soil again after changing the time step")
         if self.refinement is None and _mjc.AVAILABLE:
             self._compiled(n, True, True)
             return

@@ -87,3 +87,30 @@ def test_bad_input():
         attach(m, mujoco.MjData(m), extent=(5, 6, 5, 6))
     with pytest.raises(ValueError, match="unknown soil preset"):
         attach(m, mujoco.MjData(m), preset="quicksand")
+
+
+def test_time_step_changed_after_attach_is_an_error():
+    m, d, soil = _ball()
+    soil.step(2)
+    m.opt.timestep = 0.004
+    with pytest.raises(ValueError, match="timestep changed"):
+        soil.step(1)
+
+
+def test_compiled_steps_equal_python_steps(monkeypatch):
+    """soil.step(n) runs MuJoCo from numba; the Python fallback (one step at
+    a time through the bindings) gives the same trajectory, bit for bit."""
+    import mjsoil._mjc as mjc
+    runs = []
+    for available in (True, False):
+        monkeypatch.setattr(mjc, "AVAILABLE", available)
+        m = rovers.load_model("rover4", floor=False)
+        d = mujoco.MjData(m)
+        soil = attach(m, d, extent=(-0.8, 1.2, -0.8, 0.8))
+        d.ctrl[:] = 0.5
+        soil.step(300)
+        assert soil.timers.steps == 300 and soil.timers.carpet > 0.0
+        runs.append((d.qpos.copy(), soil.carpet.surface().copy(), soil.soil_work, soil.motor_work))
+    (q1, s1, w1, e1), (q2, s2, w2, e2) = runs
+    assert np.array_equal(q1, q2) and np.array_equal(s1, s2)
+    assert w1 == w2 and e1 == e2 and e1 > 0.0
