@@ -91,7 +91,13 @@ def _bind(model: mujoco.MjModel) -> _Binding:
 
 
 class Controller:
-    """Base class: binds to a model, fills a control vector, clips it."""
+    """Base class: binds to a model, fills a control vector, clips it.
+
+    ``constant``: True for a controller whose command depends on neither
+    time nor state, so that it may be held over many physics steps (one
+    compiled ``soil.step(n)`` call) without changing the motion."""
+
+    constant = False
 
     def __init__(self) -> None:
         self._model: mujoco.MjModel | None = None
@@ -147,6 +153,8 @@ class ConstantDrive(Controller):
         self.throttle = _unit("throttle", throttle)
         self.steer = _unit("steer", steer)
 
+    constant = True
+
     def _fill(self, t, model, data, u, b):
         u[b.act] = self.throttle - self.steer * b.side
 
@@ -161,6 +169,8 @@ class WheelsOnly(ConstantDrive):
 class FullTorque(Controller):
     """Every wheel motor at +1 (stall torque): wheels spin in place and dig
     when traction runs out. Body joints held at 0."""
+
+    constant = True
 
     def _fill(self, t, model, data, u, b):
         u[b.act] = 1.0

@@ -528,15 +528,18 @@ def _run(n, do_step1, do_step2, step1, step2, mptr, dptr, clock, ts,
 def _after_step2(mjd, work, par, acc):
     """Bookkeeping once ``mj_step2`` is done: the step count, the motors'
     positive work [J] (sum over actuators of max(force * velocity, 0) dt),
-    the running sum of the per-geom soil wrenches; returns a MuJoCo
+    each actuator's positive and signed work, the running sum of the
+    per-geom soil wrenches; returns a MuJoCo
     bad-state warning counted during the step, or -1."""
     warn = mjd[6]; af = mjd[7]; av = mjd[8]
-    wrench_geom = work[9]; warn_seen = work[15]; wsum = work[16]
+    wrench_geom = work[9]; warn_seen = work[15]; wsum = work[16]; act_work = work[18]
     acc[A_STEPS] += 1.0
     for a in range(af.shape[0]):
-        p = af[a] * av[a]
-        if p > 0.0:
-            acc[A_MOTOR] += p * par[P_DT]
+        w = af[a] * av[a] * par[P_DT]
+        act_work[1, a] += w
+        if w > 0.0:
+            acc[A_MOTOR] += w
+            act_work[0, a] += w
     wsum += wrench_geom
     return _bad_state(warn, warn_seen)
 
@@ -675,6 +678,7 @@ class SoilCoupling:
         self._gpos0 = np.zeros((ng, 3))
         self._gold = np.zeros((ng, 4), dtype=np.int64)
         self._cbox = np.zeros((ng, 4), dtype=np.int64)     # contact boxes
+        self._act_work = np.zeros((2, model.nu))            # per actuator: positive, signed
         self._geo = (self.geom_ids, self.geom_body, np.ascontiguousarray(model.body_rootid,
                      dtype=np.int64), self.gtype, self.gsize, self.grb, self.gpos, self._gpos0,
                      self.gmat, self.gvel, self.gomg, self._soil_bodies)
@@ -684,7 +688,7 @@ class SoilCoupling:
         self._work = (self.grect, self._gold, self.rects, self.dbest, self.cgeom, self.st,
                       self.ft, self.bias, self.wrench_body, self.wrench_geom, self.soil_force,
                       carpet.world_force, self._twist, self._last_wrench, self._body_work,
-                      self._warn_seen, self._wsum, self._cbox)
+                      self._warn_seen, self._wsum, self._cbox, self._act_work)
         self._par = np.array([dt, cm.cell_area, self.kn, self.cn_visc, self.kt, self.ct_visc,
                               self.mu, self.zmax_soil, self.work_limit])
         self._ipar = np.array([self.substeps, self.margin, cm.dims == 2,
@@ -783,6 +787,13 @@ class SoilCoupling:
         return float(self._acc[A_MOTOR])
 
     @property
+    def actuator_work(self) -> np.ndarray:
+        """(2, nu) work [J] of each actuator since :meth:`reset`: row 0 the
+        positive part (sum of max(force x velocity, 0) dt), row 1 the signed
+        total."""
+        return self._act_work.copy()
+
+    @property
     def geom_wrench_sum(self) -> np.ndarray:
         """(G, 6) sum over the steps since :meth:`reset` of each soil geom's
         wrench (:meth:`geom_wrench`) [N, N m]: divide by a step count for a
@@ -829,6 +840,7 @@ class SoilCoupling:
         self._acc[:] = 0.0
         self._body_work[:] = 0.0
         self._wsum[:] = 0.0
+        self._act_work[:] = 0.0
         self._sync_warnings()
         if self.refinement is not None:
             self.refinement.reset()

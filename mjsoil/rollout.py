@@ -376,7 +376,6 @@ def run_rollout(rover="rover4", soil="dry_sand", terrain="flat", drive="constant
         frame_dt = 1.0 / fps if video else math.inf
         next_frame = 0.0
         n_frames = 0
-        e_all = e_drive = e_drive_pos = 0.0
         stopped, error = None, None
         wall_render = 0.0
         bar = None
@@ -390,23 +389,25 @@ def run_rollout(rover="rover4", soil="dry_sand", terrain="flat", drive="constant
         wall_phys = 0.0
         done = 0
         try:
-            for k in range(n_steps):
+            while done < n_steps:
                 if data.time >= next_frame - 1e-9 and frames is not None:
                     t0 = time.perf_counter()
                     writer.append_data(frames.frame(data, soil_c))
                     n_frames += 1
                     next_frame += frame_dt
                     wall_render += time.perf_counter() - t0
+                # a constant command is held up to the next record or frame:
+                # those steps run in one compiled call; others step one by one
+                k = 1
+                if getattr(ctl, "constant", False):
+                    k = min(rec_every - done % rec_every, n_steps - done)
+                    if frames is not None:
+                        k = min(k, max(1, int(math.ceil((next_frame - data.time) / dt - 1e-9))))
                 t0 = time.perf_counter()
                 data.ctrl[:] = ctl(data.time, model, data)
-                soil_c.step(1)
+                soil_c.step(k)
                 wall_phys += time.perf_counter() - t0
-                p = data.actuator_force * data.actuator_velocity * dt
-                e_all += float(p.sum())
-                pd = p[drive_ids]
-                e_drive += float(pd.sum())
-                e_drive_pos += float(pd[pd > 0].sum())
-                done = k + 1
+                done += k
                 if done % rec_every == 0 or done == n_steps:
                     rec.sample(data)
                     if bar is not None:
@@ -437,6 +438,10 @@ def run_rollout(rover="rover4", soil="dry_sand", terrain="flat", drive="constant
                 frames.close()
 
         # ---------------------------------------------------------- metrics
+        work = soil_c.actuator_work                 # (positive, signed) per actuator [J]
+        e_all = float(work[1].sum())
+        e_drive = float(work[1, drive_ids].sum())
+        e_drive_pos = float(work[0, drive_ids].sum())
         t, pos, wpos, vf, wr, sink, depth = rec.arrays()
         sim = float(data.time)
         seg = np.linalg.norm(np.diff(pos[:, :2], axis=0), axis=1)

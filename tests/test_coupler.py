@@ -114,3 +114,20 @@ def test_compiled_steps_equal_python_steps(monkeypatch):
     (q1, s1, w1, e1), (q2, s2, w2, e2) = runs
     assert np.array_equal(q1, q2) and np.array_equal(s1, s2)
     assert w1 == w2 and e1 == e2 and e1 > 0.0
+
+
+def test_actuator_work_is_the_power_integrated_per_step():
+    m = rovers.load_model("rover4", floor=False)
+    d = mujoco.MjData(m)
+    soil = attach(m, d, extent=(-0.8, 1.2, -0.8, 0.8))
+    d.ctrl[:] = 0.7
+    pos = np.zeros(m.nu)
+    net = np.zeros(m.nu)
+    for _ in range(200):
+        soil.step(1)
+        p = d.actuator_force * d.actuator_velocity * m.opt.timestep
+        net += p
+        pos += np.maximum(p, 0.0)
+    w = soil.actuator_work
+    assert np.allclose(w[0], pos, rtol=1e-12, atol=1e-12) and np.allclose(w[1], net, rtol=1e-12)
+    assert pos.sum() > 1.0 and soil.motor_work == pytest.approx(pos.sum(), rel=1e-12)
