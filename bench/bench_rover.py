@@ -98,29 +98,10 @@ def bench_rover(preset, cell, seconds, throttle, every, length=6.0, width=3.0, r
 
 
 # --------------------------------------------------------------------------- wheel
-def wheel_xml(radius=0.5, width=0.4, load=4900.0, wheel_mass=50.0, timestep=0.002,
-              omega=1.0):
-    g = 9.81
-    carriage = load / g - wheel_mass
-    return f"""
-<mujoco model="single_wheel">
-  <option timestep="{timestep}" integrator="implicitfast" gravity="0 0 -{g}"/>
-  <worldbody>
-    <body name="carriage" pos="0 0 {radius + 0.002}">
-      <joint name="rig_x" type="slide" axis="1 0 0"/>
-      <joint name="rig_z" type="slide" axis="0 0 1"/>
-      <geom type="box" size=".1 .1 .1" mass="{carriage}" contype="0" conaffinity="0" group="3"/>
-      <body name="wheel">
-        <joint name="spin" type="hinge" axis="0 1 0"/>
-        <geom name="wheel_geom" type="cylinder" zaxis="0 1 0" size="{radius} {width / 2}"
-              mass="{wheel_mass}"/>
-      </body>
-    </body>
-  </worldbody>
-  <actuator>
-    <velocity name="spin_v" joint="spin" kv="20000" forcerange="-20000 20000"/>
-  </actuator>
-</mujoco>"""
+def wheel_xml(radius=0.5, width=0.4, load=4900.0, wheel_mass=50.0, timestep=0.002):
+    """Chrono SCM's benchmark wheel: ``load`` [N] in all (carriage + wheel)."""
+    return rovers.wheel_rig_xml(radius, width / 2, carriage_mass=load / 9.81 - wheel_mass,
+                                wheel_mass=wheel_mass, timestep=timestep)
 
 
 def bench_wheel(preset, cell, seconds, omega=1.0, repeat=3):

@@ -377,7 +377,7 @@ def _body_work(sb, rootid, cvel, xipos, subtree_com, twist, last_wrench, have, d
     return total
 
 
-# phases of the step timers (acc[T_*]) and the scalar settings (par[P_*], ipar[I_*])
+# the step's accumulators (acc[A_*]) and scalar settings (par[P_*], ipar[I_*])
 A_WORK, A_MUJOCO, A_CONTACT, A_CARPET, A_STEPS, A_MOTOR, A_REFINE = 0, 1, 2, 3, 4, 5, 6
 N_ACC = 7
 P_DT, P_AREA, P_KN, P_CN, P_KT, P_CT, P_MU, P_ZMAX, P_WLIM = 0, 1, 2, 3, 4, 5, 6, 7, 8
@@ -396,7 +396,8 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
     gids, gbody, rootid, gtype, gsize, grb, gpos, gpos0, gmat, gvel, gomg, sb = geo
     geom_xpos, geom_xmat, cvel, subtree_com, xipos, xfrc = mjd[:6]
     (grect, gold, rects, dbest, cgeom, st, ft, bias, wrench_body, wrench_geom, soil_force,
-     world_force, twist, last_wrench, body_work) = work[:15]
+     world_force) = work[:12]
+    last_wrench = work[13]
     cbox = work[17]
     dt = par[P_DT]; area = par[P_AREA]; kn = par[P_KN]; cn_visc = par[P_CN]
     kt = par[P_KT]; ct_visc = par[P_CT]; mu = par[P_MU]
@@ -565,24 +566,15 @@ class Timers:
     footprints, contact laws, reactions), ``carpet`` (the soil's own
     step); ``soil`` = contact + carpet; ``refinement``."""
 
-    _PHASES = {"mujoco": A_MUJOCO, "contact": A_CONTACT, "carpet": A_CARPET,
-               "refinement": A_REFINE}
-
     def __init__(self, acc):
         self._acc = acc
 
-    def __getattr__(self, name):
-        if name in Timers._PHASES:
-            return float(self._acc[Timers._PHASES[name]])
-        raise AttributeError(name)
-
-    @property
-    def soil(self) -> float:
-        return float(self._acc[A_CONTACT] + self._acc[A_CARPET])
-
-    @property
-    def steps(self) -> int:
-        return int(self._acc[A_STEPS])
+    mujoco = property(lambda self: float(self._acc[A_MUJOCO]))
+    contact = property(lambda self: float(self._acc[A_CONTACT]))
+    carpet = property(lambda self: float(self._acc[A_CARPET]))
+    refinement = property(lambda self: float(self._acc[A_REFINE]))
+    soil = property(lambda self: self.contact + self.carpet)
+    steps = property(lambda self: int(self._acc[A_STEPS]))
 
     def reset(self):
         for a in (A_MUJOCO, A_CONTACT, A_CARPET, A_REFINE, A_STEPS):
@@ -738,7 +730,6 @@ class SoilCoupling:
         mujoco.mj_step1(m, d)
         self._acc[A_MUJOCO] += time.perf_counter() - t0
         self._compiled(1, False, False)
-        self.carpet.state.time += m.opt.timestep
         if self.refinement is not None:
             t1 = time.perf_counter()
             if self.timers.steps % self.refine_every == 0:

@@ -553,6 +553,40 @@ def lowest_point(model: mujoco.MjModel, data: mujoco.MjData, geom_ids: Iterable[
                for g in geom_ids)
 
 
+def wheel_rig_xml(radius: float = 0.5, half_width: float = 0.2, carriage_mass: float = 449.5,
+                  wheel_mass: float = 50.0, kv: float = 20000.0, force_limit: float = 20000.0,
+                  timestep: float = 0.002, slide_x: bool = True) -> str:
+    """MJCF of a single rigid wheel test rig (a bevameter-style single-wheel
+    tester): a carriage of ``carriage_mass`` [kg] on slide-z (and, with
+    ``slide_x``, slide-x) joints carries a cylinder wheel of ``radius`` and
+    ``half_width`` [m], ``wheel_mass`` [kg], driven by a velocity servo
+    (``ctrl[0]``: wheel speed [rad/s]; gain ``kv`` [N m s/rad], torque capped
+    at ``force_limit`` [N m]). The carriage's box is visual only: the wheel
+    alone touches the soil. The defaults are Chrono SCM's benchmark wheel
+    (0.5 m radius, 0.4 m wide, 4900 N total load)."""
+    xj = '<joint name="rig_x" type="slide" axis="1 0 0"/>' if slide_x else ""
+    return f"""
+<mujoco model="wheel_rig">
+  <option timestep="{timestep}" integrator="implicitfast"/>
+  <worldbody>
+    <body name="carriage" pos="0 0 {radius + 0.002}">
+      {xj}
+      <joint name="rig_z" type="slide" axis="0 0 1"/>
+      <geom type="box" size=".05 .05 .05" mass="{carriage_mass}" contype="0" conaffinity="0"
+            group="3"/>
+      <body name="wheel">
+        <joint name="spin" type="hinge" axis="0 1 0"/>
+        <geom name="wheel_geom" type="cylinder" zaxis="0 1 0" size="{radius} {half_width}"
+              mass="{wheel_mass}"/>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <velocity name="spin_v" joint="spin" kv="{kv}" forcerange="{-force_limit} {force_limit}"/>
+  </actuator>
+</mujoco>"""
+
+
 # ------------------------------------------------------------------------- info
 @dataclass(frozen=True)
 class RoverInfo:

@@ -110,6 +110,7 @@ def test_compiled_steps_equal_python_steps(monkeypatch):
         d.ctrl[:] = 0.5
         soil.step(300)
         assert soil.timers.steps == 300 and soil.timers.carpet > 0.0
+        assert soil.carpet.state.time == pytest.approx(300 * m.opt.timestep, rel=1e-12)
         runs.append((d.qpos.copy(), soil.carpet.surface().copy(), soil.soil_work, soil.motor_work))
     (q1, s1, w1, e1), (q2, s2, w2, e2) = runs
     assert np.array_equal(q1, q2) and np.array_equal(s1, s2)

@@ -63,26 +63,9 @@ def _on_slope(d, angle_deg, height=0.232):
 def _wheel_rig(radius=0.16, half_width=0.05, load=15.0, hold_x=False):
     """A single rigid wheel under a carriage of ``load`` kg on a slide-z (and,
     unless ``hold_x``, slide-x) rig; the wheel is driven by a stiff velocity
-    servo (``ctrl[0]`` = wheel speed [rad/s], 200 N m cap). The carriage's
-    box is visual only (group 3): the wheel alone touches the soil."""
-    xj = "" if hold_x else '<joint name="rig_x" type="slide" axis="1 0 0"/>'
-    return f"""
-<mujoco model="wheel_rig">
-  <option timestep="{DT}" integrator="implicitfast"/>
-  <worldbody>
-    <body name="carriage" pos="0 0 {radius + 0.002}">
-      {xj}
-      <joint name="rig_z" type="slide" axis="0 0 1"/>
-      <geom type="box" size=".05 .05 .05" mass="{load}" contype="0" conaffinity="0" group="3"/>
-      <body name="wheel">
-        <joint name="spin" type="hinge" axis="0 1 0"/>
-        <geom name="wheel_geom" type="cylinder" zaxis="0 1 0" size="{radius} {half_width}"
-              mass="3"/>
-      </body>
-    </body>
-  </worldbody>
-  <actuator><velocity name="spin_v" joint="spin" kv="300" forcerange="-200 200"/></actuator>
-</mujoco>"""
+    servo (``ctrl[0]`` = wheel speed [rad/s], 200 N m cap)."""
+    return rovers.wheel_rig_xml(radius, half_width, carriage_mass=load, wheel_mass=3.0, kv=300.0,
+                                force_limit=200.0, timestep=DT, slide_x=not hold_x)
 
 
 # --------------------------------------------------------------------------- sinking
