@@ -33,6 +33,12 @@ from mjsoil.controllers import make  # noqa: E402
 from mjsoil.coupler import attach  # noqa: E402
 
 DT = 1.0 / 600.0
+# 28 x 28 masses at 0.1 m. rover4's wheels are 0.10 m wide, one cell: the
+# carpet's rows lie under the wheels' mid-planes (y = +-0.30 m), so that each
+# wheel rests on one row of masses whose cell is as wide as the tyre. (With
+# rows at +-0.25 and +-0.35 instead, every wheel would fall between two rows,
+# and the rover would sink until its chassis rested on the soil.)
+EXTENT = (-1.35, 1.35, -1.30, 1.40)
 
 
 def run(seconds, refinement):
@@ -42,7 +48,7 @@ def run(seconds, refinement):
     d.qpos[0] = -0.8
     mujoco.mj_forward(m, d)
     ref = dict(shape=(175, 175), rate=150.0) if refinement else None
-    soil = attach(m, d, preset="dry_sand", extent=(-1.35, 1.35, -1.35, 1.35), cell=0.1,
+    soil = attach(m, d, preset="dry_sand", extent=EXTENT, cell=0.1,
                   refinement=ref)
     ctrl = make("constant_drive", m, throttle=0.6)
     n = int(round(seconds / DT))

@@ -8,7 +8,7 @@ vertically; mass ``ij`` has a height ``x_ij`` [m] above its rest level
 - to its four grid neighbours by linear spring–dampers ``F_p`` (``k_p``
   [N/m], ``z_p`` [N s/m]); an edge mass simply has fewer links (a free edge);
 - to the rest level by ``F_g`` (``k_g``, ``z_g``): a common rest level and a
-  common viscous environment;
+  common viscous environment; and pressed down by its ``weight`` [N];
 - to the control network by thresholded visco-elastic collisions ``F_c``
   (``k_c``, ``z_c``, ``r_c``): repulsive only, active while the gap is below
   ``r_c``, ``f = max(0, k_c (r_c - gap) - z_c d(gap)/dt)``.
@@ -75,14 +75,19 @@ included). The paper's set then has its 8 lowest modes (λ < 0.0025)
 over-damped and the least damped one at ζ = 0.22 (λ = z_g/z_p = 0.2); see
 ``python -m mjsoil.modes`` for the table and plot.
 
-Rest level. By default ``z0`` is the carpet's rest surface plus ``r_c``: a
-relaxed surface then *rests on* the control surface, touching it at the
-collision threshold with zero force, which is an equilibrium for any
-``k_g`` (``r_c/2`` would be a compressed state, not at rest). Give
-``rest_level`` (a world height [m], or an (n, m) array) for the paper's
-common rest level on a rigid substratum far below the soil (§7.2b, with
-``k_g > 0`` it sets the characteristic slope). The initial state is each
-mass's own equilibrium between its ground link and the carpet below it.
+Weight and rest level. Each mass is pressed down by a constant
+``weight`` (:class:`RefinementParams`; default ``k_c r_c / 2``), so that
+the surface lies *on* the soil and follows it down into a rut, filtered:
+with the paper's ``k_g = 0`` nothing else pulls it down, and a surface
+without weight would bridge every rut and show none (this is the paper's
+Fig. 15 scene: the refined surface shows the wheels' traces). By default
+``z0`` is where a mass rests on the undeformed carpet, ``r_c - weight /
+k_c`` above its surface, with zero ground force: an equilibrium for any
+``k_g``. Give ``rest_level`` (a world height [m], or an (n, m) array) for
+the paper's common rest level on a rigid substratum far below the soil
+(§7.2b, with ``k_g > 0`` it sets the characteristic slope). The initial
+state is each mass's own equilibrium between its ground link, its weight
+and the carpet below it.
 """
 from __future__ import annotations
 
@@ -133,6 +138,17 @@ class RefinementParams:
     ``k_p`` [N/m], ``z_p`` [N s/m]: each mass to each of its 4 neighbours.
     ``k_c`` [N/m], ``z_c`` [N s/m], ``r_c`` [m]: the thresholded collisions
     with the carpet below and the geoms above.
+    ``weight`` [N]: the constant load pressing each mass down onto the soil
+    (its weight: the paper's masses lie in the scene's gravity; it does not
+    list it). It is what keeps the surface *on* the soil where the soil sinks
+    away: with ``k_g = 0`` nothing else pulls a mass down, and a rut pressed
+    into the carpet would be bridged by a flat surface that shows none of it
+    (§7.1 filters the soil only while ``F_c`` is in contact). Resting on flat
+    soil a mass sits at ``r_c - weight / k_c`` above it. Default None: half
+    the collision's range, ``k_c r_c / 2`` (the surface rests at ``r_c / 2``,
+    in the linear part of ``F_c``); it must stay below ``k_c r_c``, or the
+    surface would rest inside the soil. 0: the surface's own dynamics alone
+    (Eq. 3), as in the modal analysis.
     """
 
     k_g: float = 0.0
@@ -142,16 +158,33 @@ class RefinementParams:
     k_c: float = 1.0
     z_c: float = 0.01
     r_c: float = 0.01
+    weight: float | None = None
 
     def __post_init__(self):
         units = dict(k_g="N/m", z_g="N s/m", k_p="N/m", z_p="N s/m",
                      k_c="N/m", z_c="N s/m", r_c="m")
         for f in fields(self):
+            if f.name == "weight":
+                continue
             if f.name == "r_c":
                 val = v.positive("r_c", self.r_c, "m")
             else:
                 val = v.nonnegative(f.name, getattr(self, f.name), units[f.name])
             object.__setattr__(self, f.name, val)
+        if self.weight is not None:
+            w = v.nonnegative("weight", self.weight, "N")
+            if w > 0.0 and not w < self.k_c * self.r_c:
+                raise ValueError(
+                    f"weight = {w} N must be below k_c r_c = {self.k_c * self.r_c:.4g} N, the "
+                    f"most the collision with the soil can carry within its threshold r_c "
+                    f"(else the surface rests inside the soil): valid range [0, "
+                    f"{self.k_c * self.r_c:.4g}) N; raise k_c or r_c, or lower the weight")
+            object.__setattr__(self, "weight", w)
+
+    @property
+    def load(self) -> float:
+        """The weight [N] in use: ``weight``, or ``k_c r_c / 2`` when it is None."""
+        return 0.5 * self.k_c * self.r_c if self.weight is None else self.weight
 
     def replace(self, **kw) -> "RefinementParams":
         d = {f.name: getattr(self, f.name) for f in fields(self)}
@@ -211,7 +244,7 @@ _U2 = np.uint64(2)
 #: step_kernel's return codes
 OK, DIVERGED, BAD_GEOMS, MORE_ROOM = 0, 1, 2, 3
 #: packed constants (RefinementSurface._k)
-K_KP, K_ZP, K_KG, K_ZG, K_KC, K_ZC, K_RC, K_MASS, K_DX, K_DY = range(10)
+K_KP, K_ZP, K_KG, K_ZG, K_KC, K_ZC, K_RC, K_MASS, K_DX, K_DY, K_W = range(11)
 
 
 @njit(fastmath=_FM)
@@ -549,7 +582,7 @@ def _link_row(x, v, j, kp, zp, y):
 
 
 @njit(fastmath=_FM)
-def _pass(h, hm, den, kp, zp, kg, kc, zc, rc, x, v, off, fext, rows, iy, ty, Y, cb, rr):
+def _pass(h, hm, den, kp, zp, kg, kc, zc, rc, w, x, v, off, fext, rows, iy, ty, Y, cb, rr):
     """One substep of every mass from the state ``(x, v)`` in place, row by
     row. The neighbour links act through the potential ``y`` of the rows
     above, at and below the current one, kept in the ring ``Y (3, m + 2)``
@@ -586,7 +619,7 @@ def _pass(h, hm, den, kp, zp, kg, kc, zc, rc, x, v, off, fext, rows, iy, ty, Y, 
             gap = xi - s
             c = rows[2, jc, i] + wy * rows[3, jc, i] - kc * gap - zc * vi
             c = max(c, 0.0) if gap < rc else 0.0
-            f = lap - kg * xi + c
+            f = lap - kg * xi + c - w
             if fext is not None:
                 f += fext[j, i]
             vv = (vi + hm * f) * den
@@ -616,8 +649,8 @@ def _substeps(nsub, h, k, x, v, off, fext, rows, iy, ty, Y, cb, rr, ne, ent, idx
     computed from the state at the start of the substep and applied after
     the pass, exactly as if it were in the sum of forces (the update is
     linear in the force). Returns the sum of the final v²."""
-    kp, zp, kg, zg, kc, zc, rc, mass = (k[K_KP], k[K_ZP], k[K_KG], k[K_ZG], k[K_KC], k[K_ZC],
-                                       k[K_RC], k[K_MASS])
+    kp, zp, kg, zg, kc, zc, rc, mass, w = (k[K_KP], k[K_ZP], k[K_KG], k[K_ZG], k[K_KC],
+                                          k[K_ZC], k[K_RC], k[K_MASS], k[K_W])
     hm = h / mass
     den = 1.0 / (1.0 + h * zg / mass)
     dv = hm * den
@@ -635,7 +668,8 @@ def _substeps(nsub, h, k, x, v, off, fext, rows, iy, ty, Y, cb, rr, ne, ent, idx
             f = max(f, 0.0) if gap < rc else 0.0
             fk[e] = f
             fa[e] += f
-        ss = _pass(h, hm, den, kp, zp, kg, kc, zc, rc, x, v, off, fext, rows, iy, ty, Y, cb, rr)
+        ss = _pass(h, hm, den, kp, zp, kg, kc, zc, rc, w, x, v, off, fext, rows, iy, ty, Y,
+                   cb, rr)
         # ... applied as part of the substep's force (a zero push changes nothing)
         for e in range(ne):
             q = idx[e]
@@ -973,7 +1007,7 @@ class RefinementSurface:
         sb_rest = np.empty((n, m))
         sample_carpet(rows, iy, ty, np.zeros((n, m)), sb_rest)
         if rest_level is None:
-            z0 = sb_rest + params.r_c
+            z0 = sb_rest + params.r_c - (params.load / params.k_c if params.k_c > 0.0 else 0.0)
         else:
             rl = np.asarray(rest_level, float)
             if rl.ndim == 0:
@@ -1003,10 +1037,11 @@ class RefinementSurface:
         self.geom_force = self.geom_torque = _NO_WRENCH
         self.last_substeps = 0
         # the kernel's constants and work arrays (step_kernel)
-        self._k = np.zeros(10)
+        self._k = np.zeros(11)
         for i, val in ((K_KP, params.k_p), (K_ZP, params.z_p), (K_KG, params.k_g),
                        (K_ZG, params.z_g), (K_KC, params.k_c), (K_ZC, params.z_c),
-                       (K_RC, params.r_c), (K_MASS, mass), (K_DX, dx), (K_DY, dy)):
+                       (K_RC, params.r_c), (K_MASS, mass), (K_DX, dx), (K_DY, dy),
+                       (K_W, params.load)):
             self._k[i] = val
         self._seg = (xseg, txp, segw)
         self._rows = rows
@@ -1167,17 +1202,24 @@ class RefinementSurface:
     # -- state -----------------------------------------------------------
     def seat(self) -> None:
         """Put every mass at rest at its own equilibrium between its ground
-        link and the carpet's *current* surface below it (no neighbour
-        forces): ``x = 0`` where the rest level is at least ``r_c`` above the
-        carpet (to 1e-12 m), else ``x = k_c (s + r_c - z0) / (k_g + k_c)``."""
+        link, its weight and the carpet's *current* surface below it (no
+        neighbour forces): resting on the carpet, ``x = (k_c (s + r_c) -
+        weight) / (k_g + k_c)`` (``s`` the carpet's height above the rest
+        level); hanging from its ground link above the carpet's reach,
+        ``x = -weight / k_g``. A mass within 1e-12 m of its rest level is put
+        on it exactly (the rounding of the default rest level)."""
         p = self.model.params
+        w = p.load
         sb = self._below()
         lift = sb + p.r_c                       # x at which the gap is r_c
-        lift[np.abs(lift) < 1e-12] = 0.0        # rounding of z0 - r_c: exactly resting
         if p.k_g + p.k_c > 0.0:
-            x = np.where(lift > 0.0, p.k_c * lift / (p.k_g + p.k_c), 0.0)
+            x = (p.k_c * lift - w) / (p.k_g + p.k_c)
+            if p.k_g > 0.0:
+                free = -w / p.k_g               # no contact: above the threshold
+                x = np.where(free >= lift, free, x)
         else:
             x = np.maximum(lift, 0.0)
+        x[np.abs(x) < 1e-12] = 0.0
         self.state.x[:] = x
         self.state.v[:] = 0.0
 
@@ -1231,16 +1273,16 @@ class RefinementSurface:
         return 0.5 * self.model.mass * float((self.state.v ** 2).sum())
 
     def energy(self) -> float:
-        """Kinetic plus elastic energy [J]: neighbour and ground links, and
-        the collisions with the carpet's current surface (geoms not
-        included)."""
+        """Kinetic plus elastic energy [J]: neighbour and ground links, the
+        collisions with the carpet's current surface (geoms not included),
+        and the weight's potential (zero at the rest level)."""
         p, s = self.model.params, self.state
         sb = self._below()
         x = s.x
         e = self.kinetic_energy() + 0.5 * p.k_g * float((x * x).sum())
         e += 0.5 * p.k_p * float((np.diff(x, axis=1) ** 2).sum() + (np.diff(x, axis=0) ** 2).sum())
         pen = np.maximum(p.r_c - (x - sb), 0.0)
-        return e + 0.5 * p.k_c * float((pen * pen).sum())
+        return e + 0.5 * p.k_c * float((pen * pen).sum()) + p.load * float(x.sum())
 
     def modes(self) -> "_modes.ModalAnalysis":
         """The modal analysis of this surface (:mod:`mjsoil.modes`)."""

@@ -86,7 +86,7 @@ def _reference_substep(surf, h, geoms):
                     - geoms.vel[g, 4] * (md.x[i] - geoms.pos[g, 0])
                 if gp < p.r_c:
                     down[g, j, i] = max(p.k_c * (p.r_c - gp) - p.z_c * (vg - s.v[j, i]), 0.0)
-    f = (surf.f_ext.ravel() - p.k_p * (L @ x) - p.z_p * (L @ v) - p.k_g * x
+    f = (surf.f_ext.ravel() - p.k_p * (L @ x) - p.z_p * (L @ v) - p.k_g * x - p.load
          + push.ravel() - down.sum(axis=0).ravel())
     v1 = (v + h * f / md.mass) / (1.0 + h * p.z_g / md.mass)
     x1 = x + h * v1
@@ -266,7 +266,8 @@ def _settle(s, dt, t_end):
 
 def test_point_load_gives_exponential_kernel():
     """x_n = x_0 e^{-α|n|}, cosh α = 1 + k_g / 2 k_p, with x_0 = F / (2 k_p sinh α)."""
-    p = RefinementParams(k_g=1.0, z_g=0.2, k_p=3.0, z_p=0.6)  # every mode at least critical
+    # the surface's own statics (no weight): every mode at least critical
+    p = RefinementParams(k_g=1.0, z_g=0.2, k_p=3.0, z_p=0.6, weight=0.0)
     s = RefinementSurface(chain(), shape=10, params=p, mass=0.01)
     n, m = s.shape
     q, F = m // 2, 0.1                                 # an upward load: clear of the carpet
@@ -289,7 +290,7 @@ def test_load_near_free_edge_matches_static_system():
     """Near the free edge the kernel is reflected; the rest state is still
     the solution of the static linear system (3D)."""
     c = Carpet("dry_sand", extent=(0.0, 0.6, 0.0, 0.5), cell=0.1)
-    p = RefinementParams(k_g=0.5, z_g=0.15, k_p=2.0, z_p=0.6)
+    p = RefinementParams(k_g=0.5, z_g=0.15, k_p=2.0, z_p=0.6, weight=0.0)
     s = RefinementSurface(c, shape=3, params=p, mass=0.01)
     n, m = s.shape
     s.f_ext[1, 2] = 0.05
@@ -311,7 +312,7 @@ def _settled_response(loads, params, t_end=5.0):
 def test_superposition_with_linear_contacts():
     """Downward loads press the surface into the carpet everywhere, so every
     contact stays active (linear): responses add (§7.1, Eq. 2)."""
-    p = RefinementParams(k_g=1.0, z_g=0.2, k_p=3.0, z_p=0.6, k_c=2.0, z_c=0.1)
+    p = RefinementParams(k_g=1.0, z_g=0.2, k_p=3.0, z_p=0.6, k_c=2.0, z_c=0.1, weight=0.0)
     a = _settled_response([(60, -0.05)], p)
     b = _settled_response([(130, -0.08)], p)
     ab = _settled_response([(60, -0.05), (130, -0.08)], p)
@@ -367,7 +368,7 @@ def _ring(carpet, shape, params, mass, pq, t_end, dt, substeps):
 @pytest.mark.parametrize("dims, pq", [(2, (0, 5)), (3, (3, 7)), (3, (20, 1))])
 def test_mode_rings_at_predicted_frequency_and_decay(dims, pq):
     """A mode excited alone is a mass m on a spring k_i with viscosity z_i."""
-    p = RefinementParams(k_g=0.5, z_g=0.01, k_p=3.0, z_p=0.02)
+    p = RefinementParams(k_g=0.5, z_g=0.01, k_p=3.0, z_p=0.02, weight=0.0)
     mass = 0.002
     carpet = chain(16.0) if dims == 2 else Carpet("dry_sand", extent=(0, 6.0, 0, 8.0), cell=0.5)
     s, a, t, amp, k, z = _ring(carpet, 4 if dims == 2 else 2, p, mass, pq, 1.5, 1e-3, 4)
@@ -394,7 +395,7 @@ def test_mode_rings_at_predicted_frequency_and_decay(dims, pq):
 def test_overdamped_mode_creeps_with_predicted_time_constants():
     """The paper's set (k_g = 0): a low mode is over-damped and creeps with
     its two time constants."""
-    p = RefinementParams()
+    p = RefinementParams(weight=0.0)
     mass = 0.00332
     s, a, t, amp, k, z = _ring(chain(16.0), 4, p, mass, (0, 1), 3.0, 2e-3, 2)
     an = M.analyse(s.shape, p, mass)
@@ -439,7 +440,9 @@ def test_abrupt_edge_gives_characteristic_slope(cliff):
     """Over an abrupt edge the surface drops freely as e^{-α n} from the soil
     level L above the rest level: a slope of α L per mass spacing, whatever
     the edge's own steepness (§7.2b, Fig. 12a)."""
-    p = RefinementParams(k_g=3e-3, z_g=0.0045, k_p=3.0, z_p=0.05, k_c=300.0, z_c=0.05)
+    # the ground links far below carry the load (no weight of its own)
+    p = RefinementParams(k_g=3e-3, z_g=0.0045, k_p=3.0, z_p=0.05, k_c=300.0, z_c=0.05,
+                         weight=0.0)
     alpha = math.acosh(1 + p.k_g / (2 * p.k_p))
     out = []
     for H in (0.05, 0.1):
@@ -464,7 +467,8 @@ def test_wheel_steepens_the_slope_and_it_relaxes_back():
     characteristic one; a wheel pressing it against the soil at the foot
     steepens it (Fig. 12b); once the wheel has gone it relaxes back."""
     H = 0.2
-    p = RefinementParams(k_g=3e-4, z_g=0.005, k_p=3.0, z_p=0.05, k_c=300.0, z_c=0.05)
+    p = RefinementParams(k_g=3e-4, z_g=0.005, k_p=3.0, z_p=0.05, k_c=300.0, z_c=0.05,
+                         weight=0.0)
     alpha = math.acosh(1 + p.k_g / (2 * p.k_p))
     c = Carpet("dry_sand", extent=(0.0, 4.0), cell=0.1, dims=2)
     c.state.u[2, -1] = np.where(c.model.x <= 2.0 + 1e-9, H, 0.0)
@@ -506,7 +510,7 @@ def test_marking_high_modes_die_low_modes_stay():
     """The paper's set: a wheel presses a trace and leaves; the trace's
     high-order modes die out fast, its low-order shape stays."""
     c = Carpet("dry_sand", extent=(0.0, 1.2, 0.0, 1.2), cell=0.1)
-    p = RefinementParams()
+    p = RefinementParams(weight=0.0)            # the surface alone, Eq. (3)
     s = RefinementSurface(c, shape=4, params=p)
     c.state.u[2, -1] = -1.0                         # the surface's own dynamics (Eq. 3)
     dt = PAPER_DT
@@ -547,6 +551,25 @@ def test_marking_high_modes_die_low_modes_stay():
     # shape, not just size: the low-order part of the trace keeps its direction
     cos = (a1[low] * a0[low]).sum() / (np.linalg.norm(a1[low]) * np.linalg.norm(a0[low]))
     assert cos > 0.99
+
+
+def test_weight_keeps_the_surface_on_a_rut():
+    """A rut pressed into the carpet after the surface was laid: with its
+    weight the surface follows the soil down into it (filtered, §7.1; the
+    paper's Fig. 15 shows the wheels' traces); without weight, with k_g = 0,
+    nothing pulls it down and it bridges the rut."""
+    dips = {}
+    for w in (None, 0.0):
+        c = Carpet("dry_sand", extent=(0.0, 1.2, 0.0, 0.6), cell=0.1)
+        s = RefinementSurface(c, shape=6, params=RefinementParams(weight=w))
+        band = np.abs(c.model.x - 0.6) < 0.15                  # a rut 0.2 m wide, 2 cm deep
+        c.state.u[2, -1][:, band] = -0.02
+        _settle(s, PAPER_DT, 3.0)
+        assert np.abs(s.state.v).max() < 1e-4                  # settled
+        z = s.surface()[s.shape[0] // 2]
+        dips[w] = float(z[np.argmin(np.abs(s.model.x - 0.6))] - z[0])
+    assert dips[None] < -0.9 * 0.02                             # into the rut (measured 99 %)
+    assert abs(dips[0.0]) < 0.05 * 0.02                         # flat over it
 
 
 # -- stability -------------------------------------------------------------------------
@@ -657,9 +680,11 @@ def test_action_reaction_exact(dims):
         shape, y = 8, 0.0
     c.state.u[2, -1] = rng.uniform(-0.003, 0.003, c.state.u[2, -1].shape)
     c.state.vel[2, -1] = rng.uniform(-0.02, 0.02, c.state.vel[2, -1].shape)
-    # no ground link and no external force: only the carpet and the geoms act
+    # no ground link and no external force: only the carpet, the geoms and
+    # the weight act
     p = RefinementParams(k_g=0.0, z_g=0.0, k_p=3.0, z_p=0.05, k_c=20.0, z_c=0.05)
     s = RefinementSurface(c, shape=shape, params=p, mass=3e-3)
+    weight = p.load * s.model.n_masses
     s.state.x[:] += rng.uniform(-0.004, 0.004, s.shape)
     geoms = Geoms(np.array([G.CYLINDER, G.SPHERE, G.CAPSULE, G.ELLIPSOID]),
                   np.array([[0.1, 0.2, 0], [0.07, 0, 0], [0.04, 0.1, 0], [0.1, 0.06, 0.05]]),
@@ -678,9 +703,9 @@ def test_action_reaction_exact(dims):
         assert force[:, 2].sum() == pytest.approx(s.force_above.sum(), rel=1e-13)
         assert np.all(force[:, :2] == 0.0) and np.all(torque[:, 2] == 0.0)
         # momentum: the links are internal, so the surface's momentum changes
-        # by the impulse of the carpet minus that of the geoms, nothing else
+        # by the impulse of the carpet minus those of the geoms and the weight
         dp = s.momentum() - p0
-        impulse = 0.01 * (s.carpet_force - force[:, 2].sum())
+        impulse = 0.01 * (s.carpet_force - force[:, 2].sum() - weight)
         assert dp == pytest.approx(impulse, rel=1e-9, abs=1e-15)
         total_geom += force[:, 2].sum()
     assert total_geom > 0.0
@@ -697,12 +722,13 @@ def test_action_reaction_exact(dims):
 def test_reaction_goes_to_the_carpet():
     """The reaction added to the carpet's f_ext presses the carpet down."""
     c = Carpet("dry_sand", extent=(0.0, 0.5, 0.0, 0.5), cell=0.1)
-    p = RefinementParams(k_c=50.0)
+    p = RefinementParams(k_c=50.0, weight=0.2)
     s = RefinementSurface(c, shape=4, params=p)
-    s.f_ext[:] = -0.01                                  # weight on the surface
+    s.f_ext[:] = -0.01                                  # a load on top of the weight
     for _ in range(600):
         s.step(PAPER_DT)
-    assert s.reaction_on_carpet.sum() == pytest.approx(s.f_ext.sum(), rel=1e-3)
+    load = s.f_ext.sum() - p.weight * s.model.n_masses
+    assert s.reaction_on_carpet.sum() == pytest.approx(load, rel=1e-3)
     assert np.all(s.reaction_on_carpet <= 0.0)
     c.f_ext[2] = s.reaction_on_carpet
     c.step(PAPER_DT)
@@ -717,10 +743,15 @@ def test_geometry_queries_and_state():
     md = s.model
     assert md.x[0] == c.model.x[0] and md.x[-1] == c.model.x[-1]
     assert md.y[0] == c.model.y[0] and md.y[-1] == c.model.y[-1]
-    # rests on the carpet at the collision threshold
-    assert np.allclose(s.surface(), c.surface().mean() + md.params.r_c)
+    # rests on the carpet, pressed by its weight: r_c - weight / k_c above it
+    p = md.params
+    assert np.allclose(s.surface(), c.surface().mean() + p.r_c - p.load / p.k_c)
     assert np.all(s.state.x == 0.0)
-    assert s.energy() == pytest.approx(0.0, abs=1e-20)
+    # at rest the only energy is the collisions' compression by the weight
+    assert s.energy() == pytest.approx(md.n_masses * 0.5 * p.load ** 2 / p.k_c, rel=1e-9)
+    assert np.abs(s.state.v).max() == 0.0
+    s.step(0.05)                                        # and it stays there
+    assert np.abs(s.state.x).max() < 1e-15
     s.state.x[:] = np.random.default_rng(0).uniform(0, 0.01, s.shape)
     X, Y = np.meshgrid(md.x, md.y)
     assert np.allclose(s.height(X, Y), s.surface(), atol=1e-12)
@@ -745,9 +776,9 @@ def test_seat_on_marked_carpet_and_common_rest_level():
     p = RefinementParams(k_g=0.5, k_c=2.0)
     s = RefinementSurface(c, shape=5, params=p, rest_level=-0.5)
     soil = c.height(s.model.x)
-    # each mass at its own equilibrium: k_c (r_c - gap) = k_g (z + 0.5)
+    # each mass at its own equilibrium: k_c (r_c - gap) = k_g (z + 0.5) + weight
     z = s.surface()[0]
-    assert np.allclose(p.k_c * (p.r_c - (z - soil)), p.k_g * (z + 0.5), atol=1e-12)
+    assert np.allclose(p.k_c * (p.r_c - (z - soil)), p.k_g * (z + 0.5) + p.load, atol=1e-12)
 
 
 def test_2d_surface_over_a_chain():
@@ -826,6 +857,7 @@ def test_plot_and_command_line(tmp_path, capsys):
     ("k_p", -1.0, r"\[0, inf\)"), ("z_p", -0.1, r"\[0, inf\)"), ("k_g", -1.0, r"\[0, inf\)"),
     ("z_g", -1.0, r"\[0, inf\)"), ("k_c", -2.0, r"\[0, inf\)"), ("z_c", -2.0, r"\[0, inf\)"),
     ("r_c", 0.0, r"\(0, inf\)"), ("r_c", -0.01, r"\(0, inf\)"), ("k_p", float("nan"), "finite"),
+    ("weight", -0.001, r"\[0, inf\)"), ("weight", 0.01, r"\[0, 0.01\) N"),
 ])
 def test_bad_params(field, value, rng):
     with pytest.raises(ValueError, match=field) as e:
