@@ -5,8 +5,8 @@
 Measures env steps per second in one process and with ``--workers``
 SubprocVecEnv workers (SB3, fork), for
 
-* ``LooseSoilRover-v0`` (traverse: rover4 on dry sand, 20 Hz control, 25
-  physics steps of 2 ms per env step), a fixed action (all wheels at 0.6,
+* ``LooseSoilRover-v0`` (traverse: rover4 on dry sand, 20 Hz control, 20
+  physics steps of 2.5 ms per env step), a fixed action (all wheels at 0.6,
   the rover rolling and rutting) and episodes reset as they end; and
 * ``Ant-v5`` (frame_skip 5 of 10 ms: 20 Hz control too), random actions.
 
@@ -67,8 +67,9 @@ def one_process(make, steps):
             resets += 1
     wall = time.perf_counter() - t0
     dt = env.unwrapped.dt
+    physics = env.unwrapped.model.opt.timestep
     env.close()
-    return dict(steps=steps, wall_s=wall, steps_per_s=steps / wall, step_ms=1e3 * wall / steps,
+    return dict(steps=steps, physics_dt_s=physics, frame_skip=int(round(dt / physics)), wall_s=wall, steps_per_s=steps / wall, step_ms=1e3 * wall / steps,
                 control_dt_s=dt, real_time_factor=wall / (steps * dt), resets=resets,
                 reset_s=t_reset, phases_ms={k: 1e3 * v / steps for k, v in phases.items()})
 
@@ -118,7 +119,8 @@ def main(argv=None):
                   f"{r['vec']['steps_per_s']:>22.1f}{r['vec']['real_time_factor']:>8.3f}")
     ph = s["one"]["phases_ms"]
     print("soil env step [ms]: " + ", ".join(f"{k} {v:.2f}" for k, v in ph.items())
-          + f"; per physics step {ph.get('total', 0) / 25 * 1e3:.0f} us")
+          + f"; {s['one']['frame_skip']} physics steps of {s['one']['physics_dt_s'] * 1e3:g} ms, "
+          f"{ph.get('total', 0) / s['one']['frame_skip'] * 1e3:.0f} us each")
     print(f"one LooseSoilRover-v0 step = {ratio:.1f} x one Ant-v5 step (target <= 3)")
     if a.json:
         with open(a.json, "w") as f:

@@ -13,6 +13,7 @@ import pytest
 
 import mjsoil
 from mjsoil.envs import LooseSoilRoverEnv, StepTimings
+from mjsoil.envs.rover_env import ENV_TIMESTEP
 from mjsoil.envs.tasks import REWARD_TERMS
 
 ID = "mjsoil:LooseSoilRover-v0"
@@ -53,8 +54,9 @@ def test_make_and_spaces(env):
     u = env.unwrapped
     assert isinstance(u, LooseSoilRoverEnv)
     assert env.spec.max_episode_steps == 400
-    assert u.dt == pytest.approx(0.05) and u.frame_skip == 25
-    assert u.model.opt.timestep == pytest.approx(0.002)
+    # the bundled rover runs at the env's physics step (2.5 ms), 20 of them per action
+    assert u.dt == pytest.approx(0.05) and u.frame_skip == 20
+    assert u.model.opt.timestep == ENV_TIMESTEP == 0.0025
     assert env.action_space.shape == (u.model.nu,)
     assert np.all(env.action_space.low == -1) and np.all(env.action_space.high == 1)
     obs, info = env.reset(seed=0)
@@ -313,6 +315,8 @@ NO_ACTUATORS = """<mujoco><option timestep="0.002"/><worldbody>
     (dict(render_mode="human"), "rgb_array"),
     (dict(control_rate=33.0), "whole number"),
     (dict(frame_skip=0), "frame_skip"),
+    (dict(timestep=0.0), "timestep"),
+    (dict(timestep=0.003), "whole number"),
     (dict(cell=0.5), "cell"),
     (dict(randomize={"k_phi_scale": (2.0, 0.5)}), "empty range"),
     (dict(randomize={"k_phi_scale": ()}), "two numbers"),
@@ -328,6 +332,19 @@ NO_ACTUATORS = """<mujoco><option timestep="0.002"/><worldbody>
 def test_bad_arguments_raise_value_error(kw, match):
     with pytest.raises(ValueError, match=match):
         LooseSoilRoverEnv(**{**SMALL, **kw})
+
+
+def test_timestep_option():
+    """timestep= sets the physics step (and the soil's); a user's MJCF keeps
+    its own by default, with nothing changed silently."""
+    e = LooseSoilRoverEnv(**SMALL, timestep=0.002)
+    assert e.model.opt.timestep == 0.002 and e.frame_skip == 25
+    assert e.soil.model.opt.timestep == 0.002
+    user = NO_ACTUATORS.replace('mass="10"/>', 'mass="10"/>').replace(
+        "</mujoco>", '<actuator><motor joint="spin_l" gear="5"/></actuator></mujoco>').replace(
+        'timestep="0.002"', 'timestep="0.001"')
+    u = LooseSoilRoverEnv(**SMALL, rover=user)
+    assert u.model.opt.timestep == 0.001 and u.frame_skip == 50
 
 
 def test_bad_actions_raise_value_error(env):

@@ -68,7 +68,9 @@ def test_scripted_baselines_run():
     assert set(b.baselines("climb")) == {"peristaltic", "peristaltic_pure", "wheels_only"}
     r = b.evaluate_baseline("traverse", "constant_drive", episodes=1, env_kwargs=dict(goal_distance=0.4))
     ep = r["episodes"][0]
-    assert ep["success"] and ep["distance_m"] >= 0.4 and ep["energy_J"] > 0
+    # the goal lies 0.4 m from the nominal start; the episode starts within the
+    # reset noise (2 cm) of it
+    assert ep["success"] and ep["distance_m"] >= 0.4 - 0.02 and ep["energy_J"] > 0
     assert 0.0 <= ep["slip_mean"] < 0.5
     with pytest.raises(ValueError, match="constant_drive"):
         b.evaluate_baseline("traverse", "moonwalk", episodes=1)

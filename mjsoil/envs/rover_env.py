@@ -96,6 +96,8 @@ from . import tasks as _tasks  # noqa: E402
 __all__ = ["LooseSoilRoverEnv", "StepTimings", "RANDOMIZE_KEYS", "RENDER_MODES"]
 
 RENDER_MODES = ("rgb_array", "depth_array")
+#: physics step [s] of the bundled rovers in the env (their MJCF says 2 ms)
+ENV_TIMESTEP = 0.0025
 
 #: domain-randomisation keys: (meaning, valid open/closed bounds of a range)
 RANDOMIZE_KEYS = {
@@ -136,6 +138,54 @@ def _wheel_slip(cvel, xpos, subtree_com, rootid, xaxis, qvel, wb, wj, wv, radius
         spin[k] = qvel[wv[k]]
         wr = spin[k] * radius
         slip[k] = (wr - v) / max(abs(wr), abs(v), eps)
+
+
+@njit
+def _obs_base(out, xpos, xmat, xipos, ximat, cvel, subtree_com, root, goal_x, start_y, rest,
+              x0, dx, nx, y0, dy, ny, qpos, qvel, jq, jv, spin, slip, sink, force, inv_weight):
+    """The observation without the height scan, written into ``out`` in the
+    order of ``observation_structure``. ``rest`` (ny, nx): the rest soil
+    surface [m] on the grid (x0, dx, nx, y0, dy, ny), read bilinearly under
+    the root (clamped; along x only on a chain). The root's velocity is that
+    of its centre of mass in its inertial frame (``xipos``, ``ximat``), as
+    ``mj_objectVelocity`` gives it with ``flg_local``, from ``cvel`` about its
+    tree's centre of mass."""
+    px, py, pz = xpos[root, 0], xpos[root, 1], xpos[root, 2]
+    fx = min(max((px - x0) / dx, 0.0), nx - 1.000001)
+    i0 = int(fx); tx = fx - i0
+    if ny == 1:
+        zr = rest[0, i0] * (1 - tx) + rest[0, i0 + 1] * tx
+    else:
+        fy = min(max((py - y0) / dy, 0.0), ny - 1.000001)
+        j0 = int(fy); ty = fy - j0
+        zr = ((rest[j0, i0] * (1 - tx) + rest[j0, i0 + 1] * tx) * (1 - ty)
+              + (rest[j0 + 1, i0] * (1 - tx) + rest[j0 + 1, i0 + 1] * tx) * ty)
+    R = xmat[root]
+    vx, vy, vz, wx, wy, wz = point_velocity(cvel, subtree_com, root, root, xipos[root, 0],
+                                            xipos[root, 1], xipos[root, 2])
+    out[0] = goal_x - px; out[1] = py - start_y; out[2] = pz - zr
+    out[3] = R[6]; out[4] = R[7]; out[5] = R[8]
+    yaw = math.atan2(R[3], R[0])
+    out[6] = math.cos(yaw); out[7] = math.sin(yaw)
+    # world -> inertial frame: Q^T v (Q row-major, the frame's axes in its columns)
+    Q = ximat[root]
+    out[8] = Q[0] * vx + Q[3] * vy + Q[6] * vz
+    out[9] = Q[1] * vx + Q[4] * vy + Q[7] * vz
+    out[10] = Q[2] * vx + Q[5] * vy + Q[8] * vz
+    out[11] = Q[0] * wx + Q[3] * wy + Q[6] * wz
+    out[12] = Q[1] * wx + Q[4] * wy + Q[7] * wz
+    out[13] = Q[2] * wx + Q[5] * wy + Q[8] * wz
+    k = 14
+    for a in range(jq.shape[0]):
+        out[k] = qpos[jq[a]]; k += 1
+    for a in range(jv.shape[0]):
+        out[k] = qvel[jv[a]]; k += 1
+    for arr in (spin, slip, sink):
+        for a in range(arr.shape[0]):
+            out[k] = arr[a]; k += 1
+    for a in range(force.shape[0]):
+        out[k] = force[a] * inv_weight; k += 1
+    return k
 
 
 class StepTimings:
@@ -258,10 +308,15 @@ class LooseSoilRoverEnv(gym.Env):
     terrain : a :class:`mjsoil.terrain.Terrain`, a name or ``"name:value"``
         (:func:`mjsoil.terrain.get`); default: the task's terrain.
     task : ``"traverse"`` or ``"climb"`` (:mod:`mjsoil.envs.tasks`).
-    control_rate : actions per simulated second [Hz] (default 20); the physics
-        step is the model's timestep (2 ms for the bundled rovers), so
+    control_rate : actions per simulated second [Hz] (default 20);
         ``frame_skip = 1 / (control_rate * timestep)`` must be a whole number.
     frame_skip : physics steps per action; give this *or* control_rate.
+    timestep : the physics step [s], set on the model (``model.opt.timestep``).
+        Default None: :data:`ENV_TIMESTEP` (2.5 ms) for the bundled rovers,
+        whose MJCF says 2 ms, the reference step of the rollouts and
+        benchmarks; a user's MJCF keeps its own. At 2.5 ms traverse gives
+        the same distance to 0.2 % and the same sinkage to 1 % as at 2 ms,
+        for 20 % less time per env step (docs/rl.md).
     cell : soil grid spacing [m], 0.01 .. 0.05 (default 0.025).
     refinement : add the paper's refinement surface (§6) between the carpet
         and the rover, passed through to :func:`mjsoil.coupler.attach`
@@ -295,7 +350,7 @@ class LooseSoilRoverEnv(gym.Env):
                  terrain: str | _terrain.Terrain | None = None,
                  task: str = "traverse", *,
                  control_rate: float | None = None, frame_skip: int | None = None,
-                 cell: float = 0.025,
+                 timestep: float | None = None, cell: float = 0.025,
                  refinement: bool = False, refinement_factor: int = 2,
                  refinement_rate: float = 100.0,
                  randomize: Mapping[str, Sequence[float]] | None = None,
@@ -309,7 +364,8 @@ class LooseSoilRoverEnv(gym.Env):
                  render_mode: str | None = None, width: int = 640, height: int = 480,
                  camera: str | None = "track"):
         self._kwargs = dict(rover=rover, soil=soil, terrain=terrain, task=task,
-                            control_rate=control_rate, frame_skip=frame_skip, cell=cell,
+                            control_rate=control_rate, frame_skip=frame_skip,
+                            timestep=timestep, cell=cell,
                             refinement=refinement, refinement_factor=refinement_factor,
                             refinement_rate=refinement_rate,
                             randomize=randomize, height_scan=height_scan,
@@ -375,6 +431,11 @@ class LooseSoilRoverEnv(gym.Env):
         # ---- the rover alone: layout, actuators, the soil it needs ---------
         xml = _rovers.load_xml(rover, grousers=grousers, tires=tires)
         model0 = mujoco.MjModel.from_xml_string(xml)
+        if timestep is None and isinstance(rover, str) and rover in _rovers.names():
+            timestep = ENV_TIMESTEP
+        if timestep is not None:
+            timestep = self._number("timestep", timestep, 1e-4, 0.01)
+            model0.opt.timestep = timestep
         if model0.nu == 0:
             raise ValueError("the rover model has no actuators: the env's action drives the "
                              "model's actuators (e.g. <motor name='drive_*' joint=...> on "
@@ -408,6 +469,7 @@ class LooseSoilRoverEnv(gym.Env):
         # ---- the physics: rover + visual soil height field, and the soil ----
         self.model = mujoco.MjModel.from_xml_string(
             _render.scene_xml(xml, layout, width=self.width, height=self.height))
+        self.model.opt.timestep = dt
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.info = _rovers.info(m)
@@ -428,6 +490,7 @@ class LooseSoilRoverEnv(gym.Env):
             self.observation_structure[name] = slice(k, k + size)
             k += size
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(k,), dtype=np.float64)
+        self._obs_size = k
         if self.height_scan:
             n, s = self.height_scan_size, self.height_scan_spacing
             u = (np.arange(n) - (n - 1) / 2) * s
@@ -806,22 +869,17 @@ class LooseSoilRoverEnv(gym.Env):
         return w, slip, self._sink
 
     def _obs(self):
-        m, d = self.model, self.data
-        root = self.info.root_body_id
-        R = d.xmat[root].reshape(3, 3)
-        pos = d.xpos[root]
-        rest = float(_bilinear(self._rest, *self._grid, pos[0:1], pos[1:2])[0])
-        vel = np.zeros(6)
-        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, root, vel, 1)
-        yaw = math.atan2(R[1, 0], R[0, 0])
+        d = self.data
         w, slip, sink = self._wheel_state()
-        parts = [np.array([self.goal_x - pos[0], pos[1] - self.start_xy[1]]),
-                 np.array([pos[2] - rest]), R[2].copy(), np.array([math.cos(yaw), math.sin(yaw)]),
-                 vel[3:], vel[:3], d.qpos[self._jq], d.qvel[self._jv], w, slip, sink,
-                 self._force / self._weight]
+        out = np.empty(self._obs_size)
+        k = _obs_base(out, d.xpos, d.xmat, d.xipos, d.ximat, d.cvel, d.subtree_com,
+                      self.info.root_body_id,
+                      self.goal_x, float(self.start_xy[1]), self._rest, *self._grid, d.qpos,
+                      d.qvel, self._jq, self._jv, w, slip, sink, self._force, 1.0 / self._weight)
         if self.height_scan:
-            parts.append(self._scan(pos, yaw))
-        return np.concatenate(parts)
+            R = d.xmat[self.info.root_body_id]
+            out[k:] = self._scan(d.xpos[self.info.root_body_id], math.atan2(R[3], R[0]))
+        return out
 
     def _surface_source(self):
         """What the soil looks like: the refinement surface when it is on."""
