@@ -6,8 +6,9 @@ together. One physics step:
 
 1. ``mj_step1``: kinematics and velocities at the current state;
 2. the active domains: each contacting geom's bounding box, projected to
-   grid index ranges (plus a margin), merged where they overlap; soil
-   outside them sleeps (it is at rest, and stays so);
+   grid index ranges (plus a margin that grows while the soil at its border
+   still moves), merged where they overlap; soil outside them sleeps (it is
+   at rest, and stays so);
 3. soil substeps (from the coupled stability bound): at each, the signed
    distance of every surface mass in a domain to the geoms gives the normal
    contact (visco-elastic, repulsive, per unit area, integrated implicitly
@@ -38,6 +39,9 @@ from . import terrain as _terrain
 from . import _mjc
 from ._numba import njit
 from .carpet import Carpet, SoilDivergenceError, SAFETY, carpet_region
+# the contact passes' arrays never overlap either: compiled like the carpet's
+# kernel, without run-time overlap checks
+from ._carpet_kernel import _PIPELINE
 
 _U = np.uint64        # unsigned grid indices: no negative-index wrap-around checks
 
@@ -46,17 +50,22 @@ PRIMITIVES = (G.SPHERE, G.CAPSULE, G.ELLIPSOID, G.CYLINDER, G.BOX)
 CONTACT_STIFFNESS_RATIO = 3.0
 #: tangential contact stiffness per area [Pa/m] as a multiple of k_horiz
 TANGENT_STIFFNESS_RATIO = 20.0
-#: cells of soil integrated around the masses in contact. Measured
-#: (bench/bench_rover.py scenes): 4 gives the slip, sinkage and distance of
-#: 8 within their seed-to-seed spread; 2 is enough for rover4 (0.01 %) but
-#: makes a large slipping wheel slip 12 % less (its bow wave is cut off)
-MARGIN_CELLS = 4
+#: cells of soil integrated around the masses in contact: (fewest, most).
+#: Each side of a geom's active domain grows while the soil on it moves
+#: faster than WAKE_SPEED and shrinks back once it is at rest (see
+#: _domains). A fixed margin of 4 gives the slip, sinkage and distance of 8
+#: within their seed-to-seed spread, 2 makes a large slipping wheel slip 12 %
+#: less (its bow wave and the rebound behind it are cut off); the adaptive
+#: margin 2..8 is measured in docs/benchmarks.md
+MARGIN_CELLS = (2, 8)
+#: [m/s] a mass slower than this counts as at rest at a domain's border
+WAKE_SPEED = 0.005
 BADQPOS = int(mujoco.mjtWarning.mjWARN_BADQPOS)
 BADQVEL = int(mujoco.mjtWarning.mjWARN_BADQVEL)
 BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 
 
-@njit
+@njit(**_PIPELINE)
 def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                      rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, h,
                      dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox):
@@ -97,10 +106,13 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 dz = rest_top[j, i] + uz[j, i] - cz
                 if dx * dx + dy * dy + dz * dz > rb2:
                     continue                  # outside the bounding sphere: no contact
+                lx = m0 * dx + m3 * dy + m6 * dz
+                ly = m1 * dx + m4 * dy + m7 * dz
+                lz = m2 * dx + m5 * dy + m8 * dz
+                if _surely_outside(t, s0, s1, s2, lx, ly, lz):
+                    continue                  # d > 0: no contact
                 # signed distance in the geom's frame, normal back to the world
-                d, l0, l1, l2 = G.sdf_local(t, s0, s1, s2, m0 * dx + m3 * dy + m6 * dz,
-                                            m1 * dx + m4 * dy + m7 * dz,
-                                            m2 * dx + m5 * dy + m8 * dz)
+                d, l0, l1, l2 = G.sdf_local(t, s0, s1, s2, lx, ly, lz)
                 if d < dbest[j, i]:
                     dbest[j, i] = d
                     ck[j, i] = g               # winner so far (decoded below)
@@ -172,7 +184,26 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 fext[0, j, i] = fx; fext[1, j, i] = fy; fext[2, j, i] = fz + bias[j, i]
 
 
-@njit
+_OUT = 1.0 + 1e-9     # a squared distance this far past the radius is surely outside
+
+
+@njit(inline="always")
+def _surely_outside(t, s0, s1, s2, px, py, pz):
+    """A local point that is certainly outside the geom (signed distance
+    > 0), tested without a square root or division; False where unsure."""
+    if t == G.BOX:
+        return abs(px) > s0 or abs(py) > s1 or abs(pz) > s2
+    if t == G.CYLINDER:
+        return abs(pz) > s1 or px * px + py * py > s0 * s0 * _OUT
+    if t == G.SPHERE:
+        return px * px + py * py + pz * pz > s0 * s0 * _OUT
+    if t == G.CAPSULE:
+        vz = pz - min(max(pz, -s1), s1)
+        return px * px + py * py + vz * vz > s0 * s0 * _OUT
+    return False
+
+
+@njit(**_PIPELINE)
 def _contact_reaction(grect, gbody, xipos, x, y, rest_top, ux, uy, uz,
                       cgeom, cn, fc, ft, dbest, wrench_body, wrench_geom, soil_force):
     """Sum, with opposite sign, every contact force applied to the soil into
@@ -258,17 +289,55 @@ def _footprints(gtype, gsize, grb, gpos, gmat, gvel, reach_t, x0, y0, dx, dy, nx
 
 
 @njit
-def _domains(cbox, margin, ny, nx, rects):
+def _line_speed(vel, j0, j1, i0, i1):
+    """The fastest mass (|vx| + |vy| + |vz| [m/s], any layer) of the grid
+    cells rows j0:j1, columns i0:i1 (one row or one column of cells)."""
+    best = 0.0
+    for l in range(vel.shape[1]):
+        for j in range(j0, j1):
+            for i in range(i0, i1):
+                sp = abs(vel[0, l, j, i]) + abs(vel[1, l, j, i]) + abs(vel[2, l, j, i])
+                best = sp if sp > best else best
+    return best
+
+
+@njit
+def _domains(cbox, gdom, vel, mmin, mmax, wake, ny, nx, rects):
     """Active domains ``rects``: the masses in contact (each geom's contact
-    box ``cbox``) plus ``margin`` cells, merged where they overlap. Only they
-    are integrated: the rest of the soil is at rest and sleeps (a released
-    mass keeps its deformation). Returns their number."""
+    box ``cbox``) plus a margin, merged where they overlap. Only they are
+    integrated: the rest of the soil sleeps (a released mass keeps its
+    deformation), and a domain's border is a free edge.
+
+    A free edge is only right where the soil is at rest, so each side of a
+    geom's domain ``gdom`` (G, 4), kept from step to step in grid cells,
+    follows the soil's motion: it grows by a cell while the masses on it move
+    faster than ``wake`` [m/s] (the bow wave ahead of a slipping wheel, the
+    rebound of the soil released behind it), else it shrinks back by a cell;
+    always between ``mmin`` and ``mmax`` cells from the contact box
+    (``mmin = mmax``: a fixed margin). Returns the number of domains."""
     n = 0
     for g in range(cbox.shape[0]):
         if cbox[g, 1] <= cbox[g, 0]:
+            gdom[g, 0] = 0; gdom[g, 1] = 0; gdom[g, 2] = 0; gdom[g, 3] = 0
             continue
-        rects[n, 0] = max(cbox[g, 0] - margin, 0); rects[n, 1] = min(cbox[g, 1] + margin, ny)
-        rects[n, 2] = max(cbox[g, 2] - margin, 0); rects[n, 3] = min(cbox[g, 3] + margin, nx)
+        j0 = cbox[g, 0] - mmin; j1 = cbox[g, 1] + mmin
+        i0 = cbox[g, 2] - mmin; i1 = cbox[g, 3] + mmin
+        if mmax > mmin and gdom[g, 1] > gdom[g, 0]:
+            # the last step's domain: each side one cell out if its soil
+            # still moves, one cell in if at rest
+            a0, a1, b0, b1 = gdom[g, 0], gdom[g, 1], gdom[g, 2], gdom[g, 3]
+            s = -1 if _line_speed(vel, a0, a0 + 1, b0, b1) > wake else 1
+            j0 = max(min(j0, a0 + s), cbox[g, 0] - mmax)
+            s = 1 if _line_speed(vel, a1 - 1, a1, b0, b1) > wake else -1
+            j1 = min(max(j1, a1 + s), cbox[g, 1] + mmax)
+            s = -1 if _line_speed(vel, a0, a1, b0, b0 + 1) > wake else 1
+            i0 = max(min(i0, b0 + s), cbox[g, 2] - mmax)
+            s = 1 if _line_speed(vel, a0, a1, b1 - 1, b1) > wake else -1
+            i1 = min(max(i1, b1 + s), cbox[g, 3] + mmax)
+        gdom[g, 0] = max(j0, 0); gdom[g, 1] = min(j1, ny)
+        gdom[g, 2] = max(i0, 0); gdom[g, 3] = min(i1, nx)
+        for a in range(4):
+            rects[n, a] = gdom[g, a]
         n += 1
     merged = True
     while merged:
@@ -292,6 +361,9 @@ def _domains(cbox, margin, ny, nx, rects):
 def _clear_stale(old, new, ck, cgeom, st, ft, fext, bias):
     """Masses that left every footprint lose their contact state."""
     for r in range(old.shape[0]):
+        if (new[r, 0] <= old[r, 0] and old[r, 1] <= new[r, 1] and new[r, 2] <= old[r, 2]
+                and old[r, 3] <= new[r, 3]) or old[r, 1] <= old[r, 0] or old[r, 3] <= old[r, 2]:
+            continue                          # still inside its own new footprint (or empty)
         for j in range(old[r, 0], old[r, 1]):
             for i in range(old[r, 2], old[r, 3]):
                 inside = False
@@ -380,8 +452,8 @@ def _body_work(sb, rootid, cvel, xipos, subtree_com, twist, last_wrench, have, d
 # the step's accumulators (acc[A_*]) and scalar settings (par[P_*], ipar[I_*])
 A_WORK, A_MUJOCO, A_CONTACT, A_CARPET, A_STEPS, A_MOTOR, A_REFINE = 0, 1, 2, 3, 4, 5, 6
 N_ACC = 7
-P_DT, P_AREA, P_KN, P_CN, P_KT, P_CT, P_MU, P_ZMAX, P_WLIM = 0, 1, 2, 3, 4, 5, 6, 7, 8
-I_SUB, I_MARGIN, I_CHAIN, I_BIAS, I_NRECT, I_HAVE = 0, 1, 2, 3, 4, 5
+P_DT, P_AREA, P_KN, P_CN, P_KT, P_CT, P_MU, P_ZMAX, P_WLIM, P_WAKE = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
+I_SUB, I_MARGIN, I_CHAIN, I_BIAS, I_NRECT, I_HAVE, I_MMAX = 0, 1, 2, 3, 4, 5, 6
 #: why a run of steps stopped early
 OK, SOIL_DIVERGED, MUJOCO_BAD, SOIL_GAVE_ENERGY = 0, 1, 2, 3
 
@@ -399,6 +471,7 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
      world_force) = work[:12]
     last_wrench = work[13]
     cbox = work[17]
+    gdom = work[19]
     dt = par[P_DT]; area = par[P_AREA]; kn = par[P_KN]; cn_visc = par[P_CN]
     kt = par[P_KT]; ct_visc = par[P_CT]; mu = par[P_MU]
     substeps = ipar[I_SUB]
@@ -411,7 +484,9 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
                 gpos0, gmat, gvel, gomg)
     ny = ux.shape[0]; nx = ux.shape[1]
     dy = y[1] - y[0] if ny > 1 else 1e30
-    gold[:, :] = grect
+    for g in range(grect.shape[0]):
+        for a in range(4):
+            gold[g, a] = grect[g, a]
     _footprints(gtype, gsize, grb, gpos0, gmat, gvel, dt, x[0], y[0], x[1] - x[0], dy,
                 nx, ny, par[P_ZMAX], rest_top, uz, grect)
     if ipar[I_CHAIN]:
@@ -419,10 +494,13 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
             if grect[g, 3] > grect[g, 2]:
                 grect[g, 0] = 0; grect[g, 1] = 1
     _clear_stale(gold, grect, ck, cgeom, st, ft, fext, bias)
-    wrench_body[:, :] = 0.0
-    wrench_geom[:, :] = 0.0
-    soil_force[:] = 0.0
-    world_force[:] = 0.0
+    # (explicit loops: numba's whole-array operations cost more than these
+    # few elements)
+    _scale(wrench_body, 0.0)
+    _scale(wrench_geom, 0.0)
+    for a in range(3):
+        soil_force[a] = 0.0
+        world_force[a] = 0.0
     h = dt / substeps
     bad = -1
     nrect = 0
@@ -438,7 +516,8 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
         _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                          rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, h,
                          dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox)
-        nrect = _domains(cbox, ipar[I_MARGIN], ny, nx, rects)
+        nrect = _domains(cbox, gdom, vel, ipar[I_MARGIN], ipar[I_MMAX], par[P_WAKE], ny, nx,
+                         rects)
         if ipar[I_BIAS]:
             # the refinement surface's weight on the active masses out of contact
             for r in range(nrect):
@@ -463,10 +542,11 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
             break
     ipar[I_NRECT] = nrect
     inv = 1.0 / substeps
-    wrench_body *= inv
-    wrench_geom *= inv
-    soil_force *= inv
-    world_force *= inv
+    _scale(wrench_body, inv)
+    _scale(wrench_geom, inv)
+    for a in range(3):
+        soil_force[a] *= inv
+        world_force[a] *= inv
     for k in range(sb.shape[0]):
         for a in range(6):
             xfrc[sb[k], a] = wrench_body[sb[k], a]
@@ -474,6 +554,14 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
     acc[A_CONTACT] += t_contact
     acc[A_CARPET] += t_carpet
     return bad
+
+
+@njit
+def _scale(a, f):
+    """``a`` (n, k) times ``f`` in place (0: cleared)."""
+    for r in range(a.shape[0]):
+        for c in range(a.shape[1]):
+            a[r, c] = 0.0 if f == 0.0 else a[r, c] * f
 
 
 @njit
@@ -541,7 +629,9 @@ def _after_step2(mjd, work, par, acc):
         if w > 0.0:
             acc[A_MOTOR] += w
             act_work[0, a] += w
-    wsum += wrench_geom
+    for g in range(wsum.shape[0]):
+        for a in range(6):
+            wsum[g, a] += wrench_geom[g, a]
     return _bad_state(warn, warn_seen)
 
 
@@ -587,6 +677,18 @@ class Timers:
         out.update(contact_s=self.contact, carpet_s=self.carpet, steps=self.steps)
         out.update({f"share_{k}": (v / total if total else 0.0) for k, v in ph.items()})
         return out
+
+
+def _margins(margin_cells):
+    """(fewest, most) cells around the contacts: an int is a fixed margin."""
+    if isinstance(margin_cells, (tuple, list, np.ndarray)):
+        if len(margin_cells) != 2:
+            raise ValueError(f"margin_cells = {margin_cells!r}: an int, or (fewest, most) cells")
+        lo = v.positive_int("margin_cells[0]", margin_cells[0], minimum=0)
+        hi = v.positive_int("margin_cells[1]", margin_cells[1], minimum=lo)
+        return lo, hi
+    m = v.positive_int("margin_cells", margin_cells, minimum=0)
+    return m, m
 
 
 def _bounding_radius(gtype, size):
@@ -636,7 +738,8 @@ class SoilCoupling:
         self.zmax_soil = float(cm.rest_z[-1].max()) + 0.05
         self.grect = np.zeros((ng, 4), dtype=np.int64)   # footprints (rows j0:j1, cols i0:i1)
         self.dbest = np.zeros(shp)
-        self.margin = v.positive_int("margin_cells", margin_cells, minimum=0)
+        #: (fewest, most) cells of soil integrated around the masses in contact
+        self.margin = _margins(margin_cells)
         self.rects = np.zeros((ng + 1, 4), dtype=np.int64)   # active domains
         self.wrench_body = np.zeros((model.nbody, 6))
         self.wrench_geom = np.zeros((ng, 6))
@@ -671,6 +774,7 @@ class SoilCoupling:
         self._gold = np.zeros((ng, 4), dtype=np.int64)
         self._cbox = np.zeros((ng, 4), dtype=np.int64)     # contact boxes
         self._act_work = np.zeros((2, model.nu))            # per actuator: positive, signed
+        self._gdom = np.zeros((ng, 4), dtype=np.int64)     # each geom's active domain
         self._geo = (self.geom_ids, self.geom_body, np.ascontiguousarray(model.body_rootid,
                      dtype=np.int64), self.gtype, self.gsize, self.grb, self.gpos, self._gpos0,
                      self.gmat, self.gvel, self.gomg, self._soil_bodies)
@@ -680,11 +784,15 @@ class SoilCoupling:
         self._work = (self.grect, self._gold, self.rects, self.dbest, self.cgeom, self.st,
                       self.ft, self.bias, self.wrench_body, self.wrench_geom, self.soil_force,
                       carpet.world_force, self._twist, self._last_wrench, self._body_work,
-                      self._warn_seen, self._wsum, self._cbox, self._act_work)
+                      self._warn_seen, self._wsum, self._cbox, self._act_work, self._gdom)
         self._par = np.array([dt, cm.cell_area, self.kn, self.cn_visc, self.kt, self.ct_visc,
-                              self.mu, self.zmax_soil, self.work_limit])
-        self._ipar = np.array([self.substeps, self.margin, cm.dims == 2,
-                               refinement is not None, 0, 0], dtype=np.int64)
+                              self.mu, self.zmax_soil, self.work_limit, WAKE_SPEED])
+        self._ipar = np.array([self.substeps, self.margin[0], cm.dims == 2,
+                               refinement is not None, 0, 0, self.margin[1]], dtype=np.int64)
+        self._args = (_mjc.STEP1, _mjc.STEP2, model._address, data._address, _mjc.CLOCK,
+                      self._ts, self._cs, cm.x, cm.y, self.rest_top, self._geo, self._mjd,
+                      self._work, self._par, self._ipar, self._acc)
+        self._entry = None
         self._hint = (f"the soil forces reach the bodies explicitly, once per physics step: "
                       f"lower model.opt.timestep (now {dt} s) or the contact stiffness "
                       f"(contact_stiffness, now {self.kn:.3g} Pa/m)")
@@ -714,10 +822,17 @@ class SoilCoupling:
             self._python_step()
 
     def _compiled(self, n, do1, do2):
-        status, done, detail = _run(
-            n, do1, do2, _mjc.STEP1, _mjc.STEP2, self.model._address, self.data._address,
-            _mjc.CLOCK, self._ts, self._cs, self.carpet.model.x, self.carpet.model.y,
-            self.rest_top, self._geo, self._mjd, self._work, self._par, self._ipar, self._acc)
+        args = (n, do1, do2) + self._args
+        if self._entry is None:
+            # the first call goes through numba's dispatcher (compiles or loads
+            # _run); later ones call the compiled function's entry point
+            # directly: the arguments' types never change, so the dispatcher's
+            # type resolution of ~75 arrays (~4 us a call) is skipped
+            status, done, detail = _run(*args)
+            cres = _run.overloads.get(tuple(_run.typeof_pyval(a) for a in args))
+            self._entry = getattr(cres, "entry_point", None) or _run
+        else:
+            status, done, detail = self._entry(*args)
         self.carpet.state.time += done * self.model.opt.timestep
         if status != OK:
             self._raise(status, detail)
@@ -825,6 +940,7 @@ class SoilCoupling:
         self.st[:] = 0.0
         self.ft[:] = 0.0
         self.grect[:] = 0
+        self._gdom[:] = 0
         self._ipar[I_NRECT] = 0
         self._ipar[I_HAVE] = 0
         self.bias[:] = 0.0
@@ -969,8 +1085,11 @@ def attach(model, data, preset=None, terrain=None, *, cell=None, extent=None, di
     ``params``, ``mass``) plus ``rate`` [Hz], its sampling rate (default:
     every physics step; the paper ran it at 150 Hz): the paper's fine surface
     between carpet and geoms (§6), used for rendering and height queries.
-    ``margin_cells``: cells of soil integrated around the masses in contact
-    (default :data:`MARGIN_CELLS`); the rest of the soil sleeps.
+    ``margin_cells``: cells of soil integrated around the masses in contact:
+    an int for a fixed margin, or (fewest, most) for a margin that follows
+    the soil's motion (default :data:`MARGIN_CELLS`: each side of a domain
+    grows while the soil on it moves, up to the most, and shrinks back to
+    the fewest once it is at rest); the rest of the soil sleeps.
     """
     if model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
         raise ValueError("model.opt.integrator is RK4, which cannot be split into mj_step1/"

@@ -132,3 +132,30 @@ def test_actuator_work_is_the_power_integrated_per_step():
     w = soil.actuator_work
     assert np.allclose(w[0], pos, rtol=1e-12, atol=1e-12) and np.allclose(w[1], net, rtol=1e-12)
     assert pos.sum() > 1.0 and soil.motor_work == pytest.approx(pos.sum(), rel=1e-12)
+
+
+def test_margin_fixed_or_following_the_soil():
+    """margin_cells: an int is a fixed margin, the same as (m, m) bit for
+    bit; (fewest, most) lets each side of a domain grow while the soil on it
+    moves: a ball dropped on the soil makes it ring past the fewest cells,
+    so the domain grows beyond them, and never past the most."""
+    m, d, soil = _ball()
+    with pytest.raises(ValueError, match="margin_cells"):
+        attach(m, d, margin_cells=(4, 2))
+    with pytest.raises(ValueError, match="margin_cells"):
+        attach(m, d, margin_cells=(1, 2, 3))
+    runs = []
+    for mc in (3, (3, 3), (1, 6)):
+        m, d, soil = _ball(margin_cells=mc)
+        d.qvel[2] = -1.0                         # a drop: the soil around rings
+        widest = 0
+        for _ in range(100):
+            soil.step(1)
+            box = soil._cbox[0]
+            j0, j1, i0, i1 = soil._gdom[0]
+            if box[1] > box[0]:
+                widest = max(widest, box[0] - j0, j1 - box[1], box[2] - i0, i1 - box[3])
+        runs.append((d.qpos.copy(), soil.carpet.surface().copy(), widest))
+    (q1, s1, w1), (q2, s2, w2), (_, _, w3) = runs
+    assert np.array_equal(q1, q2) and np.array_equal(s1, s2) and w1 == w2 == 3
+    assert 1 < w3 <= 6
