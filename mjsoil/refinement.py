@@ -43,9 +43,12 @@ it). A step is one numba call (:func:`step_kernel`) that allocates nothing.
 The masses are updated in place, row by row: the neighbour links act through
 ``y = k_p x + z_p v`` (their force is its discrete Laplacian), kept for
 three rows in a ring so that a row reads its neighbours' values from before
-the substep. The carpet's surface is interpolated along x once per step onto
-the refinement's columns (:func:`carpet_rows`), and along y inside the row
-loop. The geoms' undersides are evaluated once per step over their
+the substep. The carpet's surface is interpolated along x onto the
+refinement's columns (:func:`carpet_rows`), and along y inside the row
+loop; the x interpolation is kept between steps and redone only for the
+carpet rows that changed (:func:`carpet_rows_changed`: soil at rest, most of
+the carpet outside the vehicle's domains, costs a comparison). The carpet's
+push on each mass is spread onto the carpet rows in the same loop. The geoms' undersides are evaluated once per step over their
 footprints, as flat lists of entries (:func:`geom_fill`), and only for geoms
 that can reach the surface within the step; the hot loops are branch-free
 over a row, with unsigned indices, so that they vectorise. The external
@@ -247,6 +250,39 @@ OK, DIVERGED, BAD_GEOMS, MORE_ROOM = 0, 1, 2, 3
 K_KP, K_ZP, K_KG, K_ZG, K_KC, K_ZC, K_RC, K_MASS, K_DX, K_DY, K_W = range(11)
 
 
+@njit(fastmath=_FM, inline="always")
+def _carpet_row(uz, vz, jc, seg, txp, uL, s0, zc, f0, rows):
+    """Carpet row ``jc`` of :func:`carpet_rows`."""
+    ny, nx = uz.shape
+    jn = jc + 1 if jc + 1 < ny else jc      # the last row: no rise
+    zr = rows[0, jc]
+    dzr = rows[1, jc]
+    fr = rows[2, jc]
+    dfr = rows[3, jc]
+    for ic in range(nx - 1):
+        # displacement and velocity at the segment's first carpet column,
+        # their increase along x, and the same on the next carpet row
+        a = uz[jc, ic]
+        d = uz[jc, ic + 1] - a
+        an = uz[jn, ic]
+        dn = uz[jn, ic + 1] - an
+        b = zc * vz[jc, ic]
+        e = zc * vz[jc, ic + 1] - b
+        bn = zc * vz[jn, ic]
+        en = zc * vz[jn, ic + 1] - bn
+        da = an - a
+        dd = dn - d
+        db = bn - b
+        de = en - e
+        i0 = np.uint64(seg[ic])
+        for k in range(_U0, uL):
+            t = txp[i0 + k]
+            zr[i0 + k] = s0 + (a + t * d)
+            dzr[i0 + k] = da + t * dd
+            fr[i0 + k] = f0 + (b + t * e)
+            dfr[i0 + k] = db + t * de
+
+
 @njit(fastmath=_FM)
 def carpet_rows(uz, vz, seg, txp, L, s0, zc, f0, rows):
     """The carpet's surface on the refinement's columns, for every carpet
@@ -265,36 +301,39 @@ def carpet_rows(uz, vz, seg, txp, L, s0, zc, f0, rows):
     number ``L`` of columns from its first (the next segment overwrites those
     past its end; ``txp`` and ``rows`` have ``L`` columns of padding), so that
     the inner loops have one length."""
+    uL = np.uint64(L)
+    for jc in range(uz.shape[0]):
+        _carpet_row(uz, vz, jc, seg, txp, uL, s0, zc, f0, rows)
+
+
+@njit(fastmath=_FM)
+def carpet_rows_changed(uz, vz, seg, txp, L, s0, zc, f0, rows, seen, valid):
+    """:func:`carpet_rows` for the carpet rows whose ``rows`` are out of
+    date: row ``jc`` depends on the carpet rows ``jc`` and ``jc + 1`` only,
+    so it is recomputed where one of them differs from ``seen (2, ny, nx)``,
+    the carpet's ``(uz, vz)`` that ``rows`` were computed from (all of them
+    unless ``valid[0]``); then ``seen`` is brought up to date. Soil at rest
+    (most of the carpet outside the vehicle's domains) costs a comparison,
+    and the result is the full computation's, bit for bit."""
     ny, nx = uz.shape
     uL = np.uint64(L)
-    for jc in range(ny):
-        jn = jc + 1 if jc + 1 < ny else jc      # the last row: no rise
-        zr = rows[0, jc]
-        dzr = rows[1, jc]
-        fr = rows[2, jc]
-        dfr = rows[3, jc]
-        for ic in range(nx - 1):
-            # displacement and velocity at the segment's first carpet column,
-            # their increase along x, and the same on the next carpet row
-            a = uz[jc, ic]
-            d = uz[jc, ic + 1] - a
-            an = uz[jn, ic]
-            dn = uz[jn, ic + 1] - an
-            b = zc * vz[jc, ic]
-            e = zc * vz[jc, ic + 1] - b
-            bn = zc * vz[jn, ic]
-            en = zc * vz[jn, ic + 1] - bn
-            da = an - a
-            dd = dn - d
-            db = bn - b
-            de = en - e
-            i0 = np.uint64(seg[ic])
-            for k in range(_U0, uL):
-                t = txp[i0 + k]
-                zr[i0 + k] = s0 + (a + t * d)
-                dzr[i0 + k] = da + t * dd
-                fr[i0 + k] = f0 + (b + t * e)
-                dfr[i0 + k] = db + t * de
+    ok = valid[0] != 0
+    same_next = True
+    for jr in range(ny - 1, -1, -1):        # from the last row: row jc needs jc + 1
+        same = ok
+        if same:
+            for ic in range(nx):
+                if uz[jr, ic] != seen[0, jr, ic] or vz[jr, ic] != seen[1, jr, ic]:
+                    same = False
+                    break
+        if not (same and same_next):
+            _carpet_row(uz, vz, jr, seg, txp, uL, s0, zc, f0, rows)
+        if not same:
+            for ic in range(nx):
+                seen[0, jr, ic] = uz[jr, ic]
+                seen[1, jr, ic] = vz[jr, ic]
+        same_next = same
+    valid[0] = 1
 
 
 @njit(fastmath=_FM)
@@ -582,16 +621,17 @@ def _link_row(x, v, j, kp, zp, y):
 
 
 @njit(fastmath=_FM)
-def _pass(h, hm, den, kp, zp, kg, kc, zc, rc, w, x, v, off, fext, rows, iy, ty, Y, cb, rr):
+def _pass(h, hm, den, kp, zp, kg, kc, zc, rc, w, x, v, off, fext, rows, iy, ty, Y, rr):
     """One substep of every mass from the state ``(x, v)`` in place, row by
     row. The neighbour links act through the potential ``y`` of the rows
     above, at and below the current one, kept in the ring ``Y (3, m + 2)``
     (:func:`_link_row`, computed before the rows change). The carpet:
     ``rows`` (:func:`carpet_rows`), with ``off (n, m)`` added to its height
     (a rest surface that is not uniform) unless ``off`` is None; ``fext (n,
-    m)`` [N], None for none. The carpet's push on each mass (``cb``, a row
-    buffer) is spread onto the carpet rows ``rr (ny, m + L)`` with the y
-    weights. Returns the sum of v²."""
+    m)`` [N], None for none. The carpet's push on each mass is spread, in the
+    same loop, onto the carpet rows ``rr (ny, m + L)`` with the y weights (a
+    chain has one carpet row: all of it goes to that row, and its second
+    weight is zero). Returns the sum of v²."""
     n, m = x.shape
     ny = rows.shape[1]
     um = np.uint64(m)
@@ -606,41 +646,40 @@ def _pass(h, hm, den, kp, zp, kg, kc, zc, rc, w, x, v, off, fext, rows, iy, ty, 
             _link_row(x, v, j + 1, kp, zp, Y[bd])
         jc = iy[j]
         wy = ty[j]
+        two = jc + 1 < ny
+        jn = jc + 1 if two else jc
+        wa = 1.0 - wy if two else 1.0
+        wb = wy if two else 0.0
         yu = Y[bu]; yc = Y[bc]; yd = Y[bd]
+        r0 = rows[0, jc]; r1 = rows[1, jc]; r2 = rows[2, jc]; r3 = rows[3, jc]
+        ra = rr[jc]; rb = rr[jn]
+        xj = x[j]; vj = v[j]
         for i in range(_U0, um):
-            xi = x[j, i]
-            vi = v[j, i]
+            xi = xj[i]
+            vi = vj[i]
             lap = yu[i + _U1] + yd[i + _U1] + yc[i] + yc[i + _U2] - 4.0 * yc[i + _U1]
             # the carpet: its surface s under the mass, the gap, and the push
             # k_c (r_c - gap) - z_c (v - v_carpet) while the gap is below r_c
-            s = rows[0, jc, i] + wy * rows[1, jc, i]
+            s = r0[i] + wy * r1[i]
             if off is not None:
                 s += off[j, i]
             gap = xi - s
-            c = rows[2, jc, i] + wy * rows[3, jc, i] - kc * gap - zc * vi
+            c = r2[i] + wy * r3[i] - kc * gap - zc * vi
             c = max(c, 0.0) if gap < rc else 0.0
             f = lap - kg * xi + c - w
             if fext is not None:
                 f += fext[j, i]
             vv = (vi + hm * f) * den
-            x[j, i] = xi + h * vv
-            v[j, i] = vv
-            cb[i] = c
+            xj[i] = xi + h * vv
+            vj[i] = vv
+            ra[i] += wa * c
+            rb[i] += wb * c
             ss += vv * vv
-        if jc + 1 < ny:
-            wy0 = 1.0 - wy
-            for i in range(_U0, um):
-                c = cb[i]
-                rr[jc, i] += wy0 * c
-                rr[jc + 1, i] += wy * c
-        else:                               # a chain: one carpet row
-            for i in range(_U0, um):
-                rr[jc, i] += cb[i]
     return ss
 
 
 @njit(fastmath=_FM)
-def _substeps(nsub, h, k, x, v, off, fext, rows, iy, ty, Y, cb, rr, ne, ent, idx):
+def _substeps(nsub, h, k, x, v, off, fext, rows, iy, ty, Y, rr, ne, ent, idx):
     """``nsub`` substeps of ``h`` [s] in place. Geoms above: ``ne`` entries
     (:func:`geom_fill`), on the masses ``idx[e]``, with rows of ``ent``: 0 the
     underside above the rest level, 1 its vertical velocity, 2 the push of
@@ -668,8 +707,7 @@ def _substeps(nsub, h, k, x, v, off, fext, rows, iy, ty, Y, cb, rr, ne, ent, idx
             f = max(f, 0.0) if gap < rc else 0.0
             fk[e] = f
             fa[e] += f
-        ss = _pass(h, hm, den, kp, zp, kg, kc, zc, rc, w, x, v, off, fext, rows, iy, ty, Y,
-                   cb, rr)
+        ss = _pass(h, hm, den, kp, zp, kg, kc, zc, rc, w, x, v, off, fext, rows, iy, ty, Y, rr)
         # ... applied as part of the substep's force (a zero push changes nothing)
         for e in range(ne):
             q = idx[e]
@@ -705,7 +743,7 @@ def geom_wrench(box, ent, idx, scale, pos, force, torque, fabove):
 @njit
 def step_kernel(h, nsub, x, v, fext, cu, cvel, types, size, pos, mat, vel, box, ent, idx,
                 force, torque, k, z0, off, off0, xs, ys, iy, ty, seg, txp, segw,
-                rows, Y, cb, rr, reaction, lut, last, fabove, diag):
+                rows, Y, seen, rr, reaction, lut, last, fabove, diag):
     """One step of the surface: ``nsub`` substeps of ``h`` [s] from the state
     ``x, v (n, m)``, in place, against the carpet's current surface (its
     state ``cu, cvel (3, nl, ny, nx)``) and the geoms at their current poses
@@ -719,11 +757,13 @@ def step_kernel(h, nsub, x, v, fext, cu, cvel, types, size, pos, mat, vel, box, 
     uniform (``off`` None), else plus ``off (n, m)``; ``fext (n, m)`` [N], or
     None (zero); ``seg, txp, segw`` the segments of
     :func:`carpet_rows` and :func:`rows_to_carpet` (``L = segw.shape[2]``).
-    Work arrays: ``rows (4, ny, m + L)``, ``Y (3, m + 2)``, ``cb (m,)``, ``rr
-    (ny, m + L)`` (zero between steps); per geom ``box (G, 5)``; per
-    footprint entry ``ent (6, capacity)`` and ``idx (capacity,)``, uint64
-    (:func:`geom_fill`); ``last[0]`` the number of entries of the previous
-    step, still in ``idx``.
+    Work arrays: ``rows (4, ny, m + L)`` (kept between steps, recomputed
+    where the carpet has changed: :func:`carpet_rows_changed`, with ``seen
+    (2, ny, nx)`` and ``last[1]``), ``Y (3, m + 2)``, ``rr (ny, m + L)`` (zero
+    between steps); per geom ``box (G, 5)``; per footprint entry ``ent (6,
+    capacity)`` and ``idx (capacity,)``, uint64 (:func:`geom_fill`);
+    ``last[0]`` the number of entries of the previous step, still in
+    ``idx``.
 
     Writes ``reaction (ny, nx)`` [N, up], ``force, torque (G, 3)`` [N, N m],
     ``fabove (n, m)`` [N], and ``diag``: (sum of the final v², mean total
@@ -747,10 +787,9 @@ def step_kernel(h, nsub, x, v, fext, cu, cvel, types, size, pos, mat, vel, box, 
     geom_fill(types, size, pos, mat, vel, box, xs, ys, z0, ent, idx)
     for e in range(total):
         ent[3, e] = 0.0
-    carpet_rows(cu[2, -1], cvel[2, -1], seg, txp, segw.shape[2], off0, k[K_ZC], k[K_KC] * k[K_RC],
-                rows)
-    ss = _substeps(nsub, h, k, x, v, off, fext, rows, iy, ty, Y, cb, rr,
-                   total, ent, idx)
+    carpet_rows_changed(cu[2, -1], cvel[2, -1], seg, txp, segw.shape[2], off0, k[K_ZC],
+                        k[K_KC] * k[K_RC], rows, seen, last[1:])
+    ss = _substeps(nsub, h, k, x, v, off, fext, rows, iy, ty, Y, rr, total, ent, idx)
     scale = 1.0 / nsub
     diag[1] = 0.0 - rows_to_carpet(rr, scale, seg, segw, reaction)   # the carpet's mean push
     geom_wrench(box, ent, idx, scale, pos, force, torque, ff)
@@ -1046,10 +1085,10 @@ class RefinementSurface:
         self._seg = (xseg, txp, segw)
         self._rows = rows
         self._Y = np.zeros((3, m + 2))
-        self._cb = np.zeros(m)
+        self._seen = np.zeros((2, cm.ny, cm.nx))    # the carpet that _rows hold (step_kernel)
         self._rr = np.zeros((cm.ny, m + L))
         self._box = np.zeros((0, 5), np.int64)
-        self._last = np.zeros(1, np.int64)
+        self._last = np.zeros(2, np.int64)           # entries of the last step; _seen valid
         self._ent = np.zeros((6, 1024))
         self._idx = np.zeros(1024, np.uint64)
         self._diag = np.zeros(3)
@@ -1058,7 +1097,7 @@ class RefinementSurface:
         self._wrench = (np.zeros((0, 3)), np.zeros((0, 3)))
         # the step kernel's arguments that stay the same objects
         self._static = (self._k, z0, off if use_off else None, off0, xs, ys, iy, ty,
-                        xseg, txp, segw, self._rows, self._Y, self._cb, self._rr,
+                        xseg, txp, segw, self._rows, self._Y, self._seen, self._rr,
                         self.reaction_on_carpet, _SIZE_LUT, self._last, self.force_above,
                         self._diag)
         self._bound_note = (f"mass {mass:.4g} kg, lambda_max {self.model.lam_max:.5g}, "

@@ -140,6 +140,41 @@ def test_step_matches_numpy_reference(dims):
     assert s.carpet_force == pytest.approx(push, rel=1e-12)
 
 
+@pytest.mark.parametrize("dims", [2, 3])
+def test_carpet_rows_recomputed_only_where_the_carpet_changed(dims):
+    """The step keeps the carpet's surface on the refinement's columns
+    between steps and recomputes the carpet rows that changed: bit for bit
+    what a full recomputation gives, as the carpet moves in some rows, in
+    none, everywhere (heights, velocities or both), and is reset."""
+    rng = np.random.default_rng(7)
+    surfs = []
+    for _ in range(2):
+        c = Carpet("dry_sand", extent=(0.0, 0.6, 0.0, 0.5), cell=0.1) if dims == 3 else chain(2.0, 0.25)
+        surfs.append(RefinementSurface(c, shape=4, params=RefinementParams(k_c=40.0)))
+    inc, full = surfs
+    ny = inc.carpet.model.ny
+    geoms = wheel(0.3 if dims == 3 else 1.0, 0.25 if dims == 3 else 0.0, -0.003, vz=-0.01)
+    for k in range(12):
+        u = rng.uniform(-0.003, 0.003, inc.carpet.state.u[2, -1].shape)
+        vel = rng.uniform(-0.02, 0.02, u.shape)
+        rows = [rng.integers(ny)] if k % 4 == 1 else ([] if k % 4 == 2 else range(ny))
+        for s in surfs:
+            if k == 9:
+                s.carpet.reset()
+            for jc in rows:
+                if k % 4 != 3:
+                    s.carpet.state.u[2, -1, jc] = u[jc]
+                if k % 4 != 0:                  # (k % 4: 0 heights only, 3 velocities only)
+                    s.carpet.state.vel[2, -1, jc] = vel[jc]
+        full._last[1] = 0                       # forget the carpet: recompute every row
+        for s in surfs:
+            s.step(PAPER_DT, geoms)
+        assert np.array_equal(inc._rows, full._rows)
+        assert np.array_equal(inc.state.x, full.state.x)
+        assert np.array_equal(inc.state.v, full.state.v)
+        assert np.array_equal(inc.reaction_on_carpet, full.reaction_on_carpet)
+
+
 def _rotation(rng):
     """A random rotation matrix (from a uniform unit quaternion)."""
     w, x, y, z = rng.standard_normal(4) / 1.0

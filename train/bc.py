@@ -53,12 +53,26 @@ def demonstrations(task: str, baseline: str, env_kwargs: dict, episodes: int, se
 
 
 def clone(model, venv, obs, actions, epochs: int = 200, batch: int = 256, lr: float = 1e-3,
-          seed: int = 0) -> dict:
+          seed: int = 0, bound_sigmas: float = 0.0) -> dict:
     """Fit ``model.policy``'s mean action to ``actions`` on ``obs`` (raw
     observations; normalised with ``venv``'s statistics, which are set from
-    them first when ``venv`` is a VecNormalize). Returns the fit's losses."""
+    them first when ``venv`` is a VecNormalize). Returns the fit's losses.
+
+    ``bound_sigmas``: the env clips actions to [-1, 1], so a demonstrated
+    action at a bound says only "at least this far". Such targets are moved
+    past the bound by ``bound_sigmas`` times the policy's exploration std on
+    that action, so that the policy's own samples around the clone stay at
+    the bound (a full-throttle wheel keeps full throttle while exploring)
+    instead of dropping below it half of the time."""
     import torch
     from stable_baselines3.common.vec_env import VecNormalize
+    actions = np.array(actions, dtype=np.float64)
+    if bound_sigmas > 0.0 and hasattr(model.policy, "log_std"):
+        sig = np.exp(model.policy.log_std.detach().cpu().numpy().astype(np.float64))
+        at_hi = actions >= 1.0 - 1e-9
+        at_lo = actions <= -1.0 + 1e-9
+        actions = np.where(at_hi, 1.0 + bound_sigmas * sig, actions)
+        actions = np.where(at_lo, -1.0 - bound_sigmas * sig, actions)
     if isinstance(venv, VecNormalize):
         venv.obs_rms.mean = obs.mean(axis=0)
         venv.obs_rms.var = obs.var(axis=0)

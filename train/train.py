@@ -61,6 +61,60 @@ def _budget_callback(seconds: float):
     return WallBudget()
 
 
+def _critic_warmup_callback(steps: int):
+    """The first ``steps`` timesteps train the value function only: the
+    actor's parameters (mean and log std) are frozen, so that a cloned
+    policy is not moved by advantages from a critic that has not yet
+    learned its returns."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class CriticWarmup(BaseCallback):
+        def _actor(self):
+            pol = self.model.policy
+            ps = list(pol.mlp_extractor.policy_net.parameters()) + list(pol.action_net.parameters())
+            return ps + ([pol.log_std] if hasattr(pol, "log_std") else [])
+
+        def _set(self, frozen):
+            for p in self._actor():
+                p.requires_grad_(not frozen)
+
+        def _on_training_start(self):
+            self._set(self.model.num_timesteps < steps)
+
+        def _on_rollout_end(self):
+            self._set(self.model.num_timesteps < steps)
+
+        def _on_step(self):
+            return True
+
+        def _on_training_end(self):
+            self._set(False)
+
+    return CriticWarmup()
+
+
+def _set_log_std(model, by_prefix: dict, names: list[str]) -> dict:
+    """Exploration noise per actuator: ``log_std`` of the actions whose
+    actuator name starts with a key of ``by_prefix`` set to its value.
+    Returns {actuator: log std} for what was set."""
+    import torch
+    pol = model.policy
+    if not hasattr(pol, "log_std"):
+        raise ValueError("log_std_by_actuator needs a policy with a state-independent log_std (PPO)")
+    done = {}
+    with torch.no_grad():
+        for i, n in enumerate(names):
+            for prefix, val in by_prefix.items():
+                if n.startswith(prefix):
+                    pol.log_std[i] = float(val)
+                    done[n] = float(val)
+    unknown = [k for k in by_prefix if not any(n.startswith(k) for n in names)]
+    if unknown:
+        raise ValueError(f"log_std_by_actuator: no actuator starts with {unknown}; actuators: "
+                         f"{', '.join(names)}")
+    return done
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--task", default="traverse", help="traverse | climb (config train/configs/<task>.yaml)")
@@ -107,12 +161,18 @@ def main(argv=None) -> dict:
     normalize = bool(args.normalize if args.normalize is not None else cfg.pop("normalize", False))
     cfg.pop("normalize", None)
     policy = cfg.pop("policy", "MlpPolicy")
+    # exploration and fine-tuning controls (not SB3 arguments)
+    log_std_by_actuator = dict(cfg.pop("log_std_by_actuator", None) or {})
+    critic_warmup = int(cfg.pop("critic_warmup_steps", 0))
+    bc_bound_sigmas = float(cfg.pop("bc_bound_sigmas", 0.0))
     if n_envs < 1:
         raise ValueError(f"--n-envs {n_envs} is invalid: at least 1")
     out = pathlib.Path(args.out or f"runs/{args.task}_{args.algo}_s{args.seed}")
     out.mkdir(parents=True, exist_ok=True)
     run_cfg = dict(task=args.task, algo=args.algo, seed=args.seed, timesteps=total, n_envs=n_envs,
                    normalize=normalize, policy=policy, env_kwargs=env_kwargs, hyperparameters=cfg,
+                   log_std_by_actuator=log_std_by_actuator, critic_warmup_steps=critic_warmup,
+                   bc_bound_sigmas=bc_bound_sigmas,
                    start_method=args.start_method, time_budget_s=args.time_budget)
     C.write_json(out / "config.json", run_cfg)
 
@@ -131,12 +191,17 @@ def main(argv=None) -> dict:
         if normalize:
             venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=cfg.get("gamma", 0.99))
         model = Algo(policy, venv, seed=args.seed, verbose=0, device="cpu", tensorboard_log=tb, **cfg)
+        if log_std_by_actuator:
+            probe = C.make_env(env_kwargs)()
+            names = probe.unwrapped._actuator_names()
+            probe.close()
+            run_cfg["log_std_set"] = _set_log_std(model, log_std_by_actuator, names)
     if args.bc_init:
         import bc
         t_bc = time.perf_counter()
         obs, acts, demo = bc.demonstrations(args.task, args.bc_init, env_kwargs,
                                             args.bc_episodes, args.seed)
-        fit = bc.clone(model, venv, obs, acts, seed=args.seed)
+        fit = bc.clone(model, venv, obs, acts, seed=args.seed, bound_sigmas=bc_bound_sigmas)
         run_cfg["behaviour_cloning"] = dict(
             fit, baseline=args.bc_init, episodes=demo, wall_s=time.perf_counter() - t_bc,
             demo_successes=sum(e["success"] for e in demo))
@@ -158,6 +223,8 @@ def main(argv=None) -> dict:
                                       save_vecnormalize=normalize))
     if args.time_budget is not None:
         cbs.append(_budget_callback(args.time_budget))
+    if critic_warmup > 0:
+        cbs.append(_critic_warmup_callback(critic_warmup))
     if not args.no_progress:
         cbs.append(_progress_callback(total))
     t0 = time.perf_counter()
