@@ -8,11 +8,13 @@ refinement's share of the coupled step (the coupler's timer: the surface's
 own step plus the coupler's glue around it, which adds the surface's pushes
 to the bodies on every physics step), and the surface's own step
 (:meth:`RefinementSurface.step`, timed around each call) against the target
-of 100 x real time on one core; and writes docs/paper_scene.png (shaded
-relief of the marked surface, like the paper's Fig. 15). The surface's step
-costs more here than in bench_refinement.py: the rover sinks until its
-chassis rests on the surface too (more footprint entries than four wheels),
-and the physics between two refinement steps runs through the caches.
+of 100 x real time on one core, in float64 and in float32 (the surface's
+``dtype``; their heights compared at the end); and writes
+docs/paper_scene.png (shaded relief of the marked surface, like the paper's
+Fig. 15). The surface's step costs more here than in bench_refinement.py:
+the carpet under the ruts changes at every sample (its rows are
+re-interpolated), and the physics between two refinement steps runs
+through the caches.
 
     python bench/bench_paper_scene.py [--seconds 4]
 """
@@ -41,13 +43,13 @@ DT = 1.0 / 600.0
 EXTENT = (-1.35, 1.35, -1.30, 1.40)
 
 
-def run(seconds, refinement):
+def run(seconds, refinement, dtype=np.float64):
     m = rovers.load_model("rover4")
     m.opt.timestep = DT
     d = mujoco.MjData(m)
     d.qpos[0] = -0.8
     mujoco.mj_forward(m, d)
-    ref = dict(shape=(175, 175), rate=150.0) if refinement else None
+    ref = dict(shape=(175, 175), rate=150.0, dtype=dtype) if refinement else None
     soil = attach(m, d, preset="dry_sand", extent=EXTENT, cell=0.1,
                   refinement=ref)
     ctrl = make("constant_drive", m, throttle=0.6)
@@ -80,6 +82,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     base, wall0, n, _ = run(a.seconds, False)
     soil, wall1, _, own = run(a.seconds, True)
+    soil32, wall32, _, own32 = run(a.seconds, True, np.float32)
     r = soil.refinement
     ref_steps = n / soil.refine_every
     per_mass = soil.timers.refinement / ref_steps / r.model.n_masses
@@ -96,11 +99,17 @@ def main(argv=None):
           f"({a.seconds / soil.timers.refinement:.0f}x faster than real time), "
           f"{per_mass * 1e9:.2f} ns per mass per step, "
           f"{soil.timers.refinement / wall1 * 100:.0f} % of the coupled run's wall time")
-    for what, t in (("mean", float(own.mean())), ("median", float(np.median(own)))):
-        rtf = dt_ref / t
-        print(f"  RefinementSurface.step alone ({len(own)} steps, {what}): {t * 1e6:.1f} us per "
-              f"step, {t / r.model.n_masses * 1e9:.2f} ns per mass, {rtf:.0f}x faster than real "
-              f"time: target 100x {'met' if rtf >= 100 else 'MISSED'}")
+    for prec, o in (("float64", own), ("float32", own32)):
+        for what, t in (("mean", float(o.mean())), ("median", float(np.median(o)))):
+            rtf = dt_ref / t
+            print(f"  RefinementSurface.step alone, {prec} ({len(o)} steps, {what}): "
+                  f"{t * 1e6:.1f} us per step, {t / r.model.n_masses * 1e9:.2f} ns per mass, "
+                  f"{rtf:.0f}x faster than real time: target 100x "
+                  f"{'met' if rtf >= 100 else 'MISSED'}")
+    dz = float(np.abs(soil32.refinement.surface() - r.surface()).max())
+    print(f"  float32 surface: wall/sim = {wall32 / a.seconds:.3f}; after {a.seconds:.1f} s its "
+          f"heights differ from float64's by at most {dz:.2e} m (rut depth "
+          f"{float(r.surface().max() - r.surface().min()) * 1e3:.1f} mm)")
     print(f"  footprint entries (geoms' cells over the surface) in the last step: "
           f"{int(r._diag[2])}")
     print("  paper (SGI Indigo, 1995): 25 s per 150 Hz frame off-line, i.e. wall/sim = 3750")

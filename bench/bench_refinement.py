@@ -15,6 +15,7 @@ simulated second):
   0.10 m wide, 0.70 x 0.60 m apart, and the chassis box, which stays out of
   reach), driving across at 1.5 m/s with the wheels' lowest points 1 cm into
   the relaxed surface; footprints, underside queries, wrenches included;
+- the same in float32 (``RefinementSurface(dtype=np.float32)``);
 - the memory floor: one copy of the state (x, v), which a step must at least
   read and write.
 
@@ -91,8 +92,8 @@ def run(n_steps, runs):
     off while a run is timed (as timeit does). Returns the configuration and,
     per case, an array (runs, 3): wall and CPU time per step, median step."""
     cases = []
-    for with_rover in (False, True):
-        cfg = paper_configuration()
+    for with_rover, dtype in ((False, np.float64), (True, np.float64), (True, np.float32)):
+        cfg = paper_configuration(dtype=dtype)
         path, _ = rover_path(cfg.surface, n_steps)
         cases.append((cfg, path if with_rover else [None] * n_steps))
 
@@ -110,7 +111,7 @@ def run(n_steps, runs):
 
     for cfg, path in cases:
         one_second(cfg, path)                     # compile and warm up
-    out = [[], []]
+    out = [[] for _ in cases]
     gc.disable()
     try:
         for _ in range(runs):
@@ -120,8 +121,11 @@ def run(n_steps, runs):
         gc.enable()
     for cfg, path in cases:
         assert np.all(np.isfinite(cfg.surface.state.x))
-    assert cases[1][0].surface.geom_force[:, 2].sum() > 0.0, "the rover does not press"
-    return cases[0][0], [np.array(o) for o in out]
+    for cfg, _ in cases[1:]:
+        assert cfg.surface.geom_force[:, 2].sum() > 0.0, "the rover does not press"
+    # float32 against float64, same path: the largest height difference [m]
+    dz = float(np.abs(cases[2][0].surface.surface() - cases[1][0].surface.surface()).max())
+    return cases[0][0], [np.array(o) for o in out], dz
 
 
 def memory_floor(cfg, runs=200):
@@ -142,8 +146,9 @@ def main(argv=None) -> int:
     n_steps = 150
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} logical CPUs; "
           f"load average {os.getloadavg()[0]:.2f} (other processes share these cores)")
-    cfg, res = run(n_steps, args.runs)
-    rows = [("bare surface", res[0], cfg), ("rover4 pressing", res[1], cfg)]
+    cfg, res, dz = run(n_steps, args.runs)
+    rows = [("bare surface", res[0], cfg), ("rover4 pressing", res[1], cfg),
+            ("rover4, float32", res[2], cfg)]
     s = cfg.surface
     n = s.model.n_masses
     _, n_wheels = rover_path(s, 1)
@@ -167,14 +172,18 @@ def main(argv=None) -> int:
                 verdict = ("met" if rtf >= TARGET_RTF else "MISSED") if which == "median" else ""
                 print(f"{name:<17} {what:>14} {which:>7} {t / n * 1e9:13.3f} {t * 1e6:9.1f} "
                       f"{rtf:12.1f} {verdict:>11}")
+    for name, r, _ in rows[1:]:
+        t_rover = float(np.median(r[:, 1]))
+        rtf = cfg.dt / t_rover
+        t_wall = float(np.median(r[:, 0]))
+        print(f"verdict ({name}; CPU time per step, i.e. on one core, median over the "
+              f"runs): {rtf:.1f} x real time, {t_rover * 1e6:.1f} us per step, "
+              f"{t_rover / n * 1e9:.3f} ns per mass: target {TARGET_RTF:.0f} x "
+              f"{'met' if rtf >= TARGET_RTF else 'MISSED'} (wall clock, which also counts the "
+              f"time other processes held the core: {cfg.dt / t_wall:.1f} x)")
+    print(f"float32 vs float64 after one simulated second of the same path: heights differ by "
+          f"at most {dz:.2e} m")
     t_rover = float(np.median(rows[1][1][:, 1]))
-    rtf = cfg.dt / t_rover
-    t_wall = float(np.median(rows[1][1][:, 0]))
-    print(f"verdict (rover4 pressing; CPU time per step, i.e. on one core, median over the "
-          f"runs): {rtf:.1f} x real time, {t_rover * 1e6:.1f} us per step, "
-          f"{t_rover / n * 1e9:.3f} ns per mass: target {TARGET_RTF:.0f} x "
-          f"{'met' if rtf >= TARGET_RTF else 'MISSED'} (wall clock, which also counts the "
-          f"time other processes held the core: {cfg.dt / t_wall:.1f} x)")
     floor = memory_floor(cfg)
     print(f"memory floor: copying the state (x, v) once takes {floor * 1e6:.1f} us "
           f"({floor / n * 1e9:.3f} ns/mass); the bare step is "

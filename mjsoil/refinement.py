@@ -621,7 +621,8 @@ def _link_row(x, v, j, kp, zp, y):
 
 
 @njit(fastmath=_FM)
-def _pass(h, hm, den, kp, zp, kg, kc, zc, rc, w, x, v, off, fext, rows, iy, ty, Y, rr):
+def _pass(h, hm, den, kp, zp, kg, kc, zc, rc, w, zero, one, four, x, v, off, fext, rows, iy, ty,
+          Y, rr):
     """One substep of every mass from the state ``(x, v)`` in place, row by
     row. The neighbour links act through the potential ``y`` of the rows
     above, at and below the current one, kept in the ring ``Y (3, m + 2)``
@@ -631,11 +632,13 @@ def _pass(h, hm, den, kp, zp, kg, kc, zc, rc, w, x, v, off, fext, rows, iy, ty, 
     m)`` [N], None for none. The carpet's push on each mass is spread, in the
     same loop, onto the carpet rows ``rr (ny, m + L)`` with the y weights (a
     chain has one carpet row: all of it goes to that row, and its second
-    weight is zero). Returns the sum of v²."""
+    weight is zero). Every scalar comes in the state's precision (``zero,
+    one, four`` are those numbers), so that a float32 surface computes in
+    float32. Returns the sum of v²."""
     n, m = x.shape
     ny = rows.shape[1]
     um = np.uint64(m)
-    ss = 0.0
+    ss = zero
     _link_row(x, v, 0, kp, zp, Y[0])
     for j in range(n):
         bc = j % 3
@@ -648,8 +651,8 @@ def _pass(h, hm, den, kp, zp, kg, kc, zc, rc, w, x, v, off, fext, rows, iy, ty, 
         wy = ty[j]
         two = jc + 1 < ny
         jn = jc + 1 if two else jc
-        wa = 1.0 - wy if two else 1.0
-        wb = wy if two else 0.0
+        wa = one - wy if two else one
+        wb = wy if two else zero
         yu = Y[bu]; yc = Y[bc]; yd = Y[bd]
         r0 = rows[0, jc]; r1 = rows[1, jc]; r2 = rows[2, jc]; r3 = rows[3, jc]
         ra = rr[jc]; rb = rr[jn]
@@ -657,7 +660,7 @@ def _pass(h, hm, den, kp, zp, kg, kc, zc, rc, w, x, v, off, fext, rows, iy, ty, 
         for i in range(_U0, um):
             xi = xj[i]
             vi = vj[i]
-            lap = yu[i + _U1] + yd[i + _U1] + yc[i] + yc[i + _U2] - 4.0 * yc[i + _U1]
+            lap = yu[i + _U1] + yd[i + _U1] + yc[i] + yc[i + _U2] - four * yc[i + _U1]
             # the carpet: its surface s under the mass, the gap, and the push
             # k_c (r_c - gap) - z_c (v - v_carpet) while the gap is below r_c
             s = r0[i] + wy * r1[i]
@@ -665,7 +668,7 @@ def _pass(h, hm, den, kp, zp, kg, kc, zc, rc, w, x, v, off, fext, rows, iy, ty, 
                 s += off[j, i]
             gap = xi - s
             c = r2[i] + wy * r3[i] - kc * gap - zc * vi
-            c = max(c, 0.0) if gap < rc else 0.0
+            c = max(c, zero) if gap < rc else zero
             f = lap - kg * xi + c - w
             if fext is not None:
                 f += fext[j, i]
@@ -679,7 +682,7 @@ def _pass(h, hm, den, kp, zp, kg, kc, zc, rc, w, x, v, off, fext, rows, iy, ty, 
 
 
 @njit(fastmath=_FM)
-def _substeps(nsub, h, k, x, v, off, fext, rows, iy, ty, Y, rr, ne, ent, idx):
+def _substeps(nsub, h, k, kt, x, v, off, fext, rows, iy, ty, Y, rr, ne, ent, idx):
     """``nsub`` substeps of ``h`` [s] in place. Geoms above: ``ne`` entries
     (:func:`geom_fill`), on the masses ``idx[e]``, with rows of ``ent``: 0 the
     underside above the rest level, 1 its vertical velocity, 2 the push of
@@ -687,12 +690,16 @@ def _substeps(nsub, h, k, x, v, off, fext, rows, iy, ty, Y, rr, ne, ent, idx):
     entries of several geoms on one mass push it each. A geom's push is
     computed from the state at the start of the substep and applied after
     the pass, exactly as if it were in the sum of forces (the update is
-    linear in the force). Returns the sum of the final v²."""
+    linear in the force). ``kt`` (13,), in the state's precision, receives the
+    pass's scalars: writing them into it rounds them to that precision.
+    Returns the sum of the final v²."""
     kp, zp, kg, zg, kc, zc, rc, mass, w = (k[K_KP], k[K_ZP], k[K_KG], k[K_ZG], k[K_KC],
                                           k[K_ZC], k[K_RC], k[K_MASS], k[K_W])
     hm = h / mass
     den = 1.0 / (1.0 + h * zg / mass)
     dv = hm * den
+    kt[0] = h; kt[1] = hm; kt[2] = den; kt[3] = kp; kt[4] = zp; kt[5] = kg; kt[6] = kc
+    kt[7] = zc; kt[8] = rc; kt[9] = w; kt[10] = 0.0; kt[11] = 1.0; kt[12] = 4.0
     ss = 0.0
     n, m = x.shape
     xf = x.reshape(n * m)
@@ -707,7 +714,8 @@ def _substeps(nsub, h, k, x, v, off, fext, rows, iy, ty, Y, rr, ne, ent, idx):
             f = max(f, 0.0) if gap < rc else 0.0
             fk[e] = f
             fa[e] += f
-        ss = _pass(h, hm, den, kp, zp, kg, kc, zc, rc, w, x, v, off, fext, rows, iy, ty, Y, rr)
+        ss = _pass(kt[0], kt[1], kt[2], kt[3], kt[4], kt[5], kt[6], kt[7], kt[8], kt[9], kt[10],
+                   kt[11], kt[12], x, v, off, fext, rows, iy, ty, Y, rr)
         # ... applied as part of the substep's force (a zero push changes nothing)
         for e in range(ne):
             q = idx[e]
@@ -742,7 +750,7 @@ def geom_wrench(box, ent, idx, scale, pos, force, torque, fabove):
 
 @njit
 def step_kernel(h, nsub, x, v, fext, cu, cvel, types, size, pos, mat, vel, box, ent, idx,
-                force, torque, k, z0, off, off0, xs, ys, iy, ty, seg, txp, segw,
+                force, torque, k, kt, z0, off, off0, xs, ys, iy, ty, seg, txp, segw,
                 rows, Y, seen, rr, reaction, lut, last, fabove, diag):
     """One step of the surface: ``nsub`` substeps of ``h`` [s] from the state
     ``x, v (n, m)``, in place, against the carpet's current surface (its
@@ -789,7 +797,7 @@ def step_kernel(h, nsub, x, v, fext, cu, cvel, types, size, pos, mat, vel, box, 
         ent[3, e] = 0.0
     carpet_rows_changed(cu[2, -1], cvel[2, -1], seg, txp, segw.shape[2], off0, k[K_ZC],
                         k[K_KC] * k[K_RC], rows, seen, last[1:])
-    ss = _substeps(nsub, h, k, x, v, off, fext, rows, iy, ty, Y, rr, total, ent, idx)
+    ss = _substeps(nsub, h, k, kt, x, v, off, fext, rows, iy, ty, Y, rr, total, ent, idx)
     scale = 1.0 / nsub
     diag[1] = 0.0 - rows_to_carpet(rr, scale, seg, segw, reaction)   # the carpet's mean push
     geom_wrench(box, ent, idx, scale, pos, force, torque, ff)
@@ -986,7 +994,12 @@ class RefinementSurface:
     coarser than the carpet is refused. ``params``: :class:`RefinementParams`
     (default the paper's set). ``mass`` [kg] per mass (default
     :func:`default_mass`). ``rest_level``: None (the carpet's rest surface
-    plus ``r_c``), a world height [m], or an (n, m) array.
+    plus ``r_c``), a world height [m], or an (n, m) array. ``dtype``: the
+    precision of the masses' state and of the step's arithmetic: float32
+    (default: the surface is a filter for what is seen, and float32 runs the
+    paper's scene ~30 % faster; its heights stay within ~5e-9 m of float64's
+    there, bench/bench_paper_scene.py) or float64 (the scheme to double
+    round-off, as the tests check it).
 
     After :meth:`step`: ``reaction_on_carpet (ny, nx)`` [N, up] to add to the
     carpet's ``f_ext[2]`` (it sums to minus ``carpet_force`` [N], the
@@ -999,7 +1012,7 @@ class RefinementSurface:
     """
 
     def __init__(self, carpet, shape=None, params: RefinementParams | None = None,
-                 mass: float | None = None, rest_level=None, extent=None):
+                 mass: float | None = None, rest_level=None, extent=None, dtype=np.float32):
         from .carpet import Carpet
         if not isinstance(carpet, Carpet):
             raise ValueError(f"carpet must be an mjsoil.carpet.Carpet, got {type(carpet).__name__}")
@@ -1066,7 +1079,15 @@ class RefinementSurface:
                                      dx=dx, dy=dy, z0=z0, ix=ix, tx=tx, xseg=xseg, iy=iy, ty=ty)
         self._dt_stable = self.model.stable_dt()
 
-        self._fext = np.zeros((n, m))
+        try:
+            dt_ = np.dtype(dtype)
+        except TypeError:
+            dt_ = None
+        if dt_ not in (np.dtype(np.float64), np.dtype(np.float32)):
+            raise ValueError(f"dtype = {dtype!r} is invalid: valid are numpy.float64 and "
+                             f"numpy.float32")
+        self.dtype = dtype = dt_
+        self._fext = np.zeros((n, m), dtype)
         self._fext_used = False
         self._off = off
         self._off0 = off0
@@ -1083,10 +1104,10 @@ class RefinementSurface:
                        (K_W, params.load)):
             self._k[i] = val
         self._seg = (xseg, txp, segw)
-        self._rows = rows
-        self._Y = np.zeros((3, m + 2))
+        self._rows = np.zeros(rows.shape, dtype)   # filled at the first step
+        self._Y = np.zeros((3, m + 2), dtype)
         self._seen = np.zeros((2, cm.ny, cm.nx))    # the carpet that _rows hold (step_kernel)
-        self._rr = np.zeros((cm.ny, m + L))
+        self._rr = np.zeros((cm.ny, m + L), dtype)
         self._box = np.zeros((0, 5), np.int64)
         self._last = np.zeros(2, np.int64)           # entries of the last step; _seen valid
         self._ent = np.zeros((6, 1024))
@@ -1096,14 +1117,15 @@ class RefinementSurface:
                           np.zeros((0, 9)), np.zeros((0, 3)))
         self._wrench = (np.zeros((0, 3)), np.zeros((0, 3)))
         # the step kernel's arguments that stay the same objects
-        self._static = (self._k, z0, off if use_off else None, off0, xs, ys, iy, ty,
+        self._static = (self._k, np.zeros(13, dtype), z0,
+                        off.astype(dtype) if use_off else None, off0, xs, ys, iy, ty.astype(dtype),
                         xseg, txp, segw, self._rows, self._Y, self._seen, self._rr,
                         self.reaction_on_carpet, _SIZE_LUT, self._last, self.force_above,
                         self._diag)
         self._bound_note = (f"mass {mass:.4g} kg, lambda_max {self.model.lam_max:.5g}, "
                             f"contacts included")
         self._dt_checked = (None, None)
-        self.state = RefinementState(np.zeros((n, m)), np.zeros((n, m)))
+        self.state = RefinementState(np.zeros((n, m), dtype), np.zeros((n, m), dtype))
         self.seat()
         self._pristine = self.state.copy()
 
@@ -1341,7 +1363,8 @@ class PaperConfiguration:
     substeps: int
 
 
-def paper_configuration(cell: float = 0.1, preset="dry_sand") -> PaperConfiguration:
+def paper_configuration(cell: float = 0.1, preset="dry_sand",
+                        dtype=np.float32) -> PaperConfiguration:
     """The paper's set at 150 Hz on 175 x 175 masses over a 28 x 28 carpet
     of ``cell`` [m] (default 0.1 m: a 2.7 m square, refinement spacing
     15.5 mm). Mass: :func:`default_mass`, 3.317 g (highest mode critically
@@ -1351,6 +1374,6 @@ def paper_configuration(cell: float = 0.1, preset="dry_sand") -> PaperConfigurat
     cell = v.positive("cell", cell, "m")
     span = cell * (PAPER_CARPET[0] - 1)
     carpet = Carpet(preset, extent=(0.0, span, 0.0, span), cell=cell)
-    surf = RefinementSurface(carpet, shape=PAPER_SHAPE, params=RefinementParams())
+    surf = RefinementSurface(carpet, shape=PAPER_SHAPE, params=RefinementParams(), dtype=dtype)
     return PaperConfiguration(carpet=carpet, surface=surf, dt=PAPER_DT,
                               substeps=surf.substeps_for(PAPER_DT))

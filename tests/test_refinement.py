@@ -16,6 +16,13 @@ from mjsoil.carpet import Carpet
 from mjsoil.refinement import (Geoms, PAPER_DT, RefinementParams, RefinementSurface,
                                default_mass, paper_configuration, stable_dt)
 
+def Surface(*args, **kw):
+    """The scheme is checked to double round-off: the surfaces here are
+    float64 unless a test asks for the default float32."""
+    kw.setdefault("dtype", np.float64)
+    return RefinementSurface(*args, **kw)
+
+
 # a wheel rolls along x: cylinder axis on world y (local z -> world -y)
 ROT_Y = np.array([1.0, 0, 0, 0, 0, -1, 0, 1, 0])
 
@@ -113,7 +120,7 @@ def test_step_matches_numpy_reference(dims):
     c.state.u[2, -1] = rng.uniform(-0.004, 0.004, c.state.u[2, -1].shape)
     c.state.vel[2, -1] = rng.uniform(-0.05, 0.05, c.state.vel[2, -1].shape)
     p = RefinementParams(k_g=0.7, z_g=0.02, k_p=3.0, z_p=0.05, k_c=40.0, z_c=0.03)
-    s = RefinementSurface(c, shape=shape, params=p, mass=0.004)
+    s = Surface(c, shape=shape, params=p, mass=0.004)
     s.state.x[:] = rng.uniform(-0.006, 0.006, s.shape)
     s.state.v[:] = rng.uniform(-0.05, 0.05, s.shape)
     s.f_ext[:] = rng.normal(0.0, 0.01, s.shape)
@@ -150,7 +157,7 @@ def test_carpet_rows_recomputed_only_where_the_carpet_changed(dims):
     surfs = []
     for _ in range(2):
         c = Carpet("dry_sand", extent=(0.0, 0.6, 0.0, 0.5), cell=0.1) if dims == 3 else chain(2.0, 0.25)
-        surfs.append(RefinementSurface(c, shape=4, params=RefinementParams(k_c=40.0)))
+        surfs.append(Surface(c, shape=4, params=RefinementParams(k_c=40.0)))
     inc, full = surfs
     ny = inc.carpet.model.ny
     geoms = wheel(0.3 if dims == 3 else 1.0, 0.25 if dims == 3 else 0.0, -0.003, vz=-0.01)
@@ -203,7 +210,7 @@ def test_step_matches_reference_uneven_rest_level_overlaps_and_conversions(dims)
     c.state.vel[2, -1] = rng.uniform(-0.05, 0.05, c.state.vel[2, -1].shape)
     p = RefinementParams(k_g=0.7, z_g=0.02, k_p=3.0, z_p=0.05, k_c=40.0, z_c=0.03)
     rest = 0.01 + 0.003 * rng.standard_normal(shape)
-    s, twin = (RefinementSurface(c, shape=shape, params=p, mass=0.004, rest_level=rest)
+    s, twin = (Surface(c, shape=shape, params=p, mass=0.004, rest_level=rest)
                for _ in range(2))
     x0, v0 = rng.uniform(-0.006, 0.006, s.shape), rng.uniform(-0.05, 0.05, s.shape)
     for a in (s, twin):
@@ -268,7 +275,7 @@ def test_f_ext_is_read_once_handed_out():
     apart, and fast math may order a sum differently in each); assigning an
     array sets it."""
     c = Carpet("dry_sand", extent=(0.0, 0.6, 0.0, 0.5), cell=0.1)
-    a, b = (RefinementSurface(c, shape=4) for _ in range(2))
+    a, b = (Surface(c, shape=4) for _ in range(2))
     rng = np.random.default_rng(5)
     x0 = rng.uniform(-0.003, 0.003, a.shape)
     for s in (a, b):
@@ -303,7 +310,7 @@ def test_point_load_gives_exponential_kernel():
     """x_n = x_0 e^{-α|n|}, cosh α = 1 + k_g / 2 k_p, with x_0 = F / (2 k_p sinh α)."""
     # the surface's own statics (no weight): every mode at least critical
     p = RefinementParams(k_g=1.0, z_g=0.2, k_p=3.0, z_p=0.6, weight=0.0)
-    s = RefinementSurface(chain(), shape=10, params=p, mass=0.01)
+    s = Surface(chain(), shape=10, params=p, mass=0.01)
     n, m = s.shape
     q, F = m // 2, 0.1                                 # an upward load: clear of the carpet
     s.f_ext[0, q] = F
@@ -326,7 +333,7 @@ def test_load_near_free_edge_matches_static_system():
     the solution of the static linear system (3D)."""
     c = Carpet("dry_sand", extent=(0.0, 0.6, 0.0, 0.5), cell=0.1)
     p = RefinementParams(k_g=0.5, z_g=0.15, k_p=2.0, z_p=0.6, weight=0.0)
-    s = RefinementSurface(c, shape=3, params=p, mass=0.01)
+    s = Surface(c, shape=3, params=p, mass=0.01)
     n, m = s.shape
     s.f_ext[1, 2] = 0.05
     s.f_ext[n - 3, m - 5] = 0.08
@@ -337,7 +344,7 @@ def test_load_near_free_edge_matches_static_system():
 
 
 def _settled_response(loads, params, t_end=5.0):
-    s = RefinementSurface(chain(), shape=10, params=params, mass=0.01)
+    s = Surface(chain(), shape=10, params=params, mass=0.01)
     for q, f in loads:
         s.f_ext[0, q] = f
     _settle(s, 0.05, t_end)
@@ -385,7 +392,7 @@ def test_laplacian_spectrum(shape):
 
 
 def _ring(carpet, shape, params, mass, pq, t_end, dt, substeps):
-    s = RefinementSurface(carpet, shape=shape, params=params, mass=mass)
+    s = Surface(carpet, shape=shape, params=params, mass=mass)
     carpet.state.u[2, -1] = -1.0                          # free of any contact
     phi = M.mode_shape(s.shape, *pq)
     amp = 1e-3 / np.abs(phi).max()
@@ -446,7 +453,7 @@ def test_top_mode_critical_as_sampled_at_150_hz():
     """The default mass makes the highest mode's sampled oscillator a double
     root at the paper's 150 Hz: the top mode decays without ringing."""
     c = chain(16.0)
-    s = RefinementSurface(c, shape=4)                    # the paper's set, default mass
+    s = Surface(c, shape=4)                    # the paper's set, default mass
     n, m = s.shape
     p = s.model.params
     lm = M.lam_max(s.shape)
@@ -483,7 +490,7 @@ def test_abrupt_edge_gives_characteristic_slope(cliff):
     for H in (0.05, 0.1):
         c = Carpet("dry_sand", extent=(0.0, 6.0), cell=0.1, dims=2)
         c.state.u[2, -1] = np.where(c.model.x <= 1.0 + 1e-9, H, cliff)
-        s = RefinementSurface(c, shape=10, params=p, rest_level=-L_SUB)
+        s = Surface(c, shape=10, params=p, rest_level=-L_SUB)
         _settle(s, PAPER_DT, 4.0)
         top = L_SUB + H + p.r_c                           # resting level above the rest level
         char = top * (1 - math.exp(-alpha)) / s.model.dx  # [m/m]
@@ -507,7 +514,7 @@ def test_wheel_steepens_the_slope_and_it_relaxes_back():
     alpha = math.acosh(1 + p.k_g / (2 * p.k_p))
     c = Carpet("dry_sand", extent=(0.0, 4.0), cell=0.1, dims=2)
     c.state.u[2, -1] = np.where(c.model.x <= 2.0 + 1e-9, H, 0.0)
-    s = RefinementSurface(c, shape=10, params=p, rest_level=-L_SUB)
+    s = Surface(c, shape=10, params=p, rest_level=-L_SUB)
     dt = PAPER_DT
     _settle(s, dt, 4.0)
     base = slope_beyond(s, 2.0)
@@ -546,7 +553,7 @@ def test_marking_high_modes_die_low_modes_stay():
     high-order modes die out fast, its low-order shape stays."""
     c = Carpet("dry_sand", extent=(0.0, 1.2, 0.0, 1.2), cell=0.1)
     p = RefinementParams(weight=0.0)            # the surface alone, Eq. (3)
-    s = RefinementSurface(c, shape=4, params=p)
+    s = Surface(c, shape=4, params=p)
     c.state.u[2, -1] = -1.0                         # the surface's own dynamics (Eq. 3)
     dt = PAPER_DT
     n_press, depth = 30, 0.01
@@ -596,7 +603,7 @@ def test_weight_keeps_the_surface_on_a_rut():
     dips = {}
     for w in (None, 0.0):
         c = Carpet("dry_sand", extent=(0.0, 1.2, 0.0, 0.6), cell=0.1)
-        s = RefinementSurface(c, shape=6, params=RefinementParams(weight=w))
+        s = Surface(c, shape=6, params=RefinementParams(weight=w))
         band = np.abs(c.model.x - 0.6) < 0.15                  # a rut 0.2 m wide, 2 cm deep
         c.state.u[2, -1][:, band] = -0.02
         _settle(s, PAPER_DT, 3.0)
@@ -605,6 +612,36 @@ def test_weight_keeps_the_surface_on_a_rut():
         dips[w] = float(z[np.argmin(np.abs(s.model.x - 0.6))] - z[0])
     assert dips[None] < -0.9 * 0.02                             # into the rut (measured 99 %)
     assert abs(dips[0.0]) < 0.05 * 0.02                         # flat over it
+
+
+def test_float32_default_follows_float64():
+    """The default surface is float32: marked by a rolling, pressing wheel
+    over a rutted carpet it stays within round-off of the float64 scheme
+    (measured: heights 1.9e-9 m, the wheel's push 1.6e-7 and the reaction
+    9e-8 relative), and its action and reaction still balance exactly (the
+    spread onto the carpet sums in float64)."""
+    out = {}
+    for dt in (np.float32, np.float64):
+        c = Carpet("dry_sand", extent=(0.0, 1.2, 0.0, 0.8), cell=0.1)
+        c.state.u[2, -1] = -0.01 * np.exp(-((c.model.y[:, None] - 0.4) / 0.1) ** 2) \
+            * np.ones(c.model.nx)
+        s = RefinementSurface(c, shape=6, dtype=dt)
+        assert s.state.x.dtype == dt and s.dtype == dt
+        z_touch = float(s.surface().max()) + s.model.params.r_c
+        for k in range(150):
+            w = wheel(0.2 + 0.005 * k, 0.4, z_touch - 0.01, radius=0.15, half_width=0.05,
+                      vx=0.75, wy=5.0)
+            s.step(PAPER_DT, w)
+            if dt is np.float32:
+                assert s.reaction_on_carpet.sum() == pytest.approx(-s.carpet_force, rel=1e-12)
+        assert s.geom_force[0, 2] > 0.0
+        out[dt] = (s.surface(), s.geom_force[0, 2], s.reaction_on_carpet.copy())
+    (z32, f32, r32), (z64, f64, r64) = out[np.float32], out[np.float64]
+    assert RefinementSurface(Carpet("dry_sand", extent=(0, 0.5, 0, 0.5), cell=0.1),
+                             shape=2).dtype == np.float32
+    assert np.abs(z32 - z64).max() < 2e-8
+    assert f32 == pytest.approx(f64, rel=2e-6)
+    assert np.abs(r32 - r64).max() < 1e-6 * np.abs(r64).max()
 
 
 # -- stability -------------------------------------------------------------------------
@@ -640,7 +677,7 @@ def test_paper_configuration_runs_stably():
 def test_stiff_set_picks_substeps_and_stays_bounded():
     c = Carpet("dry_sand", extent=(0.0, 1.2, 0.0, 1.2), cell=0.1)
     stiff = RefinementParams(k_p=3000.0, z_p=0.05, k_c=1000.0, z_c=0.01)
-    s = RefinementSurface(c, shape=8, params=stiff, mass=3.3e-3)
+    s = Surface(c, shape=8, params=stiff, mass=3.3e-3)
     n_sub = s.substeps_for(PAPER_DT)
     assert n_sub > 5
     h = PAPER_DT / n_sub
@@ -664,7 +701,7 @@ def test_undamped_stiff_set_energy_bounded():
     the energy bounded (no drift)."""
     c = Carpet("dry_sand", extent=(0.0, 0.8, 0.0, 0.8), cell=0.1)
     p = RefinementParams(k_g=50.0, z_g=0.0, k_p=3000.0, z_p=0.0, k_c=0.0, z_c=0.0)
-    s = RefinementSurface(c, shape=4, params=p, mass=3.3e-3)
+    s = Surface(c, shape=4, params=p, mass=3.3e-3)
     c.state.u[2, -1] = -1.0
     rng = np.random.default_rng(4)
     s.state.x[:] = rng.uniform(-0.003, 0.003, s.shape)
@@ -684,7 +721,7 @@ def test_stability_bound_is_the_modes_bound():
     mode's exact one: just below it the top mode decays, just above it grows."""
     c = chain(16.0)
     p = RefinementParams(k_g=0.2, z_g=0.0, k_p=3.0, z_p=0.05, k_c=0.0, z_c=0.0)
-    s = RefinementSurface(c, shape=4, params=p, mass=2e-3)
+    s = Surface(c, shape=4, params=p, mass=2e-3)
     c.state.u[2, -1] = -1.0
     an = s.modes()
     assert s.dt_stable == pytest.approx(an.stable_dt(), rel=1e-12)
@@ -718,7 +755,7 @@ def test_action_reaction_exact(dims):
     # no ground link and no external force: only the carpet, the geoms and
     # the weight act
     p = RefinementParams(k_g=0.0, z_g=0.0, k_p=3.0, z_p=0.05, k_c=20.0, z_c=0.05)
-    s = RefinementSurface(c, shape=shape, params=p, mass=3e-3)
+    s = Surface(c, shape=shape, params=p, mass=3e-3)
     weight = p.load * s.model.n_masses
     s.state.x[:] += rng.uniform(-0.004, 0.004, s.shape)
     geoms = Geoms(np.array([G.CYLINDER, G.SPHERE, G.CAPSULE, G.ELLIPSOID]),
@@ -758,7 +795,7 @@ def test_reaction_goes_to_the_carpet():
     """The reaction added to the carpet's f_ext presses the carpet down."""
     c = Carpet("dry_sand", extent=(0.0, 0.5, 0.0, 0.5), cell=0.1)
     p = RefinementParams(k_c=50.0, weight=0.2)
-    s = RefinementSurface(c, shape=4, params=p)
+    s = Surface(c, shape=4, params=p)
     s.f_ext[:] = -0.01                                  # a load on top of the weight
     for _ in range(600):
         s.step(PAPER_DT)
@@ -774,7 +811,7 @@ def test_reaction_goes_to_the_carpet():
 
 def test_geometry_queries_and_state():
     c = Carpet("dry_sand", extent=(0.0, 2.7, 0.0, 1.0), cell=0.1)
-    s = RefinementSurface(c, shape=(31, 82))
+    s = Surface(c, shape=(31, 82))
     md = s.model
     assert md.x[0] == c.model.x[0] and md.x[-1] == c.model.x[-1]
     assert md.y[0] == c.model.y[0] and md.y[-1] == c.model.y[-1]
@@ -800,7 +837,7 @@ def test_geometry_queries_and_state():
     s.reset()
     assert np.all(s.state.x == 0.0) and s.state.time == 0.0
     # factor: every 3rd mass on a carpet mass
-    s3 = RefinementSurface(c, shape=3)
+    s3 = Surface(c, shape=3)
     assert s3.shape == (3 * (c.model.ny - 1) + 1, 3 * (c.model.nx - 1) + 1)
     assert np.allclose(s3.model.x[::3], c.model.x)
 
@@ -809,7 +846,7 @@ def test_seat_on_marked_carpet_and_common_rest_level():
     c = chain(2.0, 0.1)
     c.state.u[2, -1] = -0.02 * np.exp(-((c.model.x - 1.0) / 0.2) ** 2)
     p = RefinementParams(k_g=0.5, k_c=2.0)
-    s = RefinementSurface(c, shape=5, params=p, rest_level=-0.5)
+    s = Surface(c, shape=5, params=p, rest_level=-0.5)
     soil = c.height(s.model.x)
     # each mass at its own equilibrium: k_c (r_c - gap) = k_g (z + 0.5) + weight
     z = s.surface()[0]
@@ -818,7 +855,7 @@ def test_seat_on_marked_carpet_and_common_rest_level():
 
 def test_2d_surface_over_a_chain():
     c = chain(3.0, 0.1)
-    s = RefinementSurface(c, shape=(181,))
+    s = Surface(c, shape=(181,))
     assert s.shape == (1, 181)
     assert s.reaction_on_carpet.shape == (1, c.model.nx)
     assert s.height(np.array([0.0, 1.5])).shape == (2,)
@@ -854,7 +891,7 @@ def test_propose_follows_the_papers_rule(tmp_path):
     assert np.all(an.zeta[(an.lam > 0) & (an.lam < 0.5)] > 1.5)    # low modes over-damped
     # as stiff as one step per sample allows
     c = Carpet("dry_sand", extent=(0.0, 2.7, 0.0, 2.7), cell=0.1)
-    s = RefinementSurface(c, shape=shape, params=p, mass=mass)
+    s = Surface(c, shape=shape, params=p, mass=mass)
     assert s.substeps_for(dt) == 1
     assert dt > 0.75 * s.dt_stable
     # the paper's flavour: a lighter viscous environment, modes below lam_over over-damped
@@ -905,29 +942,32 @@ def test_bad_surface_input():
     c2 = chain(2.0, 0.1)
     for mass in (0.0, -1e-3, float("inf")):
         with pytest.raises(ValueError, match="mass"):
-            RefinementSurface(c3, shape=2, mass=mass)
+            Surface(c3, shape=2, mass=mass)
     with pytest.raises(ValueError, match="cover the carpet exactly"):
-        RefinementSurface(c3, shape=2, extent=(0.0, 0.9, 0.0, 1.0))
+        Surface(c3, shape=2, extent=(0.0, 0.9, 0.0, 1.0))
     with pytest.raises(ValueError, match="cover the carpet exactly"):
-        RefinementSurface(c2, shape=2, extent=(0.1, 2.0))
-    RefinementSurface(c3, shape=2, extent=(0.0, 1.0, 0.0, 1.0))          # exact is fine
+        Surface(c2, shape=2, extent=(0.1, 2.0))
+    Surface(c3, shape=2, extent=(0.0, 1.0, 0.0, 1.0))          # exact is fine
+    for dt in (np.float16, np.int64, "complex128"):
+        with pytest.raises(ValueError, match="dtype"):
+            RefinementSurface(c3, shape=2, dtype=dt)
     with pytest.raises(ValueError, match="coarser than the carpet"):
-        RefinementSurface(c3, shape=(5, 30))
+        Surface(c3, shape=(5, 30))
     with pytest.raises(ValueError, match="coarser than the carpet"):
-        RefinementSurface(c3, shape=(30, 5))
+        Surface(c3, shape=(30, 5))
     with pytest.raises(ValueError, match="1 x m along x"):
-        RefinementSurface(c2, shape=(3, 40))
+        Surface(c2, shape=(3, 40))
     with pytest.raises(ValueError, match="refinement factor"):
-        RefinementSurface(c3, shape=0)
+        Surface(c3, shape=0)
     with pytest.raises(ValueError, match="Carpet"):
-        RefinementSurface("dry_sand")
+        Surface("dry_sand")
     with pytest.raises(ValueError, match="RefinementParams"):
-        RefinementSurface(c3, params={"k_p": 3.0})
+        Surface(c3, params={"k_p": 3.0})
     with pytest.raises(ValueError, match="rest_level"):
-        RefinementSurface(c3, shape=2, rest_level=np.zeros((3, 3)))
+        Surface(c3, shape=2, rest_level=np.zeros((3, 3)))
     with pytest.raises(ValueError, match="mass="):
-        RefinementSurface(c3, shape=2, params=RefinementParams(k_p=0.0, k_g=0.0))
-    s = RefinementSurface(c3, shape=2)
+        Surface(c3, shape=2, params=RefinementParams(k_p=0.0, k_g=0.0))
+    s = Surface(c3, shape=2)
     with pytest.raises(ValueError, match="stability bound"):
         s.step(1.0, substeps=1)
     with pytest.raises(ValueError, match="dt"):
