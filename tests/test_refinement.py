@@ -987,3 +987,41 @@ def test_bad_surface_input():
         M.laplacian((100, 100))
     with pytest.raises(ValueError, match="unknown RefinementParams field"):
         RefinementParams().replace(k_q=1.0)
+
+
+def test_coupled_rover_leaves_traces_on_the_surface():
+    """The paper's scene (Fig. 15): rover4 drives over a 28 x 28 carpet with
+    the 175 x 175 surface at 150 Hz; behind it the surface lies in the
+    carpet's ruts (its weight keeps it on the soil), away from them it stays
+    at rest, and the chassis never reaches the soil."""
+    import mujoco
+    from mjsoil import rovers
+    from mjsoil.controllers import make
+    from mjsoil.coupler import attach
+    m = rovers.load_model("rover4")
+    m.opt.timestep = 1.0 / 600.0
+    d = mujoco.MjData(m)
+    d.qpos[0] = -0.8
+    mujoco.mj_forward(m, d)
+    # carpet rows under the wheels' mid-planes (y = +-0.3 m): one 0.1 m row per wheel
+    soil = attach(m, d, preset="dry_sand", extent=(-1.35, 1.35, -1.30, 1.40), cell=0.1,
+                  refinement=dict(shape=(175, 175), rate=150.0))
+    ctrl = make("constant_drive", m, throttle=0.6)
+    for _ in range(int(2.0 / m.opt.timestep)):
+        d.ctrl[:] = ctrl(d.time, m, d)
+        soil.step()
+    r, c = soil.refinement, soil.carpet
+    assert d.qpos[0] > 0.0                                       # it drove
+    chassis = soil.geom_names().index("chassis_geom")
+    assert np.all(r.geom_force[chassis] == 0.0)
+    z = r.surface() - r.model.z0                                  # below its rest level: < 0
+    md = r.model
+    j = int(np.argmin(np.abs(md.y - 0.3)))
+    behind = (md.x > -1.0) & (md.x < d.qpos[0] - 0.6)              # the rear wheels' passage
+    sink = c.height(md.x[behind], np.full(behind.sum(), 0.3)) - c.model.rest_z[-1].max()
+    assert np.all(sink < -0.01)                                   # the carpet's rut: > 1 cm
+    # the surface lies in it, filtered (measured: 74-78 % of the carpet's
+    # depth; without its weight -5..+8 %, no trace)
+    assert np.all(z[j, behind] < 0.5 * sink)
+    far = np.abs(md.y) > 0.8
+    assert np.abs(z[far]).max() < 1e-4                            # at rest away (1.7e-6 m)
