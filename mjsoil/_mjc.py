@@ -94,7 +94,7 @@ def call_clock(typingctx, fptr, clock_id, ts):
     return sig, codegen
 
 
-@njit
+@njit(forceinline=True)
 def now(clock, ts):
     """Monotonic time [s]; ``clock`` the address of ``clock_gettime`` (0:
     none, the time reads 0), ``ts`` an int64 (2,) scratch array."""

@@ -42,6 +42,9 @@ from .carpet import Carpet, SoilDivergenceError, SAFETY, carpet_region
 # the contact passes' arrays never overlap either: compiled like the carpet's
 # kernel, without run-time overlap checks
 from ._carpet_kernel import _PIPELINE
+# The step's helpers are forceinline (LLVM inlines them into _soil_step): a
+# call to a separate numba function costs its array arguments' reference
+# counts and an error check per call, more than the helper's own work here.
 
 _U = np.uint64        # unsigned grid indices: no negative-index wrap-around checks
 
@@ -65,7 +68,7 @@ BADQVEL = int(mujoco.mjtWarning.mjWARN_BADQVEL)
 BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 
 
-@njit(**_PIPELINE)
+@njit(forceinline=True, **_PIPELINE)
 def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                      rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, h,
                      dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox):
@@ -203,7 +206,7 @@ def _surely_outside(t, s0, s1, s2, px, py, pz):
     return False
 
 
-@njit(**_PIPELINE)
+@njit(forceinline=True, **_PIPELINE)
 def _contact_reaction(grect, gbody, xipos, x, y, rest_top, ux, uy, uz,
                       cgeom, cn, fc, ft, dbest, wrench_body, wrench_geom, soil_force):
     """Sum, with opposite sign, every contact force applied to the soil into
@@ -247,7 +250,7 @@ def _index_range(lo, hi, o, step, n):
     return max(a, 0), min(b, n)
 
 
-@njit
+@njit(forceinline=True)
 def _footprints(gtype, gsize, grb, gpos, gmat, gvel, reach_t, x0, y0, dx, dy, nx, ny,
                 zmax_soil, rest_top, uz, grect):
     """``grect`` (G, 4): the grid cells (rows j0:j1, columns i0:i1) each geom
@@ -257,7 +260,15 @@ def _footprints(gtype, gsize, grb, gpos, gmat, gvel, reach_t, x0, y0, dx, dy, nx
     the soil."""
     for g in range(gtype.shape[0]):
         grect[g, 0] = 0; grect[g, 1] = 0; grect[g, 2] = 0; grect[g, 3] = 0
-        xmin, xmax, ymin, ymax, zmin, zmax = G.aabb(gtype[g], gsize[g], gpos[g], gmat[g])
+        # the world bounding box (G.aabb, on scalars: no array views)
+        t = gtype[g]
+        s0, s1, s2 = gsize[g, 0], gsize[g, 1], gsize[g, 2]
+        ex = G._extent(t, s0, s1, s2, gmat[g, 0], gmat[g, 1], gmat[g, 2])
+        ey = G._extent(t, s0, s1, s2, gmat[g, 3], gmat[g, 4], gmat[g, 5])
+        ez = G._extent(t, s0, s1, s2, gmat[g, 6], gmat[g, 7], gmat[g, 8])
+        xmin, xmax = gpos[g, 0] - ex, gpos[g, 0] + ex
+        ymin, ymax = gpos[g, 1] - ey, gpos[g, 1] + ey
+        zmin, zmax = gpos[g, 2] - ez, gpos[g, 2] + ez
         grow = reach_t * (abs(gvel[g, 0]) + abs(gvel[g, 1]) + abs(gvel[g, 2]))
         if zmin - grow > zmax_soil:
             continue
@@ -288,7 +299,7 @@ def _footprints(gtype, gsize, grb, gpos, gmat, gvel, reach_t, x0, y0, dx, dy, nx
         grect[g, 0] = j0; grect[g, 1] = j1; grect[g, 2] = i0; grect[g, 3] = i1
 
 
-@njit
+@njit(forceinline=True)
 def _line_speed(vel, j0, j1, i0, i1):
     """The fastest mass (|vx| + |vy| + |vz| [m/s], any layer) of the grid
     cells rows j0:j1, columns i0:i1 (one row or one column of cells)."""
@@ -301,7 +312,7 @@ def _line_speed(vel, j0, j1, i0, i1):
     return best
 
 
-@njit
+@njit(forceinline=True)
 def _domains(cbox, gdom, vel, mmin, mmax, wake, ny, nx, rects):
     """Active domains ``rects``: the masses in contact (each geom's contact
     box ``cbox``) plus a margin, merged where they overlap. Only they are
@@ -348,7 +359,8 @@ def _domains(cbox, gdom, vel, mmin, mmax, wake, ny, nx, rects):
                         and rects[a, 2] < rects[b, 3] and rects[b, 2] < rects[a, 3]):
                     rects[a, 0] = min(rects[a, 0], rects[b, 0]); rects[a, 1] = max(rects[a, 1], rects[b, 1])
                     rects[a, 2] = min(rects[a, 2], rects[b, 2]); rects[a, 3] = max(rects[a, 3], rects[b, 3])
-                    rects[b, :] = rects[n - 1, :]
+                    for c in range(4):
+                        rects[b, c] = rects[n - 1, c]
                     n -= 1
                     merged = True
                     break
@@ -357,7 +369,7 @@ def _domains(cbox, gdom, vel, mmin, mmax, wake, ny, nx, rects):
     return n
 
 
-@njit
+@njit(forceinline=True)
 def _clear_stale(old, new, ck, cgeom, st, ft, fext, bias):
     """Masses that left every footprint lose their contact state."""
     for r in range(old.shape[0]):
@@ -407,7 +419,7 @@ def point_velocity(cvel, subtree_com, b, r, px, py, pz):
             cvel[b, 5] + wx * ry - wy * rx, wx, wy, wz)
 
 
-@njit
+@njit(forceinline=True)
 def _geom_state(gids, gbody, rootid, geom_xpos, geom_xmat, cvel, subtree_com,
                 gpos, gmat, gvel, gomg):
     """Pose and velocity of each soil geom from MuJoCo's arrays after
@@ -556,7 +568,7 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
     return bad
 
 
-@njit
+@njit(forceinline=True)
 def _scale(a, f):
     """``a`` (n, k) times ``f`` in place (0: cleared)."""
     for r in range(a.shape[0]):

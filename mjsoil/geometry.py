@@ -50,12 +50,12 @@ BOX = 6
 INF = math.inf
 
 
-@njit
+@njit(forceinline=True)
 def _sgn(x):
     return 1.0 if x >= 0.0 else -1.0
 
 
-@njit
+@njit(forceinline=True)
 def sdf_local(gtype, s0, s1, s2, px, py, pz):
     """Signed distance and outward unit normal of local point p: (d, nx, ny, nz)."""
     if gtype == SPHERE:
@@ -218,7 +218,7 @@ def bottom_z(gtype, size, pos, mat, x, y):
     return pos[2] + lo if lo <= hi else INF
 
 
-@njit
+@njit(forceinline=True)
 def _extent(gtype, s0, s1, s2, r0, r1, r2):
     """Half-extent along the world axis whose row of R is (r0, r1, r2)."""
     if gtype == SPHERE:
