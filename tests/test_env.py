@@ -357,3 +357,17 @@ def test_bad_actions_raise_value_error(env):
         env.step(np.array([0.0, np.inf, 0.0, 0.0]))
     obs, *_ = env.step(np.full(4, 7.0))           # finite but out of range: clipped
     assert np.all(np.isfinite(obs))
+
+
+def test_near_rigid_soil_needs_the_smaller_step_it_is_told():
+    """On the near-rigid preset the explicit soil forces are unstable at the
+    env's 2.5 ms step: reset says so and names the fix, and with it the
+    rover drives as on hard ground."""
+    with pytest.raises(RuntimeError, match="timestep=0.001"):
+        LooseSoilRoverEnv(**SMALL, soil="rigid").reset(seed=0)
+    e = LooseSoilRoverEnv(**SMALL, soil="rigid", timestep=0.001)
+    e.reset(seed=0)
+    x0 = e.data.qpos[0]
+    for _ in range(20):
+        obs, r, term, trunc, info = e.step(np.ones(e.action_space.shape))
+    assert e.data.qpos[0] - x0 > 0.3 and info["sinkage_max"] < 0.003

@@ -656,7 +656,10 @@ class LooseSoilRoverEnv(gym.Env):
         try:
             self.soil.step(n_settle)
         except SoilDivergenceError as e:
-            raise RuntimeError(f"the rover did not come to rest on the soil at reset: {e}") from e
+            raise RuntimeError(
+                f"the rover did not come to rest on the soil at reset: {e}. In this env, give "
+                f"a smaller physics step with timestep= (now {m.opt.timestep} s; e.g. "
+                f"timestep=0.001 for the near-rigid presets)") from e
         self.soil.timers.reset()
         self._weight = float(m.body_subtreemass[self.info.root_body_id]) * float(-m.opt.gravity[2])
         self._force = self._wheel_forces_now()
