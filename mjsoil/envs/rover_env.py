@@ -316,7 +316,7 @@ class LooseSoilRoverEnv(gym.Env):
         whose MJCF says 2 ms, the reference step of the rollouts and
         benchmarks; a user's MJCF keeps its own. At 2.5 ms traverse gives
         the same distance to 0.2 % and the same sinkage to 1 % as at 2 ms,
-        for 20 % less time per env step (docs/rl.md).
+        for 18 % less time per env step (docs/rl.md).
     cell : soil grid spacing [m], 0.01 .. 0.05 (default 0.025).
     refinement : add the paper's refinement surface (§6) between the carpet
         and the rover, passed through to :func:`mjsoil.coupler.attach`
