@@ -993,8 +993,9 @@ class RefinementSurface:
     node on each axis; ``extent``, if given, must be that span, and a shape
     coarser than the carpet is refused. ``params``: :class:`RefinementParams`
     (default the paper's set). ``mass`` [kg] per mass (default
-    :func:`default_mass`). ``rest_level``: None (the carpet's rest surface
-    plus ``r_c``), a world height [m], or an (n, m) array. ``dtype``: the
+    :func:`default_mass`). ``rest_level``: None (where a mass rests on the
+    undeformed carpet under its weight: its rest surface plus ``r_c - weight
+    / k_c``), a world height [m], or an (n, m) array. ``dtype``: the
     precision of the masses' state and of the step's arithmetic: float32
     (default: the surface is a filter for what is seen, and float32 runs the
     paper's scene ~30 % faster; its heights stay within ~5e-9 m of float64's
