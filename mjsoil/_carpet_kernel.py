@@ -33,7 +33,10 @@ are. Plastic offsets and compaction are written only where they change.
 The kernel's arrays are declared non-overlapping (:class:`_NoAlias`), so
 the loops vectorise without run-time overlap checks between the arrays:
 a row costs little set-up, and the narrow domains around a wheel vectorise
-too. Arrays are indexed in place; helpers take and return scalars and are
+too. The kernel checks once that the arrays' shapes agree: the loops then
+compute one row offset for all of them, not one per array (thirty offsets
+do not fit in registers; their spills and reloads were most of a narrow
+row's cost). Arrays are indexed in place; helpers take and return scalars and are
 inlined. The kernel is one compiled function with one exit, so that numba's
 reference counts on its thirty arrays are pruned: called from another numba
 function (the MuJoCo coupler) a step costs tens of nanoseconds plus its
@@ -60,6 +63,9 @@ C_KPX, C_KPY, C_HCAPX, C_HCAPY = 13, 14, 15, 16
 C_GAMV, C_GAMH, C_DIG, C_N, C_S0, C_EXPO, C_VMAX = 17, 18, 19, 20, 21, 22, 23
 C_FLAT = 24       # 1 if every rest normal is (0, 0, 1): flat ground, no normals to read
 N_CONST = 25
+
+#: carpet_region's answer when its arrays' shapes do not match (nothing stepped)
+BAD_SHAPES = -2
 
 # mark of a node whose parent link yields or slips, in the row buffer of
 # normal damping factors (which are positive, or negated by the fix-up)
@@ -205,7 +211,8 @@ def _move(uz0, qx, qy, qz, fl, rock, h):
 def carpet_region(h, cs, j0, j1, i0, i1, diag):
     """Advance the carpet by ``h`` seconds. Returns -1 if every velocity
     stayed finite and below ``c[C_VMAX]``, else the flat index (layer, row,
-    column) of the first node that diverged.
+    column) of the first node that diverged; :data:`BAD_SHAPES` (and steps
+    nothing) if the arrays' shapes do not match as documented below.
 
     Only rows ``j0:j1`` and columns ``i0:i1`` are stepped (an active domain;
     the rest sleeps, and the domain's border is a free edge).
@@ -278,7 +285,22 @@ def carpet_region(h, cs, j0, j1, i0, i1, diag):
     # the active domain (indices known non-negative, so that loops vectorise)
     j0 = max(j0, 0); j1 = min(j1, ny)
     i0 = max(i0, 0); i1 = min(i1, nx)
-    if j0 < j1 and i0 < i1:                      # one exit (see Speed above)
+    # every node array has the shape of uz, every surface array that of one of
+    # its layers (Carpet.kernel_args makes them so). Tested here, the compiler
+    # knows it in the loops: one offset per row serves all the arrays, instead
+    # of one per array, held in registers and mostly spilled to the stack
+    # (the larger part of a narrow row's fixed cost)
+    sh = uz.shape
+    s2 = (ny, nx)
+    shaped = (u.shape[1:] == sh and vel.shape[1:] == sh and cap.shape == sh
+              and floor.shape == sh and S.shape == sh and H.shape == sh and E.shape == sh
+              and slip.shape == sh and px.shape == sh and py.shape == sh and hx.shape == sh
+              and hy.shape == sh and nrm.shape[1:] == s2 and fext.shape[1:] == s2
+              and cn.shape[1:] == s2 and ck.shape == s2 and cc.shape == s2
+              and cpen.shape == s2 and cvn.shape == s2 and fc.shape == s2)
+    if not shaped:
+        bad = BAD_SHAPES
+    if shaped and j0 < j1 and i0 < i1:           # one exit (see Speed above)
         ui0 = np.uint64(i0); ui1 = np.uint64(i1)
         uix1 = np.uint64(i1 - 1)                 # x-links (i, i+1) for i < i1 - 1
         # bufc: forces on the row (planes 0-2), anchor damping factors (3, 4).

@@ -37,6 +37,17 @@ def _cache_dir() -> str:
 
 numba.config.CACHE_DIR = _cache_dir()
 
+try:    # numba's option to compile a function without reference counting
+    from numba.core.cpu import CPUTargetOptions as _CPU
+    _HAS_NO_NRT = hasattr(_CPU, "_nrt")
+except ImportError:     # pragma: no cover
+    _HAS_NO_NRT = False
+#: ``njit(**NO_REFCOUNT)`` for functions that allocate nothing and only borrow
+#: arrays their caller keeps alive: numba then counts no references (an
+#: underscore option, not a stable API; without it the plain compile, same
+#: results, slower)
+NO_REFCOUNT = {"_nrt": False} if _HAS_NO_NRT else {}
+
 
 def njit(*args, **kwargs):
     """``numba.njit`` with the package policy (kwargs override it)."""

@@ -322,7 +322,7 @@ class Carpet:
         # the kernel adds the world's force of the step to world_force
         bad = K.carpet_region(h, self.kernel_args(), 0, m.ny, 0, m.nx, self.world_force)
         self.state.time += h
-        if bad >= 0:
+        if bad >= 0 or bad == K.BAD_SHAPES:
             self._diverged(bad, h)
 
     def kernel_args(self) -> tuple:
@@ -341,10 +341,12 @@ class Carpet:
         diag = np.zeros(3)
         bad = carpet_region(h, self.kernel_args(), j0, j1, i0, i1, diag)
         self.world_force += diag
-        if bad >= 0:
+        if bad >= 0 or bad == K.BAD_SHAPES:
             self._diverged(bad, h)
 
     def _diverged(self, flat: int, h: float):
+        if flat == K.BAD_SHAPES:        # (kernel_args' arrays always match)
+            raise ValueError("carpet_region: the carpet's arrays have mismatched shapes")
         m = self.model
         l, rem = divmod(flat, m.ny * m.nx)
         j, i = divmod(rem, m.nx)

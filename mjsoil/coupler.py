@@ -37,7 +37,7 @@ from . import geometry as G
 from . import presets as _presets
 from . import terrain as _terrain
 from . import _mjc
-from ._numba import njit
+from ._numba import NO_REFCOUNT, njit
 from .carpet import Carpet, SoilDivergenceError, SAFETY, carpet_region
 # the contact passes' arrays never overlap either: compiled like the carpet's
 # kernel, without run-time overlap checks
@@ -470,7 +470,12 @@ I_SUB, I_MARGIN, I_CHAIN, I_BIAS, I_NRECT, I_HAVE, I_MMAX = 0, 1, 2, 3, 4, 5, 6
 OK, SOIL_DIVERGED, MUJOCO_BAD, SOIL_GAVE_ENERGY = 0, 1, 2, 3
 
 
-@njit
+# _soil_step and _run allocate nothing: they only borrow arrays that the
+# SoilCoupling holds for as long as it lives. Compiled without numba's
+# reference counting (``NO_REFCOUNT``), they skip the ~130 atomic increments
+# and decrements of their tuples' arrays per physics step that numba's
+# pruning leaves in code of this shape (~1.5 us a step).
+@njit(**NO_REFCOUNT)
 def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
     """The soil's part of one physics step (DESIGN §3), after ``mj_step1``:
     geom poses, footprints and active domains, then ``substeps`` times
@@ -587,7 +592,7 @@ def _bad_state(warn, warn_seen):
     return -1
 
 
-@njit
+@njit(**NO_REFCOUNT)               # (no reference counts: see _soil_step)
 def _run(n, do_step1, do_step2, step1, step2, mptr, dptr, clock, ts,
          cs, x, y, rest_top, geo, mjd, work, par, ipar, acc):
     """``n`` physics steps: ``mj_step1`` -> soil -> ``mj_step2`` each, all in

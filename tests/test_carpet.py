@@ -334,6 +334,22 @@ def test_unstable_step_raises_divergence_error_with_position():
     assert x == pytest.approx(soil.model.x[i], abs=1e-3)
 
 
+def test_kernel_refuses_arrays_of_mismatched_shapes():
+    # the kernel relies on every node array having uz's shape (one row offset
+    # for all): arrays that disagree step nothing and are reported
+    soil = _random_elastic_carpet(seed=3)
+    cs = list(soil.kernel_args())
+    m = soil.model
+    before = soil.state.u.copy()
+    nl, ny, nx = soil.state.S.shape
+    cs[9] = np.zeros((nl, ny, nx + 1))             # S, one column too many
+    bad = carpet_region(0.1 * soil.dt_stable, tuple(cs), 0, m.ny, 0, m.nx, np.zeros(3))
+    assert bad == K.BAD_SHAPES
+    np.testing.assert_array_equal(soil.state.u, before)
+    with pytest.raises(ValueError, match="mismatched shapes"):
+        soil._diverged(bad, 0.1 * soil.dt_stable)
+
+
 # --- the substratum --------------------------------------------------------------------
 
 def test_floor_stops_the_surface_at_the_substratum():
