@@ -36,8 +36,8 @@ a row costs little set-up, and the narrow domains around a wheel vectorise
 too. The kernel checks once that the arrays' shapes agree: the loops then
 compute one row offset for all of them, not one per array (thirty offsets
 do not fit in registers; their spills and reloads were most of a narrow
-row's cost). Arrays are indexed in place; helpers take and return scalars and are
-inlined. The kernel is one compiled function with one exit, so that numba's
+row's cost). Arrays are indexed in place; helpers take and return scalars
+and are inlined. The kernel is one compiled function with one exit, so that numba's
 reference counts on its thirty arrays are pruned: called from another numba
 function (the MuJoCo coupler) a step costs tens of nanoseconds plus its
 work. On flat ground (``C_FLAT``) the parent links read no normals, and a

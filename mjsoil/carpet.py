@@ -322,8 +322,7 @@ class Carpet:
         # the kernel adds the world's force of the step to world_force
         bad = K.carpet_region(h, self.kernel_args(), 0, m.ny, 0, m.nx, self.world_force)
         self.state.time += h
-        if bad >= 0 or bad == K.BAD_SHAPES:
-            self._diverged(bad, h)
+        self._check(bad, h)
 
     def kernel_args(self) -> tuple:
         """The arrays :func:`carpet_region` works on (views, not copies)."""
@@ -341,12 +340,22 @@ class Carpet:
         diag = np.zeros(3)
         bad = carpet_region(h, self.kernel_args(), j0, j1, i0, i1, diag)
         self.world_force += diag
-        if bad >= 0 or bad == K.BAD_SHAPES:
+        self._check(bad, h)
+
+    def _check(self, bad: int, h: float) -> None:
+        """Raise for what the kernel reported: arrays of mismatched shapes
+        (e.g. an ``f_ext`` replaced by one of another shape), or a mass that
+        diverged (flat index ``bad`` >= 0)."""
+        if bad == K.BAD_SHAPES:
+            m = self.model
+            raise ValueError(f"carpet_region: the carpet's arrays have mismatched shapes "
+                             f"(node arrays {self.state.S.shape}, surface arrays "
+                             f"{(m.ny, m.nx)}, f_ext (3, {m.ny}, {m.nx}); f_ext is "
+                             f"{self.f_ext.shape})")
+        if bad >= 0:
             self._diverged(bad, h)
 
     def _diverged(self, flat: int, h: float):
-        if flat == K.BAD_SHAPES:        # (kernel_args' arrays always match)
-            raise ValueError("carpet_region: the carpet's arrays have mismatched shapes")
         m = self.model
         l, rem = divmod(flat, m.ny * m.nx)
         j, i = divmod(rem, m.nx)

@@ -42,9 +42,10 @@ from .carpet import Carpet, SoilDivergenceError, SAFETY, carpet_region
 # the contact passes' arrays never overlap either: compiled like the carpet's
 # kernel, without run-time overlap checks
 from ._carpet_kernel import _PIPELINE
+
 # The step's helpers are forceinline (LLVM inlines them into _soil_step): a
-# call to a separate numba function costs its array arguments' reference
-# counts and an error check per call, more than the helper's own work here.
+# call to a separate numba function costs an error check per call, more than
+# the helper's own work here.
 
 _U = np.uint64        # unsigned grid indices: no negative-index wrap-around checks
 

@@ -48,8 +48,9 @@ refinement's columns (:func:`carpet_rows`), and along y inside the row
 loop; the x interpolation is kept between steps and redone only for the
 carpet rows that changed (:func:`carpet_rows_changed`: soil at rest, most of
 the carpet outside the vehicle's domains, costs a comparison). The carpet's
-push on each mass is spread onto the carpet rows in the same loop. The geoms' undersides are evaluated once per step over their
-footprints, as flat lists of entries (:func:`geom_fill`), and only for geoms
+push on each mass is spread onto the carpet rows in the same loop. The
+geoms' undersides are evaluated once per step over their footprints, as
+flat lists of entries (:func:`geom_fill`), and only for geoms
 that can reach the surface within the step; the hot loops are branch-free
 over a row, with unsigned indices, so that they vectorise. The external
 force ``f_ext`` is read only once it has been handed out, and the carpet's

@@ -346,8 +346,9 @@ def test_kernel_refuses_arrays_of_mismatched_shapes():
     bad = carpet_region(0.1 * soil.dt_stable, tuple(cs), 0, m.ny, 0, m.nx, np.zeros(3))
     assert bad == K.BAD_SHAPES
     np.testing.assert_array_equal(soil.state.u, before)
+    soil.f_ext = np.zeros((3, m.ny, m.nx + 1))      # through the public step too
     with pytest.raises(ValueError, match="mismatched shapes"):
-        soil._diverged(bad, 0.1 * soil.dt_stable)
+        soil.step(0.1 * soil.dt_stable)
 
 
 # --- the substratum --------------------------------------------------------------------

@@ -120,6 +120,31 @@ _LIMITS = {  # (lo, lo_open, hi, hi_open)
 _V_EPS = 0.05   # [m/s] speed below which slip is not meaningful
 
 
+@njit(inline="always")
+def _bilinear_at(z, x0, dx, nx, y0, dy, ny, x, y):
+    """Bilinear lookup in grid ``z`` (ny, nx) at the point (x, y), clamped to
+    the grid; a single row (2D chain) is interpolated along x only."""
+    fx = min(max((x - x0) / dx, 0.0), nx - 1.000001)
+    i0 = int(fx)
+    tx = fx - i0
+    if ny == 1:
+        return z[0, i0] * (1 - tx) + z[0, i0 + 1] * tx
+    fy = min(max((y - y0) / dy, 0.0), ny - 1.000001)
+    j0 = int(fy)
+    ty = fy - j0
+    return ((z[j0, i0] * (1 - tx) + z[j0, i0 + 1] * tx) * (1 - ty)
+            + (z[j0 + 1, i0] * (1 - tx) + z[j0 + 1, i0 + 1] * tx) * ty)
+
+
+@njit
+def _bilinear(z, x0, dx, nx, y0, dy, ny, x, y):
+    """:func:`_bilinear_at` at the points ``x, y`` (arrays of one shape)."""
+    out = np.empty(x.shape[0])
+    for k in range(x.shape[0]):
+        out[k] = _bilinear_at(z, x0, dx, nx, y0, dy, ny, x[k], y[k])
+    return out
+
+
 @njit
 def _wheel_slip(cvel, xpos, subtree_com, rootid, xaxis, qvel, wb, wj, wv, radius, eps, spin,
                 slip):
@@ -151,15 +176,7 @@ def _obs_base(out, xpos, xmat, xipos, ximat, cvel, subtree_com, root, goal_x, st
     ``mj_objectVelocity`` gives it with ``flg_local``, from ``cvel`` about its
     tree's centre of mass."""
     px, py, pz = xpos[root, 0], xpos[root, 1], xpos[root, 2]
-    fx = min(max((px - x0) / dx, 0.0), nx - 1.000001)
-    i0 = int(fx); tx = fx - i0
-    if ny == 1:
-        zr = rest[0, i0] * (1 - tx) + rest[0, i0 + 1] * tx
-    else:
-        fy = min(max((py - y0) / dy, 0.0), ny - 1.000001)
-        j0 = int(fy); ty = fy - j0
-        zr = ((rest[j0, i0] * (1 - tx) + rest[j0, i0 + 1] * tx) * (1 - ty)
-              + (rest[j0 + 1, i0] * (1 - tx) + rest[j0 + 1, i0 + 1] * tx) * ty)
+    zr = _bilinear_at(rest, x0, dx, nx, y0, dy, ny, px, py)
     R = xmat[root]
     vx, vy, vz, wx, wy, wz = point_velocity(cvel, subtree_com, root, root, xipos[root, 0],
                                             xipos[root, 1], xipos[root, 2])
@@ -265,22 +282,6 @@ def _check_randomize(randomize) -> dict:
                              f"{lb}{a}, {b}{rb} ({RANDOMIZE_KEYS[key]})")
         out[key] = (lo, hi)
     return out
-
-
-def _bilinear(z, x0, dx, nx, y0, dy, ny, x, y):
-    """Bilinear lookup in grid ``z`` (ny, nx) at points x, y (clamped); a
-    single row (2D chain) is interpolated along x only."""
-    fx = np.clip((np.asarray(x, float) - x0) / dx, 0.0, nx - 1.000001)
-    i0 = fx.astype(np.intp)
-    tx = fx - i0
-    if ny == 1:
-        row = z[0]
-        return row[i0] * (1 - tx) + row[i0 + 1] * tx
-    fy = np.clip((np.asarray(y, float) - y0) / dy, 0.0, ny - 1.000001)
-    j0 = fy.astype(np.intp)
-    ty = fy - j0
-    return ((z[j0, i0] * (1 - tx) + z[j0, i0 + 1] * tx) * (1 - ty)
-            + (z[j0 + 1, i0] * (1 - tx) + z[j0 + 1, i0 + 1] * tx) * ty)
 
 
 class _Rough:
