@@ -18,8 +18,9 @@ PKG = ROOT / "mjsoil"
 #: each layer, with the layers it may import (DESIGN.md §6); the ground floor
 #: is the package's top-level modules
 LAYERS = {
-    "envs": {"tools", "cosim", "surface", "grains", "soil", "vehicles", ""},
-    "tools": {"cosim", "surface", "grains", "soil", "vehicles", ""},
+    "envs": {"tools", "validation", "cosim", "surface", "grains", "soil", "vehicles", ""},
+    "tools": {"validation", "cosim", "surface", "grains", "soil", "vehicles", ""},
+    "validation": {"cosim", "surface", "grains", "soil", "vehicles", ""},
     "cosim": {"surface", "grains", "soil", ""},
     "surface": {"soil", ""},
     "grains": {"soil", ""},
