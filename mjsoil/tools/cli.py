@@ -16,6 +16,10 @@ Commands:
     the modal analysis of a refinement surface (paper §7.2c,
     :mod:`mjsoil.surface.modes`): a table of its modes; with ``--out``,
     writes ``modes.png``.
+``study``
+    a sweep over vehicle designs, controls, soils and obstacles from a study
+    file, run on Ray; writes ``results.csv`` (resumable), ``success_map.png``
+    and ``energy.png`` (see :mod:`mjsoil.tools.study`).
 ``balltest``
     the ball experiment on the particle agglomerates (paper §4.2,
     :mod:`mjsoil.tools.balltest`): a MuJoCo ball of increasing load on each
@@ -270,6 +274,27 @@ def _cmd_balltest(args) -> int:
     return 0
 
 
+# --------------------------------------------------------------------- study
+def _cmd_study(args) -> int:
+    from . import study
+    try:
+        spec = study.load(args.file)
+        if args.workers is not None and args.workers < 1:
+            raise ValueError(f"--workers = {args.workers} is invalid: at least 1")
+    except (OSError, ValueError) as e:
+        return _err("mjsoil study", str(e))
+    out = pathlib.Path(args.out or f"out/study/{spec.name}")
+    try:
+        rows = study.run_study(spec, out, address=args.address, workers=args.workers)
+    except ValueError as e:
+        return _err("mjsoil study", str(e))
+    ok = sum(r["success"] == "True" for r in rows)
+    print(f"{spec.name}: {len(rows)} runs, {ok} reached the goal")
+    _wrote([out / "results.csv", *(out / f for f in ("success_map.png", "energy.png")
+                                    if (out / f).exists())])
+    return 0
+
+
 # -------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     from .. import __version__
@@ -371,6 +396,22 @@ def build_parser() -> argparse.ArgumentParser:
                     help="agglomerates to test (default all three)")
     bt.add_argument("--seed", type=int, default=0, help="seed of the beds' grain mix")
     bt.set_defaults(func=_cmd_balltest)
+
+    st = sub.add_parser("study", help="a sweep over designs, controls, soils and obstacles, "
+                                      "on Ray (paper §5.3)",
+                        description="Run every combination of a study file's grid (TOML or "
+                                    "YAML, see mjsoil.tools.study) as Ray tasks; append each "
+                                    "run to results.csv in --out (a rerun resumes), then draw "
+                                    "success_map.png and energy.png.")
+    st.add_argument("file", help="the study file (.toml, .yaml)")
+    st.add_argument("--out", default=None, metavar="FOLDER",
+                    help="output folder, created if missing (default out/study/<name>)")
+    st.add_argument("--address", default=None,
+                    help="a Ray cluster to run on (e.g. auto or ray://HEAD:10001); default: "
+                         "a local Ray on this machine")
+    st.add_argument("--workers", type=int, default=None,
+                    help="CPUs of the local Ray (default: all cores)")
+    st.set_defaults(func=_cmd_study)
     return p
 
 

@@ -372,8 +372,9 @@ def _add_grousers(w: _Wheel, n: int, treads: list[tuple[ET.Element, float, float
             "size": _fmt(*half), "mass": _fmt(mass), **attrs})
 
 
-def _make_deformable(w: _Wheel, k: int) -> list[tuple[ET.Element, float, float]]:
-    """Replace the rigid tyre by a hub rim plus k tread bodies on radial slides."""
+def _make_deformable(w: _Wheel, k: int, stiffness: float) -> list[tuple[ET.Element, float, float]]:
+    """Replace the rigid tyre by a hub rim plus k tread bodies on radial slides;
+    ``stiffness`` [N/m] is the radial spring of one tread at 14 treads (see TYRE)."""
     tt = TYRE["thickness"]
     travel = min(TYRE["travel"], 0.2 * w.radius)
     r_hub = w.radius - tt - travel - 0.005
@@ -381,7 +382,7 @@ def _make_deformable(w: _Wheel, k: int) -> list[tuple[ET.Element, float, float]]
         raise ValueError(f"wheel {w.name!r} (radius {w.radius} m) is too small for a deformable tyre")
     m_hub = TYRE["hub_fraction"] * w.mass
     m_t = (1.0 - TYRE["hub_fraction"]) * w.mass / k
-    k_t = TYRE["stiffness"] * 14.0 / k
+    k_t = stiffness * 14.0 / k
     c_t = 2.0 * TYRE["damping_ratio"] * math.sqrt(k_t * m_t)
     rc = w.radius - tt / 2
     half_t = rc * math.tan(math.pi / k)
@@ -482,7 +483,8 @@ def _add_world(root: ET.Element, floor: bool, obstacles: Sequence[Mapping[str, A
 # ------------------------------------------------------------------------ loading
 def load_xml(name_or_path: str | pathlib.Path, grousers: bool = False, tires: str = "rigid",
              n_grousers: int = 12, n_treads: int = 14, floor: bool = False,
-             obstacles: Iterable[Mapping[str, Any]] = ()) -> str:
+             obstacles: Iterable[Mapping[str, Any]] = (),
+             tyre_stiffness: float | None = None) -> str:
     """MJCF text of a rover with the requested options.
 
     Parameters
@@ -496,6 +498,9 @@ def load_xml(name_or_path: str | pathlib.Path, grousers: bool = False, tires: st
         ``n_treads`` tread blocks (``<wheel>_tread<i>``) on radial slide joints,
         spring and damper per :data:`TYRE`.
     n_grousers : >= 0. n_treads : >= 6.
+    tyre_stiffness : a deformable tyre's radial spring per tread at 14 treads
+        [N/m] (scaled by 14/n_treads, see :data:`TYRE`; default
+        ``TYRE["stiffness"]``); only with ``tires="deformable"``.
     floor : add a rigid ground plane named ``floor`` (z = 0, friction 0.8).
     obstacles : dicts ``{"type": "box"|"sphere"|"ellipsoid"|"cylinder"|"capsule",
         "pos": (x, y, z), "size": (...), ["euler"|"quat": ..., "rgba": ...,
@@ -504,6 +509,12 @@ def load_xml(name_or_path: str | pathlib.Path, grousers: bool = False, tires: st
     _v.choice("tires", tires, _TIRES)
     n_grousers = _v.positive_int("n_grousers", n_grousers, minimum=0)
     n_treads = _v.positive_int("n_treads", n_treads, minimum=6)
+    if tyre_stiffness is not None:
+        tyre_stiffness = _v.positive("tyre_stiffness", tyre_stiffness, "N/m")
+        if tires != "deformable":
+            raise ValueError(f"tyre_stiffness = {tyre_stiffness!r} N/m needs tires='deformable' "
+                             f"(got tires={tires!r})")
+    stiffness = TYRE["stiffness"] if tyre_stiffness is None else tyre_stiffness
     if isinstance(obstacles, Mapping):
         raise ValueError("obstacles must be a sequence of dicts, not a single dict")
     obstacles = list(obstacles)
@@ -520,7 +531,7 @@ def load_xml(name_or_path: str | pathlib.Path, grousers: bool = False, tires: st
         wheels = _wheels_for_edit(root, model)
         _ensure_wheel_class(root)
         for w in wheels:
-            treads = _make_deformable(w, n_treads) if tires == "deformable" else None
+            treads = _make_deformable(w, n_treads, stiffness) if tires == "deformable" else None
             if grousers and n_grousers > 0:
                 _add_grousers(w, n_grousers, treads)
     if floor or obstacles:
