@@ -32,7 +32,7 @@ from .. import _validate as _v
 from . import rovers
 
 __all__ = ["Controller", "ConstantDrive", "Brake", "FullTorque", "SpinInPlace",
-           "WheelsOnly", "PeristalticGait", "make", "names"]
+           "WheelsOnly", "PeristalticGait", "SlipControl", "make", "names"]
 
 
 @dataclass(frozen=True)
@@ -177,6 +177,60 @@ class FullTorque(Controller):
 
 
 SpinInPlace = FullTorque
+
+
+class SlipControl(Controller):
+    """Traction control: each driven wheel's throttle follows the slip it
+    measures, toward ``target`` (a planetary rover's slip-sinkage defence:
+    less torque when the wheel spins, before it digs in).
+
+    Slip of wheel k: ``s = (ω r - v) / max(|ω r|, |v|, v_eps)`` with ω its
+    spin speed [rad/s], r the tyre radius, v [m/s] the wheel centre's speed
+    along its heading. The throttle integrates the slip error,
+    ``du/dt = gain (target - s)`` [1/s], held in [0, ``throttle``]; it starts at
+    ``throttle``. ``target`` in [0, 1), ``gain`` > 0 [1/s], ``v_eps`` > 0 [m/s].
+    Body joints held at 0.
+    """
+
+    def __init__(self, target: float = 0.2, throttle: float = 1.0, gain: float = 5.0,
+                 v_eps: float = 0.05) -> None:
+        super().__init__()
+        self.target = _v.in_range("target", target, 0.0, 1.0, hi_open=True)
+        self.throttle = _v.in_range("throttle", throttle, 0.0, 1.0)
+        self.gain = _v.positive("gain", gain, "1/s")
+        self.v_eps = _v.positive("v_eps", v_eps, "m/s")
+        self._u = self._t = None
+        self._vel = np.zeros(6)
+
+    def reset(self) -> None:
+        self._u = self._t = None
+
+    def slip(self, model, data, b) -> np.ndarray:
+        """Measured slip of each driven wheel (see the class docstring)."""
+        inf = b.info
+        out = np.empty(len(b.act))
+        driven = [k for k, a in enumerate(inf.drive_actuator_ids) if a >= 0]
+        for n, k in enumerate(driven):
+            body, j = inf.wheel_body_ids[k], inf.wheel_joint_ids[k]
+            a = data.xaxis[j]
+            f = np.cross(a, (0.0, 0.0, 1.0))
+            nf = np.linalg.norm(f)
+            f = f / nf if nf > 1e-9 else np.array([1.0, 0.0, 0.0])
+            mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, body, self._vel, 0)
+            v = float(self._vel[3:] @ f)
+            wr = float(data.qvel[b.vadr[n]]) * inf.wheel_radius
+            out[n] = (wr - v) / max(abs(wr), abs(v), self.v_eps)
+        return out
+
+    def _fill(self, t, model, data, u, b):
+        if self._u is None:
+            self._u = np.full(len(b.act), self.throttle)
+            self._t = t
+        dt = max(0.0, t - self._t)
+        self._t = t
+        s = self.slip(model, data, b)
+        self._u = np.clip(self._u + dt * self.gain * (self.target - s), 0.0, self.throttle)
+        u[b.act] = self._u
 
 
 def _hold(q, qd, q_lock, kp, kd, gear):
@@ -357,6 +411,7 @@ _REGISTRY = {
     "spin_in_place": SpinInPlace,
     "wheels_only": WheelsOnly,
     "peristaltic": PeristalticGait,
+    "slip_control": SlipControl,
 }
 
 
