@@ -115,3 +115,46 @@ def test_a_tiny_study_runs_on_local_ray_and_resumes(tmp_path):
     assert sorted(r["key"] for r in again) == sorted(r["key"] for r in rows)
     with open(tmp_path / "results.csv", newline="") as f:
         assert len(list(csv.DictReader(f))) == 2
+
+
+def test_slip_control_governs_the_wheel_speed_from_the_slip_target():
+    """rover4 on flat dry sand under SlipControl(target=0.02, v_min=0.3):
+    rolling on sand needs ~7 % slip (the thrust against compaction
+    resistance), more than the target, so the controller spins the wheels at
+    its floor: rim speed v_min / (1 - target). Over 4 s from rest the rims
+    roll that speed's distance, to 5 % (the start-up), and the rover makes
+    it less its slip."""
+    from mjsoil.vehicles import controllers
+    st = S.load(dict(base=dict(rover="rover4", seconds=4.0, goal=10.0, drive="slip_control",
+                               target=0.02, v_min=0.3)))
+    r = S.run_one(S.expand(st)[0])
+    assert r["end"] == "time" and 0.02 < r["slip"] < 0.15
+    rim_speed = r["distance_m"] / (1 - r["slip"]) / 4.0
+    assert rim_speed == pytest.approx(0.3 / (1 - 0.02), rel=0.05)
+    with pytest.raises(ValueError, match="target"):
+        controllers.SlipControl(target=1.0)
+
+
+def test_dune_task_full_throttle_stalls_on_the_slope():
+    """task='dune' draws its slope angle in 18-25 deg at each reset (seeded);
+    rover4 at full throttle digs in on it within the episode (the slip-sinkage
+    trap the task is about): it stops well short of the 4 m goal."""
+    import gymnasium as gym
+    import mjsoil  # noqa: F401
+    env = gym.make("LooseSoilRover-v0", task="dune")
+    _, info = env.reset(seed=3)
+    a = info["randomization"]["slope_angle"]
+    assert 18.0 <= a <= 25.0
+    _, info2 = env.reset(seed=3)
+    assert info2["randomization"] == info["randomization"]
+    u = env.unwrapped
+    x0 = float(u.data.xpos[u.info.root_body_id][0])
+    for _ in range(300):               # 15 s
+        _, _, term, trunc, _ = env.step(np.ones(env.action_space.shape, np.float32))
+        if term or trunc:
+            break
+    progress = float(u.data.xpos[u.info.root_body_id][0]) - x0
+    assert progress < 2.5, progress
+    env.close()
+    with pytest.raises(ValueError, match="slope_angle"):
+        gym.make("LooseSoilRover-v0", task="traverse", randomize=dict(slope_angle=(10, 20)))

@@ -10,6 +10,9 @@ task       baselines (:mod:`mjsoil.vehicles.controllers`)
 traverse   ``constant_drive`` (throttle 1), ``constant_drive_half`` (0.5)
 climb      ``peristaltic`` (inch-worm gait, front lift 0.5, wheel assist 0.3),
            ``peristaltic_pure`` (the gait alone), ``wheels_only`` (throttle 1)
+dune       ``full_throttle`` (constant 1), ``best_throttle`` (the constant
+           throttle that climbs best in ``studies/rover4_slope.toml``),
+           ``slip_control`` (traction control, :class:`SlipControl` defaults)
 =========  ==================================================================
 
 Writes ``<out>/<task>/<baseline>/metrics.json`` and a summary
@@ -29,6 +32,10 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 
 
+#: the constant throttle that climbed best in the study studies/rover4_slope.toml
+BEST_DUNE_THROTTLE = 0.5
+
+
 def baselines(task: str) -> dict:
     """name -> factory of a fresh controller, for ``task``."""
     from mjsoil.vehicles import controllers as ctl
@@ -41,6 +48,11 @@ def baselines(task: str) -> dict:
             "peristaltic": lambda: ctl.PeristalticGait(lift=0.5, assist=0.3),
             "peristaltic_pure": lambda: ctl.PeristalticGait(),
             "wheels_only": lambda: ctl.WheelsOnly(throttle=1.0),
+        },
+        "dune": {
+            "full_throttle": lambda: ctl.ConstantDrive(throttle=1.0),
+            "best_throttle": lambda: ctl.ConstantDrive(throttle=BEST_DUNE_THROTTLE),
+            "slip_control": lambda: ctl.SlipControl(),
         },
     }
     if task not in table:

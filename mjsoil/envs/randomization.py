@@ -19,15 +19,18 @@ RANDOMIZE_KEYS = {
     "terrain_amplitude": "rms height [m] >= 0 of seeded random roughness (1 m wavelength) "
                          "added to the task's terrain",
     "mass_scale": "factor on every rover body's mass and inertia, > 0",
+    "slope_angle": "angle [deg] in (0, 45) of a sloped task's terrain (task 'dune')",
 }
 #: the keys that need a new soil at reset
-SOIL_KEYS = ("k_phi_scale", "cohesion_scale", "friction_angle", "terrain_amplitude")
+SOIL_KEYS = ("k_phi_scale", "cohesion_scale", "friction_angle", "terrain_amplitude",
+             "slope_angle")
 _LIMITS = {  # (lo, lo_open, hi, hi_open)
     "k_phi_scale": (0.0, True, math.inf, True),
     "cohesion_scale": (0.0, False, math.inf, True),
     "friction_angle": (0.0, True, 90.0, True),
     "terrain_amplitude": (0.0, False, 0.5, False),
     "mass_scale": (0.0, True, math.inf, True),
+    "slope_angle": (0.0, True, 45.0, True),
 }
 
 

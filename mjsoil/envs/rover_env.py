@@ -49,6 +49,7 @@ Info (each step): ``x_position, y_position, x_velocity, distance_to_goal``,
 """
 from __future__ import annotations
 
+import math
 import os
 import pathlib
 import time
@@ -156,7 +157,7 @@ class LooseSoilRoverEnv(gym.Env):
         default: the task's soil.
     terrain : a :class:`mjsoil.soil.terrain.Terrain`, a name or ``"name:value"``
         (:func:`mjsoil.soil.terrain.get`); default: the task's terrain.
-    task : ``"traverse"`` or ``"climb"`` (:mod:`mjsoil.envs.tasks`).
+    task : ``"traverse"``, ``"climb"`` or ``"dune"`` (:mod:`mjsoil.envs.tasks`).
     control_rate : actions per simulated second [Hz] (default 20);
         ``frame_skip = 1 / (control_rate * timestep)`` must be a whole number.
     frame_skip : physics steps per action; give this *or* control_rate.
@@ -176,6 +177,8 @@ class LooseSoilRoverEnv(gym.Env):
         sampling rate [Hz] (default 100; a whole number of physics steps).
     randomize : dict ``{key: (low, high)}`` of ranges sampled uniformly at each
         reset from the env's seeded generator; keys :data:`RANDOMIZE_KEYS`.
+        None (default): the task's own ranges (:attr:`TaskSpec.randomize`;
+        only ``dune`` has some); ``{}``: none.
     height_scan : append the local height scan of the deformed soil;
         ``height_scan_size`` points a side (default 9), ``height_scan_spacing``
         [m] (default 0.15).
@@ -251,7 +254,11 @@ class LooseSoilRoverEnv(gym.Env):
         self.flip_angle_deg = v.in_range("flip_angle_deg", flip_angle_deg, 1.0, 180.0, "deg")
         self.settle_time = v.in_range("settle_time", settle_time, 0.0, 10.0, "s")
         self.reset_noise_scale = v.in_range("reset_noise_scale", reset_noise_scale, 0.0, 0.5, "m")
-        self.randomize = _randomization.check(randomize)
+        self.randomize = _randomization.check(self.task.randomize if randomize is None
+                                              else randomize)
+        if "slope_angle" in self.randomize and not (self.task.sloped and terrain is None):
+            raise ValueError("randomize['slope_angle'] needs a sloped task's own terrain "
+                             "(task='dune', terrain=None)")
         self.height_scan = bool(height_scan)
         self.height_scan_size = _integer("height_scan_size", height_scan_size, 1, 64,
                                          " (points a side)")
@@ -276,7 +283,7 @@ class LooseSoilRoverEnv(gym.Env):
             rover, grousers=grousers, tires=tires, timestep=timestep, control_rate=control_rate,
             frame_skip=frame_skip, params=self.params, terrain=terrain, task=self.task,
             goal_distance=self.goal_distance, cell=self.cell, refinement=refine,
-            headroom=self.randomize.get("terrain_amplitude", (0.0, 0.0))[1],
+            headroom=self._headroom(),
             width=self.width, height=self.height)
         self.model, self.data, self.info = ph.model, ph.data, ph.info
         self.dims, self.frame_skip, self.dt = ph.dims, ph.frame_skip, ph.dt
@@ -299,6 +306,18 @@ class LooseSoilRoverEnv(gym.Env):
         self._episode_energy = 0.0
         self.sample = {}
 
+    def _headroom(self) -> float:
+        """Extra height [m] of the visual height field for what randomisation
+        can draw: roughness, and a steeper slope than the task's default (its
+        rise over the bin's length, a quarter of it each way)."""
+        room = self.randomize.get("terrain_amplitude", (0.0, 0.0))[1]
+        if "slope_angle" in self.randomize:
+            length = self.goal_distance + self.task.behind + self.task.ahead
+            hi = math.radians(self.randomize["slope_angle"][1])
+            lo = math.radians(min(self.randomize["slope_angle"][0], _tasks.DUNE_ANGLE))
+            room = max(room, 0.25 * (math.tan(hi) - math.tan(lo)) * length)
+        return room
+
     @property
     def soil(self):
         """The soil coupling (:class:`mjsoil.cosim.coupler.SoilCoupling`); a
@@ -313,8 +332,10 @@ class LooseSoilRoverEnv(gym.Env):
         self.sample = _randomization.sample(self.randomize, rng)
         soil = None
         if any(k in self.sample for k in _randomization.SOIL_KEYS):
-            soil = _randomization.sampled_soil(self.sample, self.params, ph.base_terrain, rng,
-                                               ph.extent)
+            base = ph.base_terrain
+            if "slope_angle" in self.sample:
+                base = self.task.terrain(float(ph.start_xy[0]), angle=self.sample["slope_angle"])
+            soil = _randomization.sampled_soil(self.sample, self.params, base, rng, ph.extent)
         ph.reset(rng, soil=soil, mass_scale=self.sample.get("mass_scale"),
                  noise=self.reset_noise_scale, settle_time=self.settle_time)
         self._episode_energy = 0.0

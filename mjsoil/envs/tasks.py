@@ -9,7 +9,19 @@ traverse    rover4      dry_sand  flat, 0.3 m of loose soil              +4.0 m 
 climb       marsokhod   dry_sand  a soil step 0.12 m high, C1 ramp       +2.0 m in x
                                   0.10 m wide, centred 1.0 m ahead       (rear axle
                                                                          on top)
+dune        rover4      dry_sand  flat run-up, then a slope of loose     +4.0 m in x
+                                  sand rising along +x from 0.8 m        (~1.2 m up
+                                  ahead (C1 fillet 0.3 m); the angle     the slope)
+                                  drawn in 18-25 deg at each reset,
+                                  the soil's strength randomised too
 =========== =========== ========= ====================================== ===========
+
+``dune`` is the slip-sinkage trap of planetary rovers: at full throttle on
+dry sand rover4's wheels spin, dig in and stall on slopes past ~18 deg (the
+study ``studies/rover4_slope.toml`` measures it); control has to keep the slip
+low. Its :attr:`TaskSpec.randomize` ranges apply when the env is made without
+``randomize`` (give ``randomize={}`` for the fixed 21.5 deg slope on the plain
+preset).
 
 Distances are measured from the rover's start (its root body at the
 model's ``qpos0``). The soil bin reaches :attr:`TaskSpec.behind` m behind
@@ -29,9 +41,12 @@ Reward terms (raw values; the env multiplies each by its weight, see
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Callable, Mapping
+
+import numpy as np
 
 from ..soil import terrain as _terrain
 
@@ -49,6 +64,25 @@ def _climb_step(x_start: float) -> _terrain.Terrain:
     return _terrain.step(x0=x_start + 1.0, rise=0.12, width=0.10, depth=0.3)
 
 
+#: the dune: slope angle [deg] without randomisation, the slope's foot ahead of
+#: the start [m], the fillet's length [m] (slope from 0 to full over it)
+DUNE_ANGLE, DUNE_FOOT, DUNE_FILLET = 21.5, 0.8, 0.3
+
+
+def _dune(x_start: float, angle: float = DUNE_ANGLE) -> _terrain.Terrain:
+    """Flat, then rising at ``angle`` [deg] along +x from ``x_start + DUNE_FOOT``
+    (a parabolic fillet of DUNE_FILLET m: the slope grows linearly, C1)."""
+    t = math.tan(math.radians(angle))
+    x0, w = x_start + DUNE_FOOT, DUNE_FILLET
+
+    def fn(x, y):
+        s = np.clip(x - (x0 - 0.5 * w), 0.0, w)
+        return t * (s * s / (2 * w) + np.maximum(x - (x0 + 0.5 * w), 0.0))
+
+    return _terrain.Terrain("dune", fn, 0.3, {"angle_deg": float(angle), "foot_x": x0,
+                                               "fillet_m": w})
+
+
 @dataclass(frozen=True)
 class TaskSpec:
     """One task: defaults for the arena, the goal and the reward weights."""
@@ -62,6 +96,10 @@ class TaskSpec:
     behind: float = 1.0             # soil behind the start [m]
     ahead: float = 1.0              # soil past the goal [m]
     half_width: float = 1.5         # soil either side of the start [m]
+    #: default domain randomisation {key: (low, high)} (the env's ``randomize``
+    #: when it is None); ``slope_angle`` needs a terrain callable taking ``angle``
+    randomize: Mapping[str, tuple] = field(default_factory=dict)
+    sloped: bool = False            # terrain(x_start, angle=deg) is accepted
 
 
 TASKS: Mapping[str, TaskSpec] = MappingProxyType({
@@ -78,6 +116,19 @@ TASKS: Mapping[str, TaskSpec] = MappingProxyType({
         rover="marsokhod", soil="dry_sand", terrain=_climb_step, goal_distance=2.0,
         reward_weights=MappingProxyType(dict(progress=1.0, energy=2e-4, slip=0.05, tilt=1.0,
                                              success=10.0))),
+    "dune": TaskSpec(
+        name="dune",
+        description="climb a loose-sand slope of 18-25 deg: success 4 m ahead of the start, "
+                    "about 1.2 m up the slope",
+        rover="rover4", soil="dry_sand", terrain=_dune, goal_distance=4.0,
+        # tilt weighs less than on flat tasks: the slope itself tilts the rover
+        # by 18-25 deg (1 - cos = 0.05-0.09 a step); a flip still ends the episode
+        reward_weights=MappingProxyType(dict(progress=1.0, energy=5e-4, slip=0.1, tilt=0.2,
+                                             success=10.0)),
+        ahead=1.2,
+        randomize=MappingProxyType(dict(slope_angle=(18.0, 25.0), k_phi_scale=(0.8, 1.25),
+                                        cohesion_scale=(0.5, 1.5), friction_angle=(26.0, 30.0))),
+        sloped=True),
 })
 
 

@@ -13,6 +13,8 @@ A study is a small TOML (or YAML) file::
     [grid]                        # swept: every combination is one run
     step_height = [0.06, 0.10, 0.14, 0.18]
     payload_x = [-0.3, 0.0, 0.3]
+    [drive_args.peristaltic]      # a controller's own arguments (optional)
+    lift = 0.8
     [plot]                        # the success map's axes (optional)
     x = "step_height"
     y = "payload_x"
@@ -24,22 +26,24 @@ Settings (SI units), each a ``base`` value or a ``grid`` list:
   ``wheelbase``, ``clearance``, ``wheel_radius``, ``wheel_width``,
   ``grousers``, ``tires``, ``tyre_stiffness``);
 - control: ``drive`` (a controller of :mod:`mjsoil.vehicles.controllers`)
-  and its arguments by name (``throttle``, ``lift``, ``assist``, ...);
+  and its arguments by name (``throttle``, ``lift``, ``assist``, ...), for
+  every drive in ``base``/``grid`` or for one drive in ``drive_args.NAME``;
 - soil and obstacle: ``soil`` (a preset), ``depth`` [m] of soil,
   ``obstacle`` = ``"flat"``, ``"step"`` (a bank of soil ``step_height`` [m]
   high, its edge ``step_x`` [m] ahead of the front wheels and ramped over
   ``step_ramp`` [m]) or ``"slope"`` (``slope`` [deg] uphill along +x from
   the start);
 - run: ``goal`` [m] of forward progress that counts as success,
-  ``seconds`` [s] the time limit, ``cell`` [m], ``seed``.
+  ``seconds`` [s] the time limit, ``stuck_time`` [s] (a run ends ``stuck``
+  after progressing under :data:`STUCK_PROGRESS` m in that long; a slow gait
+  needs more than the default 3 s), ``cell`` [m], ``seed``.
 
 Each run reports (see :func:`run_one`): ``success``, ``time_s`` to the
 goal, ``distance_m`` (forward progress of the root body), ``energy_J``
 (work of the actuators) and ``energy_per_m``, ``slip`` (1 - progress / the
 rim's rolled distance, wheels averaged), ``sinkage_m`` (deepest soil
-sinkage under any wheel), ``end`` (``goal``, ``stuck``: under
-:data:`STUCK_PROGRESS` m in :data:`STUCK_TIME` s, ``time``, ``edge``,
-``diverged``), ``wall_s``.
+sinkage under any wheel), ``end`` (``goal``, ``stuck``, ``time``,
+``edge``: near the soil's end, ``diverged``), ``wall_s``.
 
 Results go to ``OUT/results.csv``, one row per run with every setting and
 metric, appended as runs finish; a rerun skips the runs already in it (an
@@ -74,29 +78,30 @@ __all__ = ["Study", "load", "expand", "run_one", "run_study", "METRICS", "SETTIN
 
 #: settings a study may give (besides a controller's own arguments)
 SCENE = ("rover", "drive", "soil", "depth", "obstacle", "step_height", "step_x", "step_ramp",
-         "slope", "goal", "seconds", "cell", "seed")
+         "slope", "goal", "seconds", "stuck_time", "cell", "seed")
 SETTINGS = SCENE + _design.FACTORS
 DEFAULTS = dict(rover="rover4", drive="constant_drive", soil="dry_sand", depth=0.3,
                 obstacle="flat", step_height=0.1, step_x=0.5, step_ramp=0.1, slope=0.0,
-                goal=2.0, seconds=10.0, cell=0.02, seed=0,
+                goal=2.0, seconds=10.0, stuck_time=3.0, cell=0.02, seed=0,
                 **{f: getattr(_design.Design(), f) for f in _design.FACTORS})
 OBSTACLES = ("flat", "step", "slope")
 METRICS = ("success", "time_s", "distance_m", "energy_J", "energy_per_m", "slip", "sinkage_m",
            "end", "error", "wall_s")
-#: a run is stuck when its root body progresses less than this [m] ...
+#: a run is stuck when its root body progresses less than this [m] in
+#: ``stuck_time`` seconds
 STUCK_PROGRESS = 0.02
-#: ... in this long [s]
-STUCK_TIME = 3.0
 #: progress is checked this often [s] of simulated time
 CHECK_PERIOD = 0.1
 
 
 class Study:
     """A parsed study: ``name``, ``base`` settings, ``grid`` (factor ->
-    list of values, in file order) and ``plot`` axes."""
+    list of values, in file order), ``drive_args`` (drive -> its own
+    arguments) and ``plot`` axes."""
 
-    def __init__(self, name: str, base: dict, grid: dict, plot: dict):
+    def __init__(self, name: str, base: dict, grid: dict, plot: dict, drive_args=None):
         self.name, self.base, self.grid, self.plot = name, base, grid, plot
+        self.drive_args = dict(drive_args or {})
 
     def __len__(self) -> int:
         return math.prod(len(vs) for vs in self.grid.values()) if self.grid else 1
@@ -122,9 +127,11 @@ def load(source) -> Study:
     """A :class:`Study` from a file path (``.toml``, ``.yaml``) or a dict
     with the same tables (``name``, ``base``, ``grid``, ``plot``)."""
     raw = source if isinstance(source, dict) else _parse_file(pathlib.Path(source))
-    unknown = set(raw) - {"name", "base", "grid", "plot"}
+    unknown = set(raw) - {"name", "base", "grid", "plot", "drive_args"}
     if unknown:
-        raise ValueError(f"study: unknown table(s) {sorted(unknown)}; valid: name, base, grid, plot")
+        raise ValueError(f"study: unknown table(s) {sorted(unknown)}; valid: name, base, grid, "
+                         f"drive_args, plot")
+    drive_args = {str(k): dict(a) for k, a in dict(raw.get("drive_args", {})).items()}
     name = str(raw.get("name", "study"))
     base, grid = dict(raw.get("base", {})), dict(raw.get("grid", {}))
     for k, vals in grid.items():
@@ -137,8 +144,8 @@ def load(source) -> Study:
         if ax in plot and plot[ax] not in grid:
             raise ValueError(f"study plot: {ax} = {plot[ax]!r} is not a grid factor "
                              f"(grid: {', '.join(grid) or 'none'})")
-    study = Study(name, base, grid, plot)
-    for s in expand(study)[:1]:
+    study = Study(name, base, grid, plot, drive_args)
+    for s in expand(study):
         _check(s)                      # names and ranges fail here, before any run
     return study
 
@@ -151,6 +158,7 @@ def expand(study: Study) -> list[dict]:
     runs = []
     for combo in itertools.product(*(study.grid[k] for k in keys)) if keys else [()]:
         s = {**DEFAULTS, **study.base, **dict(zip(keys, combo))}
+        s.update(study.drive_args.get(s["drive"], {}))
         s["key"] = hashlib.sha1(json.dumps(s, sort_keys=True).encode()).hexdigest()[:16]
         runs.append(s)
     return runs
@@ -167,7 +175,7 @@ def _split(s: dict):
 def _check(s: dict) -> None:
     from ..soil import presets
     from ..vehicles import controllers, rovers
-    scene, _, _ = _split(s)
+    scene, _, ctl = _split(s)
     if scene["rover"] not in rovers.names() and not pathlib.Path(str(scene["rover"])).is_file():
         raise ValueError(f"study: unknown rover {scene['rover']!r}; valid: "
                          f"{', '.join(rovers.names())} or an MJCF path")
@@ -180,6 +188,8 @@ def _check(s: dict) -> None:
     v.positive("cell", scene["cell"], "m")
     v.positive("goal", scene["goal"], "m")
     v.positive("depth", scene["depth"], "m")
+    v.positive("stuck_time", scene["stuck_time"], "s")
+    controllers.create(scene["drive"], **ctl)     # its own arguments, by name
     v.in_range("slope", scene["slope"], -45.0, 45.0, "deg")
 
 
@@ -256,7 +266,7 @@ def run_one(settings: dict) -> dict:
                 end = "edge"
                 break
             t = float(data.time)
-            back = [xx for tt, xx in history if tt <= t - STUCK_TIME + 1e-9]
+            back = [xx for tt, xx in history if tt <= t - float(scene["stuck_time"]) + 1e-9]
             if back and x - back[-1] < STUCK_PROGRESS:
                 end = "stuck"
                 break
@@ -275,7 +285,9 @@ def run_one(settings: dict) -> dict:
 
 # ------------------------------------------------------------------------ driver
 def _columns(study: Study) -> list[str]:
-    extra = sorted(k for k in {*study.base, *study.grid} if k not in SETTINGS)
+    extra = sorted(k for k in {*study.base, *study.grid,
+                               *(k for a in study.drive_args.values() for k in a)}
+                   if k not in SETTINGS)
     return ["key", *SETTINGS, *extra, *METRICS]
 
 

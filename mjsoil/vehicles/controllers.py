@@ -32,7 +32,7 @@ from .. import _validate as _v
 from . import rovers
 
 __all__ = ["Controller", "ConstantDrive", "Brake", "FullTorque", "SpinInPlace",
-           "WheelsOnly", "PeristalticGait", "SlipControl", "make", "names"]
+           "WheelsOnly", "PeristalticGait", "SlipControl", "create", "make", "names"]
 
 
 @dataclass(frozen=True)
@@ -180,57 +180,55 @@ SpinInPlace = FullTorque
 
 
 class SlipControl(Controller):
-    """Traction control: each driven wheel's throttle follows the slip it
-    measures, toward ``target`` (a planetary rover's slip-sinkage defence:
-    less torque when the wheel spins, before it digs in).
+    """Traction control: each driven wheel is spun just fast enough for the
+    slip ``target`` at the speed its centre makes (a planetary rover's
+    defence against slip sinkage: a wheel that spins faster digs itself in).
 
-    Slip of wheel k: ``s = (ω r - v) / max(|ω r|, |v|, v_eps)`` with ω its
-    spin speed [rad/s], r the tyre radius, v [m/s] the wheel centre's speed
-    along its heading. The throttle integrates the slip error,
-    ``du/dt = gain (target - s)`` [1/s], held in [0, ``throttle``]; it starts at
-    ``throttle``. ``target`` in [0, 1), ``gain`` > 0 [1/s], ``v_eps`` > 0 [m/s].
-    Body joints held at 0.
+    Wheel k's centre moves at v [m/s] along its heading; its target spin is
+    ``ω* = max(v, v_min) / (r (1 - target))`` (r the tyre radius; ``v_min``
+    [m/s] keeps a stalled rover crawling instead of stopping), and its motor
+    command the DC motor's torque for ω* (back-EMF ``damping · ω*``) plus a
+    proportional term ``kp (ω* - ω)`` [N m s/rad], divided by the gear and
+    held in [0, ``throttle``]. :meth:`slip` gives the measured slip
+    ``(ω r - v) / max(|ω r|, |v|, v_min)``. Body joints held at 0.
     """
 
-    def __init__(self, target: float = 0.2, throttle: float = 1.0, gain: float = 5.0,
-                 v_eps: float = 0.05) -> None:
+    def __init__(self, target: float = 0.5, throttle: float = 1.0, v_min: float = 0.3,
+                 kp: float = 80.0) -> None:
         super().__init__()
         self.target = _v.in_range("target", target, 0.0, 1.0, hi_open=True)
         self.throttle = _v.in_range("throttle", throttle, 0.0, 1.0)
-        self.gain = _v.positive("gain", gain, "1/s")
-        self.v_eps = _v.positive("v_eps", v_eps, "m/s")
-        self._u = self._t = None
+        self.v_min = _v.positive("v_min", v_min, "m/s")
+        self.kp = _v.nonnegative("kp", kp, "N m s/rad")
         self._vel = np.zeros(6)
 
-    def reset(self) -> None:
-        self._u = self._t = None
-
-    def slip(self, model, data, b) -> np.ndarray:
-        """Measured slip of each driven wheel (see the class docstring)."""
+    def _speeds(self, model, data, b):
+        """(v, ω r) of each driven wheel [m/s]."""
         inf = b.info
-        out = np.empty(len(b.act))
+        v = np.empty(len(b.act))
         driven = [k for k, a in enumerate(inf.drive_actuator_ids) if a >= 0]
         for n, k in enumerate(driven):
-            body, j = inf.wheel_body_ids[k], inf.wheel_joint_ids[k]
-            a = data.xaxis[j]
+            a = data.xaxis[inf.wheel_joint_ids[k]]
             f = np.cross(a, (0.0, 0.0, 1.0))
             nf = np.linalg.norm(f)
             f = f / nf if nf > 1e-9 else np.array([1.0, 0.0, 0.0])
-            mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, body, self._vel, 0)
-            v = float(self._vel[3:] @ f)
-            wr = float(data.qvel[b.vadr[n]]) * inf.wheel_radius
-            out[n] = (wr - v) / max(abs(wr), abs(v), self.v_eps)
-        return out
+            mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY,
+                                     inf.wheel_body_ids[k], self._vel, 0)
+            v[n] = float(self._vel[3:] @ f)
+        return v, data.qvel[b.vadr] * inf.wheel_radius
+
+    def slip(self, model, data) -> np.ndarray:
+        """Measured slip of each driven wheel (see the class docstring)."""
+        b = self.bind(model)._b
+        v, wr = self._speeds(model, data, b)
+        return (wr - v) / np.maximum(np.maximum(np.abs(wr), np.abs(v)), self.v_min)
 
     def _fill(self, t, model, data, u, b):
-        if self._u is None:
-            self._u = np.full(len(b.act), self.throttle)
-            self._t = t
-        dt = max(0.0, t - self._t)
-        self._t = t
-        s = self.slip(model, data, b)
-        self._u = np.clip(self._u + dt * self.gain * (self.target - s), 0.0, self.throttle)
-        u[b.act] = self._u
+        v, wr = self._speeds(model, data, b)
+        r = b.info.wheel_radius
+        w_star = np.maximum(v, self.v_min) / (r * (1.0 - self.target))
+        tau = b.damping * w_star + self.kp * (w_star - wr / r)
+        u[b.act] = np.clip(tau / b.gear, 0.0, self.throttle)
 
 
 def _hold(q, qd, q_lock, kp, kd, gear):
@@ -420,13 +418,18 @@ def names() -> list[str]:
     return list(_REGISTRY)
 
 
-def make(name: str, model: mujoco.MjModel, **kw) -> Controller:
-    """Build controller ``name`` with keyword arguments ``kw`` and bind it to ``model``
-    (which checks that the rover has the actuators it needs)."""
+def create(name: str, **kw) -> Controller:
+    """Controller ``name`` with keyword arguments ``kw``, not yet bound to a
+    model; ValueError on an unknown name or argument."""
     if name not in _REGISTRY:
         raise ValueError(f"unknown controller {name!r}; valid: {', '.join(_REGISTRY)}")
     try:
-        ctl = _REGISTRY[name](**kw)
+        return _REGISTRY[name](**kw)
     except TypeError as e:
         raise ValueError(f"controller {name!r}: {e}") from None
-    return ctl.bind(model)
+
+
+def make(name: str, model: mujoco.MjModel, **kw) -> Controller:
+    """Build controller ``name`` with keyword arguments ``kw`` and bind it to ``model``
+    (which checks that the rover has the actuators it needs)."""
+    return create(name, **kw).bind(model)
