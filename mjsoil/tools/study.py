@@ -85,6 +85,10 @@ DEFAULTS = dict(rover="rover4", drive="constant_drive", soil="dry_sand", depth=0
                 goal=2.0, seconds=10.0, stuck_time=3.0, cell=0.02, seed=0,
                 **{f: getattr(_design.Design(), f) for f in _design.FACTORS})
 OBSTACLES = ("flat", "step", "slope")
+#: units of the settings, for the plots' axes
+UNITS = dict(depth="m", step_height="m", step_x="m", step_ramp="m", slope="deg", goal="m",
+             seconds="s", stuck_time="s", cell="m", payload="kg", payload_x="m", clearance="m",
+             wheel_radius="m", wheel_width="m", tyre_stiffness="N/m")
 METRICS = ("success", "time_s", "distance_m", "energy_J", "energy_per_m", "slip", "sinkage_m",
            "end", "error", "wall_s")
 #: a run is stuck when its root body progresses less than this [m] in
@@ -371,6 +375,10 @@ def _num(x):
         return math.nan
 
 
+def _label(key: str) -> str:
+    return f"{key} [{UNITS[key]}]" if key in UNITS else key
+
+
 def _mean(vals) -> float:
     """Mean of the finite values (NaN if none)."""
     vals = [x for x in vals if math.isfinite(x)]
@@ -401,8 +409,8 @@ def plot(study: Study, rows: list[dict], out) -> list[pathlib.Path]:
     im = ax.imshow(rate, origin="lower", cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
     ax.set_xticks(range(len(xs)), [str(x) for x in xs])
     ax.set_yticks(range(len(ys)), [str(y) for y in ys])
-    ax.set_xlabel(xk)
-    ax.set_ylabel(yk or "")
+    ax.set_xlabel(_label(xk))
+    ax.set_ylabel(_label(yk) if yk else "")
     for (j, i), val in np.ndenumerate(rate):
         ax.text(i, j, "-" if np.isnan(val) else f"{val:.2f}", ha="center", va="center", fontsize=8)
     fig.colorbar(im, label="success rate")
@@ -420,7 +428,7 @@ def plot(study: Study, rows: list[dict], out) -> list[pathlib.Path]:
         ax.plot(xpos, e, "o-", label=f"{yk} = {yv}" if yk else None)
     if not numeric:
         ax.set_xticks(xpos, [str(x) for x in xs])
-    ax.set_xlabel(xk)
+    ax.set_xlabel(_label(xk))
     ax.set_ylabel("energy per metre of progress [J/m]")
     ax.set_title(f"{study.name}: energy")
     if yk:
