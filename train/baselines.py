@@ -10,8 +10,8 @@ task       baselines (:mod:`mjsoil.vehicles.controllers`)
 traverse   ``constant_drive`` (throttle 1), ``constant_drive_half`` (0.5)
 climb      ``peristaltic`` (inch-worm gait, front lift 0.5, wheel assist 0.3),
            ``peristaltic_pure`` (the gait alone), ``wheels_only`` (throttle 1)
-dune       ``full_throttle`` (constant 1), ``best_throttle`` (the constant
-           throttle that climbs best in ``studies/rover4_slope.toml``),
+dune       ``full_throttle`` (constant 1: the best constant throttle of the
+           study ``studies/rover4_slope.toml``), ``half_throttle`` (0.5),
            ``slip_control`` (traction control, :class:`SlipControl` defaults)
 =========  ==================================================================
 
@@ -32,10 +32,6 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 
 
-#: the constant throttle that climbed best in the study studies/rover4_slope.toml
-BEST_DUNE_THROTTLE = 0.5
-
-
 def baselines(task: str) -> dict:
     """name -> factory of a fresh controller, for ``task``."""
     from mjsoil.vehicles import controllers as ctl
@@ -51,7 +47,7 @@ def baselines(task: str) -> dict:
         },
         "dune": {
             "full_throttle": lambda: ctl.ConstantDrive(throttle=1.0),
-            "best_throttle": lambda: ctl.ConstantDrive(throttle=BEST_DUNE_THROTTLE),
+            "half_throttle": lambda: ctl.ConstantDrive(throttle=0.5),
             "slip_control": lambda: ctl.SlipControl(),
         },
     }
