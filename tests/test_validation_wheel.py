@@ -1,0 +1,146 @@
+"""The single-wheel rig of the validation battery (mjsoil.validation.wheel):
+a real MuJoCo carriage + axle + wheel on the 2D soil, towed and driven at
+prescribed slip, against Bekker's rolling wheel, compaction resistance and
+Wong–Reece (issue #11, items 2 and 4). A fast subset on dry sand; the
+targets the simulation does not meet yet are strict xfails that state the
+measured gap (they turn into failures, to be promoted, once it closes)."""
+import functools
+import math
+
+import pytest
+
+from mjsoil import terramechanics as tm
+from mjsoil.soil import presets
+from mjsoil.validation import wheel
+from mjsoil.validation.result import Check, Curve
+
+PRESET = "dry_sand"
+BK = presets.bekker(PRESET)
+
+
+@functools.lru_cache(maxsize=None)
+def _run(slip=None, passes=1, grousers=0):
+    rig = wheel.rig_for(PRESET, grousers=grousers, grouser_height=0.02)
+    return rig, wheel.run_wheel(PRESET, rig, slip, passes=passes)
+
+
+def _wr(rig, slip):
+    return tm.wong_reece(rig.load, rig.diameter, rig.width, slip, BK)
+
+
+def _watch_soil(rig, o, slip):
+    """The soil under the wheel stays sane: no mass faster than the rim can
+    drag it, never dug through, plastic slip bounded by the rim's travel."""
+    rim = rig.speed / (1 - slip) if slip is not None else rig.speed
+    assert o.soil_speed < rig.speed + rim
+    assert o.depth_left > 0.2                     # of 0.30 m: far from the substratum
+    assert o.soil_slip < max(1.0, rim / rig.speed) * rig.travel
+
+
+def test_rig_holds_the_prescribed_speed_and_carries_the_load():
+    rig, o = _run(0.3)
+    assert o.speed == pytest.approx(rig.speed, rel=0.01)
+    assert o.speed_spread < 0.02 * rig.speed
+    assert o.slip == pytest.approx(0.3, abs=0.01)           # the spin servo holds ω
+    assert o.vertical == pytest.approx(rig.load, rel=0.01)  # steady: the soil carries W
+    # the carriage servo tows exactly what the soil pulls (steady, no inertia)
+    assert -o.cart_force == pytest.approx(o.drawbar_pull, rel=0.02)
+    _watch_soil(rig, o, 0.3)
+
+
+def test_towed_wheel_motion_resistance_is_compaction_resistance():
+    """A towed (free) wheel on a plastic soil that does not bulldoze pays
+    Bekker's compaction resistance R_c = b k z^(n+1)/(n+1) at its own
+    sinkage (the work of digging the rut per metre)."""
+    rig, o = _run(None)
+    z0 = tm.bekker_wheel_sinkage(rig.load, rig.diameter, rig.width, BK.n, BK.k_c, BK.k_phi)
+    w_own = rig.load * (o.sinkage / z0) ** ((2 * BK.n + 1) / 2)
+    rc = tm.compaction_resistance(w_own, rig.diameter, rig.width, BK.n, BK.k_c, BK.k_phi)
+    assert -o.drawbar_pull == pytest.approx(rc, rel=0.10)
+    assert o.slip < 0                          # a towed wheel skids a little
+    _watch_soil(rig, o, None)
+
+
+@pytest.mark.xfail(strict=True, reason="the normal calibration (helper static's): the towed "
+                   "wheel sinks 22.1 mm against Bekker's rolling 25.0 mm (-12 %)")
+def test_towed_wheel_sinks_as_bekkers_rolling_wheel():
+    rig, o = _run(None)
+    z0 = tm.bekker_wheel_sinkage(rig.load, rig.diameter, rig.width, BK.n, BK.k_c, BK.k_phi)
+    assert o.sinkage == pytest.approx(z0, rel=0.10)
+
+
+@pytest.mark.parametrize("slip", [0.1, 0.2])
+def test_driving_torque_follows_wong_reece(slip):
+    rig, o = _run(slip)
+    assert o.torque == pytest.approx(_wr(rig, slip).torque, rel=0.20)
+    _watch_soil(rig, o, slip)
+
+
+@pytest.mark.xfail(strict=True, reason="DP/W 0.06 / 0.24 against Wong-Reece -0.05 / 0.07 at "
+                   "slip 0.1 / 0.3: the soil's resistance follows the sinkage, 26-30 % below "
+                   "Wong-Reece's, and the pressure peaks under the axle, not ahead of it")
+@pytest.mark.parametrize("slip", [0.1, 0.3])
+def test_drawbar_pull_follows_wong_reece(slip):
+    rig, o = _run(slip)
+    assert o.drawbar_pull / rig.load == pytest.approx(_wr(rig, slip).drawbar_pull / rig.load,
+                                                      abs=0.05)
+
+
+def test_drawbar_pull_changes_sign_from_skid_to_slip():
+    """Braked (slip -0.2) the soil holds the wheel back, driven at 0.3 it
+    pulls: the sign change of Wong-Reece's curve, near zero slip."""
+    rig, skid = _run(-0.2)
+    _, drive = _run(0.3)
+    assert skid.drawbar_pull < 0 < drive.drawbar_pull
+    assert _wr(rig, -0.2).drawbar_pull < 0 < _wr(rig, 0.3).drawbar_pull
+    assert skid.torque < 0 < drive.torque                  # braking, then driving
+
+
+def test_sinkage_grows_with_slip():
+    """Slip sinkage: the wheel digs in as it slips (the soil sheared under it
+    is carried away), as Wong-Reece's sinkage grows with slip."""
+    rig = _run(0.0)[0]
+    z = [_run(s)[1].sinkage for s in (0.0, 0.3, 0.6)]
+    assert z[0] < z[1] < z[2]
+    assert _wr(rig, 0.0).sinkage < _wr(rig, 0.6).sinkage
+
+
+def test_grousers_raise_traction():
+    """Twelve 2 cm grousers on the rim pull more at the same slip (the
+    shear surface moves down to their tips)."""
+    rig, smooth = _run(0.3)
+    _, gr = _run(0.3, grousers=12)
+    assert gr.drawbar_pull > smooth.drawbar_pull
+    assert gr.torque > smooth.torque
+
+
+def test_multi_pass_each_pass_adds_less():
+    """The same towed wheel 4 times over the same stretch: the rut deepens
+    at a decreasing rate (the soil is pre-compacted; the hardening carpet
+    has no multi-pass term of its own)."""
+    rig, o = _run(None, passes=4)
+    ruts = [0.0] + [rut for _, rut in o.passes]
+    inc = [b - a for a, b in zip(ruts, ruts[1:])]
+    assert all(x > 0 for x in inc)
+    assert all(b < a for a, b in zip(inc, inc[1:]))
+    sink = [s for s, _ in o.passes]
+    assert sink[0] > sink[1]                # the wheel itself sits higher in a compacted rut
+
+
+def test_suite_contract_quick():
+    """``run(preset, quick=True)`` returns checks and curves as the battery
+    expects (the report draws the curves), the references finite."""
+    checks, curves = wheel.run(PRESET, quick=True)
+    assert checks and all(isinstance(c, Check) for c in checks)
+    assert all(math.isfinite(c.ref) for c in checks)
+    assert {c.group for c in checks} >= {"towed wheel", "driven wheel", "grousers", "multi-pass"}
+    assert curves and all(isinstance(c, Curve) for c in curves)
+    dpw = next(c for c in curves if c.plot.endswith("_dpw"))
+    assert len(dpw.x) == len(wheel.SLIPS_QUICK) and len(dpw.x_ref) > 10
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="load"):
+        wheel.rig_xml(wheel.Rig(load=10.0, wheel_mass=5.0), driven=True)
+    with pytest.raises(ValueError, match="preset"):
+        wheel.run("pulverulent", quick=True)
