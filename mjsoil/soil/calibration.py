@@ -11,8 +11,10 @@ them onto its links (DESIGN §2.6):
   which over the area of a strip of width ``b`` (or a disc of radius ``b``)
   is ``(k_c / b) zⁿ``;
 - ``c, φ`` -> Mohr–Coulomb cap of the tangential anchors; ``K`` -> their
-  stiffness, so that the bilinear law reaches ``τ_max`` at ``j = K``
-  (where Janosi's curve is at 63 %) under the reference pressure;
+  stiffness: at the soil's working pressure ``σ_w`` (see
+  :func:`working_pressure`) the bilinear law reaches ``τ_max`` at
+  ``j = SHEAR_YIELD_K · K``, with the same shear work as Janosi's curve
+  once mobilised (see :data:`SHEAR_YIELD_K`);
 - elastic stiffnesses are chosen stiff enough that sinkage is plastic
   (elastic share below ``1/ELASTIC_RATIO`` of the total over the range).
 """
@@ -27,6 +29,14 @@ from .. import _validate as v
 from ..terramechanics import bekker_wheel_sinkage
 from .params import SoilParams
 
+#: the anchors' bilinear shear law yields at j = SHEAR_YIELD_K · K: Janosi's
+#: τ_max (1 - exp(-j/K)) falls short of τ_max by the work τ_max K in all (its
+#: integral from 0 to j is τ_max (j - K) once j >> K), a bilinear law that
+#: yields at j_y by τ_max j_y / 2: the same work for j_y = 2K (Janosi at 86 %
+#: there). Yielding at K (63 %) overshoots Janosi by up to 37 % in between:
+#: measured on a driven wheel (validation.wheel), its torque rose 40-50 %
+#: above Wong–Reece's at slip 0.3-0.6 on dry sand
+SHEAR_YIELD_K = 2.0
 #: sinkage range [m] over which presets are calibrated and checked
 Z_RANGE = (0.005, 0.05)
 #: k_vert is this many times the largest secant modulus p/z of the Bekker curve
@@ -35,8 +45,6 @@ ELASTIC_RATIO = 30.0
 EDGE_YIELD_FRACTION = 0.2
 #: ... for this cell size [m] at the small end of the range
 EDGE_REF_CELL = 0.02
-#: reference normal pressure [Pa] for the Janosi slope
-SIGMA_REF = 1.0e4
 
 
 @dataclass(frozen=True)
@@ -97,7 +105,8 @@ def calibrate(soil: BekkerSoil, *, layer_thickness: float = 0.05, dig: float = 0
     g_shear = (math.pi / 4 * 0.5 * soil.k_c * EDGE_REF_CELL * max(zlo ** (n - 1), zhi ** (n - 1))
                / EDGE_YIELD_FRACTION)
     tan_phi = math.tan(math.radians(soil.friction_angle))
-    k_horiz = (soil.cohesion + SIGMA_REF * tan_phi) / soil.janosi_k
+    k_horiz = ((soil.cohesion + working_pressure(soil, z_range) * tan_phi)
+               / (SHEAR_YIELD_K * soil.janosi_k))
     mu = contact_friction if contact_friction is not None else max(0.8, 1.2 * tan_phi)
     return SoilParams(
         name=soil.name, bulk_density=soil.density, layer_thickness=layer_thickness,
@@ -105,6 +114,21 @@ def calibrate(soil: BekkerSoil, *, layer_thickness: float = 0.05, dig: float = 0
         g_shear=g_shear, tension=soil.cohesion, k_horiz=k_horiz, cohesion=soil.cohesion,
         friction_angle=soil.friction_angle, janosi_k=soil.janosi_k, k_plane=g_shear,
         dig=dig, contact_friction=mu)
+
+
+def working_pressure(soil: BekkerSoil, z_range=Z_RANGE) -> float:
+    """The normal pressure [Pa] a vehicle's wheel or foot puts on ``soil``:
+    Bekker's wide-plate pressure ``k_φ z_wⁿ`` at the middle (geometric mean)
+    ``z_w`` of the calibrated sinkage range.
+
+    Janosi's shear curve ``τ_max (1 - exp(-j/K))`` starts at the slope
+    ``(c + σ tan φ)/K``, which grows with the normal stress; the anchors have
+    one slope, taken here. A fixed 10 kPa (as before) made a LETE-sand wheel
+    at its working ~200 kPa mobilise its shear ~17x too slowly: a driven
+    wheel's torque half of Wong–Reece's and a towed wheel skidding (slip
+    -0.79) instead of rolling."""
+    zlo, zhi = z_range
+    return soil.k_phi * math.sqrt(zlo * zhi) ** soil.n
 
 
 def fit_bekker(b1: float, z1, p1, b2: float, z2, p2):
