@@ -30,9 +30,10 @@ def _wr(rig, slip):
 
 def _watch_soil(rig, o, slip):
     """The soil under the wheel stays sane: no mass faster than the rim can
-    drag it, never dug through, plastic slip bounded by the rim's travel."""
-    rim = rig.speed / (1 - slip) if slip is not None else rig.speed
-    assert o.soil_speed < rig.speed + rim
+    drag it plus its elastic rebound, never dug through, plastic slip
+    bounded by the rim's travel."""
+    rim = rig.speed / (1 - (slip if slip is not None else o.slip))
+    assert o.soil_speed < wheel.soil_speed_bound(PRESET, rig, o, rim)
     assert o.depth_left > 0.2                     # of 0.30 m: far from the substratum
     assert o.soil_slip < max(1.0, rim / rig.speed) * rig.travel
 
@@ -62,7 +63,7 @@ def test_towed_wheel_motion_resistance_is_compaction_resistance():
 
 
 @pytest.mark.xfail(strict=True, reason="the normal calibration (helper static's): the towed "
-                   "wheel sinks 22.1 mm against Bekker's rolling 25.0 mm (-12 %)")
+                   "wheel sinks 21.8 mm against Bekker's rolling 25.0 mm (-13 %)")
 def test_towed_wheel_sinks_as_bekkers_rolling_wheel():
     rig, o = _run(None)
     z0 = tm.bekker_wheel_sinkage(rig.load, rig.diameter, rig.width, BK.n, BK.k_c, BK.k_phi)
@@ -76,8 +77,8 @@ def test_driving_torque_follows_wong_reece(slip):
     _watch_soil(rig, o, slip)
 
 
-@pytest.mark.xfail(strict=True, reason="DP/W 0.06 / 0.24 against Wong-Reece -0.05 / 0.07 at "
-                   "slip 0.1 / 0.3: the soil's resistance follows the sinkage, 26-30 % below "
+@pytest.mark.xfail(strict=True, reason="DP/W 0.044 / 0.189 against Wong-Reece -0.048 / 0.068 "
+                   "at slip 0.1 / 0.3: the soil's resistance follows the sinkage, 17-26 % below "
                    "Wong-Reece's, and the pressure peaks under the axle, not ahead of it")
 @pytest.mark.parametrize("slip", [0.1, 0.3])
 def test_drawbar_pull_follows_wong_reece(slip):

@@ -257,14 +257,29 @@ def _bound(group, case, preset, metric, value, lo, hi, reference):
                  reference=reference)
 
 
+def soil_speed_bound(preset, rig: Rig, o: Run, rim_speed: float) -> float:
+    """The fastest a soil mass may move under the wheel [m/s]: dragged with
+    the rim (carriage speed plus the rim's speed ``rim_speed``), plus the
+    elastic rebound of a mass the rim leaves, ``p / sqrt(k_vert ρ h)`` (an
+    elastic wave of the released pressure ``p``, Bekker's at the measured
+    sinkage, in the soil column's stiffness ``k_vert`` and areal density
+    ``ρ h``). A runaway (issue #11: masses at 10-15 m/s) is far above it."""
+    p, bk = presets.get(preset), presets.bekker(preset)
+    sink = max(o.sinkage, 0.0)
+    pressure = (bk.k_c / rig.width + bk.k_phi) * sink ** bk.n
+    return rig.speed + rim_speed + pressure / math.sqrt(p.k_vert * p.areal_density)
+
+
 def _soil_checks(group, case, preset, o: Run, rig: Rig, rim_speed):
-    """The soil under the wheel: no mass faster than the rim can drag it
-    (carriage plus rim speed), dug no deeper than the substratum, and no
-    plastic shear slip beyond the rim's own slip over the travel."""
+    """The soil under the wheel: no mass faster than the rim drags it plus
+    its elastic rebound (:func:`soil_speed_bound`), dug no deeper than the
+    substratum, and no plastic shear slip beyond the rim's own slip over
+    the travel."""
     travel = rig.travel
     return [
         _bound(group, case, preset, "fastest soil mass [m/s]", o.soil_speed, 0.0,
-               rig.speed + rim_speed, "bounded by carriage + rim speed"),
+               soil_speed_bound(preset, rig, o, rim_speed),
+               "bounded by carriage + rim speed + elastic rebound"),
         _bound(group, case, preset, "soil left above substratum [m]", o.depth_left, 0.0, 1.0,
                "soil depth > 0 (never dug through)"),
         _bound(group, case, preset, "largest plastic shear slip [m]", o.soil_slip, 0.0,
@@ -302,7 +317,7 @@ def run(preset, *, quick=False, progress=None):
         Check(g, case0, preset, "carriage speed [m/s]", o.speed, V, 0.01,
               reference="prescribed"),
     ]
-    checks += _soil_checks(g, case0, preset, o, rig, abs(r * V / (r * (1 - o.slip))))
+    checks += _soil_checks(g, case0, preset, o, rig, abs(V / (1 - o.slip)))
 
     # driven: DP/W, torque, sinkage against Wong–Reece
     slips = SLIPS_QUICK if quick else SLIPS
