@@ -107,8 +107,12 @@ def test_sinkage_grows_with_slip():
 
 
 def test_grousers_raise_traction():
-    """Twelve 2 cm grousers on the rim pull more at the same slip (the
-    shear surface moves down to their tips)."""
+    """Twelve 2 cm grousers on the rim pull more at the same slip. Measured:
+    only a little (+0.014 W, torque +8 %): the smooth rim already sticks to
+    the soil (its masses rarely reach the contact's friction cap), and the
+    one-layer carpet shears on its anchors whatever the depth of the shear
+    surface, so the grousers cannot add grip; on LETE sand the gain is
+    -0.006 W (see the suite)."""
     rig, smooth = _run(0.3)
     _, gr = _run(0.3, grousers=12)
     assert gr.drawbar_pull > smooth.drawbar_pull

@@ -61,6 +61,10 @@ PRIMITIVES = (G.SPHERE, G.CAPSULE, G.ELLIPSOID, G.CYLINDER, G.BOX)
 CONTACT_STIFFNESS_RATIO = 3.0
 #: tangential contact stiffness per area [Pa/m] as a multiple of k_horiz
 TANGENT_STIFFNESS_RATIO = 20.0
+#: the contact's tangential cap is ``mu f_n + c_a A``: the adhesion ``c_a``
+#: [Pa] is this multiple of the soil's cohesion (the soil stuck to a body's
+#: surface shears in the soil, at Mohr–Coulomb's ``c + σ tan φ``)
+CONTACT_ADHESION_RATIO = 1.0
 #: cells of soil integrated around the masses in contact: (fewest, most).
 #: Each side of a geom's active domain grows while the soil on it moves
 #: faster than WAKE_SPEED and shrinks back once it is at rest (see
@@ -83,7 +87,7 @@ BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 
 @njit(forceinline=True, **_PIPELINE)
 def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
-                     rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, h,
+                     rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, adh, h,
                      dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox):
     """Contacts of the surface masses with the geoms, each geom tested only
     on the masses of its own footprint ``grect`` (and, inside it, only where
@@ -91,7 +95,8 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
     mass. Normal law: written into the carpet's implicit-contact arrays
     (``ck, cc, cn, cpen, cvn``). Tangential: an elasto-plastic spring ``st``
     [m] per mass that follows the relative sliding, capped at ``mu`` times the
-    normal force of the last substep; its force goes to ``ft`` and the
+    normal force of the last substep plus the adhesion ``adh`` [N] (per
+    mass); its force goes to ``ft`` and the
     carpet's ``fext``, plus ``bias`` (ny, nx), a vertical force from elsewhere
     (the refinement surface's reaction) [N].
 
@@ -189,7 +194,7 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 fy = -(kt * ty + ct_visc * qy) * area
                 fz = -(kt * tz + ct_visc * qz) * area
                 fmag = math.sqrt(fx * fx + fy * fy + fz * fz)
-                fmax = mu * fn_prev
+                fmax = mu * fn_prev + adh
                 if fmag > fmax:
                     # slip: the spring stays on its yield surface
                     sc = fmax / fmag
@@ -477,7 +482,7 @@ def _body_work(sb, rootid, cvel, xipos, subtree_com, twist, last_wrench, have, d
 # the step's accumulators (acc[A_*]) and scalar settings (par[P_*], ipar[I_*])
 A_WORK, A_MUJOCO, A_CONTACT, A_CARPET, A_STEPS, A_MOTOR, A_REFINE = 0, 1, 2, 3, 4, 5, 6
 N_ACC = 7
-P_DT, P_AREA, P_KN, P_CN, P_KT, P_CT, P_MU, P_ZMAX, P_WLIM, P_WAKE = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
+P_DT, P_AREA, P_KN, P_CN, P_KT, P_CT, P_MU, P_ZMAX, P_WLIM, P_WAKE, P_ADH = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10
 I_SUB, I_MARGIN, I_CHAIN, I_BIAS, I_NRECT, I_HAVE, I_MMAX = 0, 1, 2, 3, 4, 5, 6
 #: why a run of steps stopped early
 OK, SOIL_DIVERGED, MUJOCO_BAD, SOIL_GAVE_ENERGY = 0, 1, 2, 3
@@ -503,7 +508,7 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
     cbox = work[17]
     gdom = work[19]
     dt = par[P_DT]; area = par[P_AREA]; kn = par[P_KN]; cn_visc = par[P_CN]
-    kt = par[P_KT]; ct_visc = par[P_CT]; mu = par[P_MU]
+    kt = par[P_KT]; ct_visc = par[P_CT]; mu = par[P_MU]; adh = par[P_ADH]
     substeps = ipar[I_SUB]
     u = cs[7]; vel = cs[8]; fext = cs[17]
     cn = cs[18]; ck = cs[19]; cc = cs[20]; cpen = cs[21]; cvn = cs[22]; fc = cs[23]
@@ -544,8 +549,8 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
             for a in range(3):
                 gpos[g, a] = gpos0[g, a] + gvel[g, a] * (k * h)
         _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
-                         rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, h,
-                         dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox)
+                         rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, adh,
+                         h, dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox)
         nrect = _domains(cbox, gdom, vel, ipar[I_MARGIN], ipar[I_MMAX], par[P_WAKE], ny, nx,
                          rects)
         if ipar[I_BIAS]:
@@ -859,6 +864,8 @@ class SoilCoupling:
         self.kt = TANGENT_STIFFNESS_RATIO * p.k_horiz
         self.ct_visc = 2.0 * 0.5 * math.sqrt(self.kt * p.areal_density)
         self.mu = p.contact_friction
+        #: [N] the contact's adhesion per soil mass (see CONTACT_ADHESION_RATIO)
+        self.adhesion = CONTACT_ADHESION_RATIO * p.cohesion * carpet.model.cell_area
         cm = carpet.model
         shp = (cm.ny, cm.nx)
         self.cgeom = np.full(shp, -1, dtype=np.int64)
@@ -920,7 +927,8 @@ class SoilCoupling:
                       carpet.world_force, self._twist, self._last_wrench, self._body_work,
                       self._warn_seen, self._wsum, self._cbox, self._act_work, self._gdom)
         self._par = np.array([dt, cm.cell_area, self.kn, self.cn_visc, self.kt, self.ct_visc,
-                              self.mu, self.zmax_soil, self.work_limit, WAKE_SPEED])
+                              self.mu, self.zmax_soil, self.work_limit, WAKE_SPEED,
+                              self.adhesion])
         self._ipar = np.array([self.substeps, self.margin[0], cm.dims == 2,
                                refinement is not None, 0, 0, self.margin[1]], dtype=np.int64)
         self._args = _pack(_mjc.STEP1, _mjc.STEP2, model._address, data._address, _mjc.CLOCK,

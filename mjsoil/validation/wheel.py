@@ -94,7 +94,9 @@ def rig_xml(rig: Rig, *, driven: bool) -> str:
             f'<geom name="grouser{k}" type="box" size="{0.5 * rig.grouser_height + 0.002} {hb} 0.002" '
             f'pos="{rc * math.cos(a):.6f} 0 {rc * math.sin(a):.6f}" '
             f'euler="0 {-math.degrees(a):.6f} 0" mass="0.01"/>')
-    spin = (f'<velocity name="spin_v" joint="spin" kv="{2.0e4 * rig.load / 350.0:.6g}"/>'
+    # servo gains: the speed errors force/kv stay below 0.1 % of V and ω
+    gain = max(1.0, rig.load / 350.0)
+    spin = (f'<velocity name="spin_v" joint="spin" kv="{2.0e4 * gain:.6g}"/>'
             if driven else "")
     return f"""
 <mujoco model="single_wheel_rig">
@@ -117,7 +119,7 @@ def rig_xml(rig: Rig, *, driven: bool) -> str:
     </body>
   </worldbody>
   <actuator>
-    <velocity name="cart_v" joint="cart_x" kv="{2.0e5 * rig.load / 350.0:.6g}"/>
+    <velocity name="cart_v" joint="cart_x" kv="{2.0e5 * gain:.6g}"/>
     {spin}
   </actuator>
 </mujoco>"""
@@ -260,14 +262,20 @@ def _bound(group, case, preset, metric, value, lo, hi, reference):
 def soil_speed_bound(preset, rig: Rig, o: Run, rim_speed: float) -> float:
     """The fastest a soil mass may move under the wheel [m/s]: dragged with
     the rim (carriage speed plus the rim's speed ``rim_speed``), plus the
-    elastic rebound of a mass the rim leaves, ``p / sqrt(k_vert ρ h)`` (an
-    elastic wave of the released pressure ``p``, Bekker's at the measured
-    sinkage, in the soil column's stiffness ``k_vert`` and areal density
-    ``ρ h``). A runaway (issue #11: masses at 10-15 m/s) is far above it."""
+    elastic rebound of a mass the rim leaves: all the elastic energy its
+    anchors can hold under the wheel's pressure ``p`` (Bekker's at the
+    measured sinkage) turned into speed,
+    ``sqrt(p²/k_vert + τ²/k_horiz) / sqrt(ρ h)`` with ``τ = c + p tan φ``
+    and ``ρ h`` the soil's areal density. Measured: masses leaving the rim
+    snap back at 0.35-1.7 m/s, none in contact. A runaway (issue #11: masses
+    at 10-15 m/s, metres of plastic slip) is far above it, and the plastic
+    slip check catches it too."""
     p, bk = presets.get(preset), presets.bekker(preset)
     sink = max(o.sinkage, 0.0)
     pressure = (bk.k_c / rig.width + bk.k_phi) * sink ** bk.n
-    return rig.speed + rim_speed + pressure / math.sqrt(p.k_vert * p.areal_density)
+    tau = p.cohesion + pressure * p.tan_phi
+    energy = pressure ** 2 / p.k_vert + tau ** 2 / p.k_horiz
+    return rig.speed + rim_speed + math.sqrt(energy / p.areal_density)
 
 
 def _soil_checks(group, case, preset, o: Run, rig: Rig, rim_speed):
@@ -356,9 +364,13 @@ def run(preset, *, quick=False, progress=None):
     s_lo = min(s for s in z_sim if s >= 0)
     s_hi = max(s for s in z_sim if s <= TARGET_SLIPS[1])
     dz, dz_ref = (z_sim[s_hi] - z_sim[s_lo]) * 1e3, (z_wr[s_hi] - z_wr[s_lo]) * 1e3
+    # grows, by no more than twice Wong-Reece's growth plus the sinkage tolerance
+    # (Wong-Reece's own growth is small, on mud even slightly negative)
+    hi = 2.0 * max(dz_ref, 0.0) + TOL_REL * z_wr[s_hi] * 1e3
     checks.append(_bound("driven wheel", f"{case0}, slip {s_lo:g} -> {s_hi:g}", preset,
-                         "slip sinkage [mm]", dz, 0.0, 2.0 * dz_ref,
-                         f"grows with slip, up to twice Wong-Reece's {dz_ref:.2f} mm"))
+                         "slip sinkage [mm]", dz, 0.0, hi,
+                         f"grows with slip, up to twice Wong-Reece's {dz_ref:.2f} mm "
+                         f"+ {TOL_REL:.0%} of its sinkage"))
     plot = f"driven_wheel_{preset}"
     for key, ylabel, k_sim, k_ref in (
             ("DP/W", "drawbar pull / load [-]", lambda o: o.drawbar_pull / W,
@@ -374,12 +386,12 @@ def run(preset, *, quick=False, progress=None):
     say("grousers")
     smooth = next((o for s, o, _ in rows if s == GROUSER_SLIP), None) or \
         run_wheel(preset, rig, GROUSER_SLIP)
-    gr = run_wheel(preset, rig_for(preset, grousers=12), GROUSER_SLIP)
+    gr = run_wheel(preset, rig_for(preset, grousers=12, grouser_height=0.02), GROUSER_SLIP)
     # the most any wheel can pull: the soil's shear strength over the contact,
     # c b L + W tan φ (L the contact length r θ1), less nothing
     theta1 = math.acos(max(-1.0, 1.0 - gr.sinkage / r))
     most = (bk.cohesion * b * r * theta1 + W * math.tan(math.radians(bk.friction_angle))) / W
-    checks.append(_bound("grousers", f"{case0}, 12 grousers of 1 cm, slip {GROUSER_SLIP}",
+    checks.append(_bound("grousers", f"{case0}, 12 grousers of 2 cm, slip {GROUSER_SLIP}",
                          preset, "DP/W gain over the smooth wheel [-]",
                          (gr.drawbar_pull - smooth.drawbar_pull) / W, 0.0,
                          most - smooth.drawbar_pull / W,
