@@ -67,7 +67,7 @@ class Rig:
     width: float = 0.15
     load: float = 350.0
     speed: float = 0.1
-    travel: float = 0.6
+    travel: float = 1.0
     cell: float = 0.01
     grousers: int = 0
     grouser_height: float = 0.01
