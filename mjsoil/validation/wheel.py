@@ -28,6 +28,16 @@ References (:mod:`mjsoil.terramechanics`, same soil parameters): the towed
 wheel's sinkage against Bekker's rolling closed form (front arc) and its
 motion resistance against the compaction resistance at the simulation's own
 sinkage; the driven wheel's DP/W, torque and sinkage against Wong–Reece.
+Each preset's load is the one that sinks Bekker's rolling wheel by
+:data:`Z_TARGET` (dry sand 282 N, LETE sand 4008 N, snow 4.8 N).
+
+What it measured (dry sand, 1 cm cells): the towed wheel's resistance is
+Bekker's compaction resistance at its own sinkage (within 1 %), the torque
+follows Wong–Reece within 20 % over slip 0.1-0.6; DP/W runs 0.09-0.21 above
+Wong–Reece, nearly all of it resistance: the simulated pressure peaks under
+the axle (Bekker's rolling wheel), Wong–Reece's ahead of it at
+``θ_m = (c1 + c2 s) θ1``, so Wong–Reece's wheel sinks 30 % deeper than
+Bekker's (32.5 against 25.0 mm at slip 0.1) and pays twice the resistance.
 """
 from __future__ import annotations
 
