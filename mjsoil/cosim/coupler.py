@@ -46,6 +46,7 @@ from ..soil import terrain as _terrain
 from . import _mjc
 from .._numba import NO_REFCOUNT, njit
 from ..soil.carpet import Carpet, SoilDivergenceError, SAFETY, carpet_region
+from ..soil import bulldozing as _bulldozing
 # the contact passes' arrays never overlap either: compiled like the carpet's
 # kernel, without run-time overlap checks
 from ..soil._carpet_kernel import _PIPELINE
@@ -478,7 +479,7 @@ def _body_work(sb, rootid, cvel, xipos, subtree_com, twist, last_wrench, have, d
 A_WORK, A_MUJOCO, A_CONTACT, A_CARPET, A_STEPS, A_MOTOR, A_REFINE = 0, 1, 2, 3, 4, 5, 6
 N_ACC = 7
 P_DT, P_AREA, P_KN, P_CN, P_KT, P_CT, P_MU, P_ZMAX, P_WLIM, P_WAKE = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
-I_SUB, I_MARGIN, I_CHAIN, I_BIAS, I_NRECT, I_HAVE, I_MMAX = 0, 1, 2, 3, 4, 5, 6
+I_SUB, I_MARGIN, I_CHAIN, I_BIAS, I_NRECT, I_HAVE, I_MMAX, I_BULL = 0, 1, 2, 3, 4, 5, 6, 7
 #: why a run of steps stopped early
 OK, SOIL_DIVERGED, MUJOCO_BAD, SOIL_GAVE_ENERGY = 0, 1, 2, 3
 
@@ -610,7 +611,7 @@ def _bad_state(warn, warn_seen):
 # again in every caller's module (the main job's compile: 45 -> 28 s)
 @njit(inline="always", **NO_REFCOUNT)
 def _run(n, do_step1, do_step2, step1, step2, mptr, dptr, clock, ts,
-         cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, user):
+         cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, user, bull):
     """``n`` physics steps: ``mj_step1`` -> soil -> ``mj_step2`` each, all in
     compiled code (``do_step1``/``do_step2`` False: the caller runs that half
     in Python, for one step). Stops early at the first problem. Returns
@@ -624,7 +625,10 @@ def _run(n, do_step1, do_step2, step1, step2, mptr, dptr, clock, ts,
     wrench, kept in ``user`` (S, 6): each step MuJoCo gets it plus the soil's
     (the soil's work and the passive-soil check count the soil's alone), and
     it is written back once ``mj_step2`` is done (``do_step2``; else by the
-    caller, after its own ``mj_step2``) or the run stopped."""
+    caller, after its own ``mj_step2``) or the run stopped.
+
+    ``bull``: the bulldozing kernel's state (:meth:`Bulldozing.args`), run
+    on each active domain after the soil's step where ``ipar[I_BULL]``."""
     cvel = mjd[2]; subtree_com = mjd[3]; xipos = mjd[4]
     sb = geo[11]; rootid = geo[2]
     twist = work[12]; last_wrench = work[13]; body_work = work[14]
@@ -653,6 +657,12 @@ def _run(n, do_step1, do_step2, step1, step2, mptr, dptr, clock, ts,
         if bad >= 0:
             status, done, detail = SOIL_DIVERGED, k, bad
             break
+        if ipar[I_BULL]:
+            rects = work[2]
+            for r in range(ipar[I_NRECT]):
+                _bulldozing.bulldoze_region(cs, rest_top, rects[r, 0], rects[r, 1], rects[r, 2],
+                                            rects[r, 3], work[0], work[4], bull)
+            _bulldozing_push(bull[7], geo, mjd, work, par[P_DT])
         if do_step2:
             t2 = _mjc.now(clock, ts)
             _mjc.call_model_data(step2, mptr, dptr)
@@ -666,6 +676,50 @@ def _run(n, do_step1, do_step2, step1, step2, mptr, dptr, clock, ts,
             for a in range(6):
                 xfrc[sb[q], a] = user[q, a]
     return status, done, detail
+
+
+#: [m/s] below this speed a geom's bulldozing work is charged as if it moved
+#: this fast (the force -P v / max(|v|, V)^2 stays bounded at rest)
+BULLDOZING_SPEED = 0.01
+
+
+@njit(forceinline=True)
+def _bulldozing_push(gwork, geo, mjd, work, dt):
+    """Each geom's work ``gwork`` [J] on the soil it displaced this step
+    (:func:`mjsoil.soil.bulldozing.bulldoze_region`), as a force against its
+    motion: ``F = -(W/dt) v / max(|v|, BULLDOZING_SPEED)^2``, at most the
+    geom's contact force, added to the soil's wrench on its body (about the
+    centre of mass) and to ``xfrc_applied``; ``gwork`` cleared."""
+    gbody = geo[1]; gpos0 = geo[7]; gvel = geo[9]; sb = geo[11]
+    xipos = mjd[4]; xfrc = mjd[5]
+    wrench_body = work[8]; wrench_geom = work[9]; last_wrench = work[13]
+    vmin2 = BULLDOZING_SPEED * BULLDOZING_SPEED
+    for g in range(gwork.shape[0]):
+        w = gwork[g]
+        gwork[g] = 0.0
+        if not (w > 0.0):
+            continue
+        vx = gvel[g, 0]; vy = gvel[g, 1]; vz = gvel[g, 2]
+        v2 = vx * vx + vy * vy + vz * vz
+        sc = -w / (dt * (v2 if v2 > vmin2 else vmin2))
+        fx = sc * vx; fy = sc * vy; fz = sc * vz
+        fm = math.sqrt(fx * fx + fy * fy + fz * fz)
+        fcap = math.sqrt(wrench_geom[g, 0] ** 2 + wrench_geom[g, 1] ** 2 + wrench_geom[g, 2] ** 2)
+        if fm > fcap:
+            k = fcap / fm
+            fx *= k; fy *= k; fz *= k
+        b = gbody[g]
+        rx = gpos0[g, 0] - xipos[b, 0]; ry = gpos0[g, 1] - xipos[b, 1]
+        rz = gpos0[g, 2] - xipos[b, 2]
+        f6 = (fx, fy, fz, ry * fz - rz * fy, rz * fx - rx * fz, rx * fy - ry * fx)
+        for a in range(6):
+            wrench_geom[g, a] += f6[a]
+            wrench_body[b, a] += f6[a]
+            xfrc[b, a] += f6[a]
+        for q in range(sb.shape[0]):
+            if sb[q] == b:
+                for a in range(6):
+                    last_wrench[q, a] += f6[a]
 
 
 @njit
@@ -695,7 +749,7 @@ def _after_step2(mjd, work, par, acc):
 # a call with them all cost ~3.4 us, about as much as MuJoCo's own step of a
 # small car (bench/bench_call_overhead.py).
 _RUN_FIELDS = ("step1", "step2", "mptr", "dptr", "clock", "ts", "cs", "x", "y", "rest_top",
-               "geo", "mjd", "work", "par", "ipar", "acc", "user")
+               "geo", "mjd", "work", "par", "ipar", "acc", "user", "bull")
 
 
 @structref.register
@@ -714,9 +768,9 @@ structref.define_proxy(_RunArgs, _RunArgsType, list(_RUN_FIELDS))
 
 @njit
 def _pack(step1, step2, mptr, dptr, clock, ts, cs, x, y, rest_top, geo, mjd, work, par, ipar,
-          acc, user):
+          acc, user, bull):
     return _RunArgs(step1, step2, mptr, dptr, clock, ts, cs, x, y, rest_top, geo, mjd, work,
-                    par, ipar, acc, user)
+                    par, ipar, acc, user, bull)
 
 
 #: numba's MemInfo {refct, dtor, dtor_info, data, size}: the struct's payload
@@ -755,9 +809,9 @@ def _fields(typingctx, a):
 def _run_packed(n, do_step1, do_step2, a):
     """:func:`_run` with its arguments packed by :func:`_pack`."""
     (step1, step2, mptr, dptr, clock, ts, cs, x, y, rest_top, geo, mjd, work, par, ipar, acc,
-     user) = _fields(a)
+     user, bull) = _fields(a)
     return _run(n, do_step1, do_step2, step1, step2, mptr, dptr, clock, ts, cs, x, y, rest_top,
-                geo, mjd, work, par, ipar, acc, user)
+                geo, mjd, work, par, ipar, acc, user, bull)
 
 
 def _custom(model, key):
@@ -840,7 +894,8 @@ class SoilCoupling:
     """The soil under a MuJoCo model, advanced with it. Made by :func:`attach`."""
 
     def __init__(self, model, data, carpet: Carpet, geom_ids, *, contact_stiffness=None,
-                 margin_cells=MARGIN_CELLS, report=None, refinement=None, refine_every=1):
+                 margin_cells=MARGIN_CELLS, report=None, refinement=None, refine_every=1,
+                 bulldozing=None):
         self.model = model
         self.data = data
         self.carpet = carpet
@@ -922,10 +977,21 @@ class SoilCoupling:
         self._par = np.array([dt, cm.cell_area, self.kn, self.cn_visc, self.kt, self.ct_visc,
                               self.mu, self.zmax_soil, self.work_limit, WAKE_SPEED])
         self._ipar = np.array([self.substeps, self.margin[0], cm.dims == 2,
-                               refinement is not None, 0, 0, self.margin[1]], dtype=np.int64)
+                               refinement is not None, 0, 0, self.margin[1], 0], dtype=np.int64)
+        # bulldozing (off: placeholders of the same types, the same compiled step)
+        bp = _bulldozing.params_from(bulldozing)
+        #: the :class:`mjsoil.soil.bulldozing.Bulldozing` state, or None (off)
+        self.bulldozing = None if bp is None else _bulldozing.Bulldozing(carpet, bp, ng)
+        if self.bulldozing is not None:
+            self._ipar[I_BULL] = 1
+            bull = self.bulldozing.args()
+        else:
+            e2 = np.zeros((0, 0))
+            bull = (e2, e2, e2, e2, e2, np.zeros(_bulldozing.K.N_BPAR),
+                    np.zeros(_bulldozing.K.N_BACC), np.zeros(0))
         self._args = _pack(_mjc.STEP1, _mjc.STEP2, model._address, data._address, _mjc.CLOCK,
                            self._ts, self._cs, cm.x, cm.y, self.rest_top, self._geo, self._mjd,
-                           self._work, self._par, self._ipar, self._acc, self._user_xfrc)
+                           self._work, self._par, self._ipar, self._acc, self._user_xfrc, bull)
         self._entry = None
         self._check_every = max(1, int(round(ENERGY_CHECK_PERIOD / dt)))
         self._unchecked = 0
@@ -1129,6 +1195,8 @@ class SoilCoupling:
         self._sync_warnings()
         if self.refinement is not None:
             self.refinement.reset()
+        if self.bulldozing is not None:
+            self.bulldozing.reset()
 
     # -- queries ---------------------------------------------------------
     def geom_wrench(self, geom) -> np.ndarray:
@@ -1285,12 +1353,14 @@ def _select_geoms(model, rule, group):
 
 def attach(model, data, preset=None, terrain=None, *, cell=None, extent=None, dims=None,
            width=None, geoms=None, group=None, layers=1, contact_stiffness=None,
-           margin_cells=None, dtype=np.float64, refinement=None) -> SoilCoupling:
+           margin_cells=None, dtype=np.float64, refinement=None,
+           bulldozing=None) -> SoilCoupling:
     """Lay a soil under a MuJoCo model and couple them.
 
     Settings may come from the MJCF (``<custom>`` fields ``mjsoil/preset``,
     ``mjsoil/terrain``, ``mjsoil/cell``, ``mjsoil/extent``, ``mjsoil/dims``,
-    ``mjsoil/geoms``, ``mjsoil/width``); explicit arguments override them.
+    ``mjsoil/geoms``, ``mjsoil/width``, ``mjsoil/bulldozing``); explicit
+    arguments override them.
 
     ``preset``: soil preset name or :class:`SoilParams` (default dry_sand);
     ``terrain``: a Terrain or name (default flat, surface z = 0); ``cell`` [m]
@@ -1311,6 +1381,14 @@ def attach(model, data, preset=None, terrain=None, *, cell=None, extent=None, di
     the soil's motion (default :data:`MARGIN_CELLS`: each side of a domain
     grows while the soil on it moves, up to the most, and shrinks back to
     the fewest once it is at rest); the rest of the soil sleeps.
+    ``bulldozing``: False (default: a body's whole sinkage is compaction) or
+    True (or a dict of :class:`mjsoil.soil.bulldozing.BulldozingParams`
+    fields, or one): the sinkage beyond what the soil column can compact,
+    ``z_c = depth (1 - ρ / ρ_max)``, and the soil carried away by shear
+    slip are pushed into berms beside and ahead of the body, which relax to
+    the angle of repose (the soil's friction angle); the displaced volume is
+    kept. See :mod:`mjsoil.soil.bulldozing` for the formulas. Totals in
+    ``soil.bulldozing`` (None when off).
 
     Gravity (``model.opt.gravity``) must point along -z: the soil's weight,
     its Mohr-Coulomb normal load and the carpet's anchors act along -z. A
@@ -1335,6 +1413,15 @@ def attach(model, data, preset=None, terrain=None, *, cell=None, extent=None, di
     dims = dims if dims is not None else int(_custom(model, "mjsoil/dims") or 3)
     width = width if width is not None else (_custom(model, "mjsoil/width") or None)
     geoms = geoms if geoms is not None else _custom(model, "mjsoil/geoms")
+    if bulldozing is None:
+        bulldozing = _custom(model, "mjsoil/bulldozing")
+    if isinstance(bulldozing, str):
+        low = bulldozing.strip().lower()
+        if low not in ("true", "false", "1", "0", "on", "off"):
+            raise ValueError(f"mjsoil/bulldozing = {bulldozing!r} is invalid: valid values are "
+                             f"true/false, 1/0, on/off")
+        bulldozing = low in ("true", "1", "on")
+    bulldozing_params = _bulldozing.params_from(bulldozing)    # bad values refused early
     ids = _select_geoms(model, geoms, group)
     if not ids:
         raise ValueError(f"no geom of the model can touch the soil (rule geoms={geoms!r}, "
@@ -1400,6 +1487,8 @@ def attach(model, data, preset=None, terrain=None, *, cell=None, extent=None, di
     soil = SoilCoupling(model, data, carpet, ids, contact_stiffness=contact_stiffness,
                         margin_cells=MARGIN_CELLS if margin_cells is None else margin_cells,
                         report=report, refinement=refine,
-                        refine_every=every if refinement else 1)
+                        refine_every=every if refinement else 1,
+                        bulldozing=bulldozing_params)
     report["substeps"] = soil.substeps
+    report["bulldozing"] = soil.bulldozing is not None
     return soil
