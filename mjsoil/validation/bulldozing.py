@@ -67,8 +67,9 @@ def towed_wheel(preset="dry_sand", *, bulldozing=False, distance=0.6, cell=0.02,
     """Run the rig; returns a dict: ``soil`` (the coupling), ``model``,
     ``data``, ``weight`` [N], ``static_sinkage`` [m] (after loading),
     ``resistance`` [N] and ``sinkage`` [m] (means over the tow's second
-    half), ``x_start``, ``x_end`` [m] of the wheel centre over the tow,
-    ``max_soil_speed`` [m/s] of any soil mass at the end."""
+    half), ``pushing`` [N] the bulldozing work over that half per metre
+    travelled (0 when off), ``x_start``, ``x_end`` [m] of the wheel centre
+    over the tow, ``max_soil_speed`` [m/s] of any soil mass at the end."""
     m = mujoco.MjModel.from_xml_string(rig_xml(radius, half_width, load))
     d = mujoco.MjData(m)
     soil = attach(m, d, preset=preset, extent=(-0.4, distance + 0.6, -0.3, 0.3), cell=cell,
@@ -84,14 +85,20 @@ def towed_wheel(preset="dry_sand", *, bulldozing=False, distance=0.6, cell=0.02,
     n_tow = int(round(distance / speed / DT))
     fx = np.empty(n_tow)
     z = np.empty(n_tow)
+    w_half = x_half = 0.0
     for k in range(n_tow):
+        if k == n_tow // 2:
+            w_half = soil.bulldozing.work if soil.bulldozing is not None else 0.0
+            x_half = float(d.qpos[0])
         d.ctrl[0] = speed * min(1.0, k / 100.0)
         soil.step()
         fx[k] = soil.body_wrench(wb)[0]
         z[k] = -d.qpos[1]
     half = slice(n_tow // 2, n_tow)
     vel = soil.carpet.state.vel
-    return dict(soil=soil, model=m, data=d, weight=weight, static_sinkage=static,
+    pushing = ((soil.bulldozing.work - w_half) / (float(d.qpos[0]) - x_half)
+               if soil.bulldozing is not None else 0.0)
+    return dict(soil=soil, model=m, data=d, weight=weight, static_sinkage=static, pushing=pushing,
                 resistance=-float(fx[half].mean()), sinkage=float(z[half].mean()),
                 x_start=x0, x_end=float(d.qpos[0]),
                 max_soil_speed=float(np.sqrt((vel ** 2).sum(axis=0)).max()))
@@ -178,6 +185,7 @@ def measure(preset, *, quick=False, progress=None):
                static_on=on["static_sinkage"], static_off=off["static_sinkage"],
                displaced=bz.displaced_volume, berm=bz.berm_volume(), reference=ref_v,
                kept=bz.kept_volume, eroded=bz.eroded_volume, work=bz.work,
+               pushing=on["pushing"],
                tow=on["x_end"] - on["x_start"], max_soil_speed=on["max_soil_speed"],
                on=on, off=off)
     return checks, curves, raw
