@@ -31,8 +31,8 @@ from .._numba import njit
 B_TAN, B_ITER, B_AREA, B_DX, B_DY, B_RHOG = 0, 1, 2, 3, 4, 5
 N_BPAR = 6
 # bacc: running totals: volumes [m³], the bodies' work [J]
-A_DISPLACED, A_KEPT, A_ERODED, A_WORK = 0, 1, 2, 3
-N_BACC = 4
+A_DISPLACED, A_KEPT, A_ERODED, A_WORK, A_DEBT = 0, 1, 2, 3, 4
+N_BACC = 5
 
 
 @njit
@@ -91,12 +91,17 @@ def bulldoze_region(cs, rest_top, j0, j1, i0, i1, shadow, cgeom, bs):
     unit weight ``ρ g`` [N/m³]; ``bacc`` (:data:`N_BACC`) running totals:
     volume moved to berms, volume past the capacity kept (no free surface
     beside the contact to take it), volume moved by the repose relaxation
-    [m³], work of the bodies on the displaced soil [J]; ``gwork`` (G,)
+    [m³], work of the bodies on the displaced soil [J], volume owed [m³]
+    (<= 0: columns whose compaction past the capacity fell back, by the
+    tension cut-off, took back that much; paid from the next displacement);
+    ``gwork`` (G,)
     receives each geom's work [J] of this call (the caller turns it into a
     force and clears it).
 
     1. Each column's compaction since the last call beyond its capacity
-       ``zc``, and its excavation by shear slip, are displaced; the domain's
+       ``zc`` (``max(0, S - zc)`` now less than at the last call; a fall of
+       it, heave by the tension cut-off, is owed back), and its excavation by
+       shear slip, are displaced; the domain's
        total goes in equal heights to the free boundary of the contact: the
        nodes out of contact beside a node in contact, not lower than the
        mean plastic level of the displacing nodes (so not into the rut
@@ -126,6 +131,7 @@ def bulldoze_region(cs, rest_top, j0, j1, i0, i1, shadow, cgeom, bs):
     # --- 1. the displaced material since the last call, and the plastic levels
     vol = 0.0            # vertical height summed over the nodes [m] (x area: volume)
     wlev = 0.0
+    wpos = 0.0
     for j in range(j0, j1):
         for i in range(i0, i1):
             st = 0.0
@@ -141,19 +147,29 @@ def bulldoze_region(cs, rest_top, j0, j1, i0, i1, shadow, cgeom, bs):
             seen_s[j, i] = st
             seen_e[j, i] = et
             d = 0.0
-            if ds > 0.0:
+            if ds != 0.0:
+                # the change of the compaction past the capacity, of either sign
                 over = st - zc[j, i]
-                if over > 0.0:
-                    d += ds if ds < over else over
+                was = over - ds
+                d = (over if over > 0.0 else 0.0) - (was if was > 0.0 else 0.0)
             if de > 0.0:
                 d += de
-            disp[j, i] = d / n2
-            if d > 0.0:
-                a = d / n2
-                vol += a
+            a = d / n2
+            disp[j, i] = a
+            vol += a
+            if a > 0.0:
                 wlev += lev * a
-    if vol > 0.0:
-        lmean = wlev / vol
+                wpos += a
+    # what is owed from earlier calls first
+    vol += bacc[A_DEBT] / area
+    bacc[A_DEBT] = 0.0
+    if vol < 0.0:
+        bacc[A_DEBT] = vol * area
+    if vol > 0.0 and wpos == 0.0:
+        bacc[A_DEBT] = 0.0
+        bacc[A_KEPT] += vol * area      # no displacing node here to route it from
+    elif vol > 0.0:
+        lmean = wlev / wpos
         # the free boundary: out of contact, not rock, beside a node in contact;
         # not lower than the displacing nodes where there is such a node
         n_high = 0

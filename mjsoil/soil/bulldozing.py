@@ -15,7 +15,11 @@ a plastic compaction of at most
     z_c = d (1 - ρ / ρ_max)        (0 where ρ >= ρ_max: an incompressible soil)
 
 and every further metre of plastic sinkage is displaced material (the
-incompressible part). Material carried away by shear slip (the carpet's
+incompressible part): a column displaces ``max(0, S - z_c)`` in all, ``S``
+its plastic compaction. Where that falls back (the carpet's tension
+cut-off lifts a column: heave), the volume is owed back and paid from the
+next displacement, so the berms hold ``Σ max(0, S - z_c) A`` at all times
+but for what is owed. Material carried away by shear slip (the carpet's
 excavation ``E``, ``dig`` per metre of slip) is displaced too. The column
 depth ``d`` is the carpet's own soil depth above the substratum: it is the
 depth the carpet compacts (its compaction capacity). Default ``ρ_max``:
@@ -82,12 +86,15 @@ class BulldozingParams:
     ``dense_density`` [kg/m³]: the density the soil compacts to at most
     (default :data:`DENSE_DENSITY`); ``repose_angle`` [deg] in (0, 90): the
     slope berms and rut walls relax to (default the soil's friction angle);
-    ``iterations``: relaxation sweeps per physics step (>= 0).
+    ``iterations``: relaxation sweeps per physics step (>= 0; default 1: a
+    body crosses a cell in tens of steps, and on the towed wheel of
+    :mod:`mjsoil.validation.bulldozing` 1 and 3 sweeps give the same berm
+    height within 0.3 % and the same resistance within 0.01 %).
     """
 
     dense_density: float | None = None
     repose_angle: float | None = None
-    iterations: int = 3
+    iterations: int = 1
 
     def __post_init__(self):
         if self.dense_density is not None:
@@ -135,10 +142,12 @@ class Bulldozing:
 
     ``zc`` (ny, nx): each column's compaction capacity [m]; ``seen_s``,
     ``seen_e`` (ny, nx): its total compaction and excavation [m] when last
-    visited; ``totals`` [m³]: :attr:`displaced_volume` (moved to berms),
+    visited; ``totals``: :attr:`displaced_volume` [m³] (moved to berms),
     :attr:`kept_volume` (past the capacity, but with no free surface
     beside the contact to take it: left as compaction),
-    :attr:`eroded_volume` (moved by the repose relaxation).
+    :attr:`eroded_volume` (moved by the repose relaxation), :attr:`work` [J]
+    (the bodies' work moving it), :attr:`owed_volume` [m³] (<= 0, see the
+    module's notes).
     """
 
     def __init__(self, carpet, params: BulldozingParams | None = None, n_geoms: int = 0):
@@ -206,6 +215,8 @@ class Bulldozing:
     kept_volume = property(lambda self: float(self.totals[K.A_KEPT]),
                            doc="volume [m³] past the capacity left as compaction (no free "
                                "boundary beside the contact)")
+    owed_volume = property(lambda self: float(self.totals[K.A_DEBT]),
+                           doc="volume [m³] (<= 0) taken back by heave, not yet paid")
     work = property(lambda self: float(self.totals[K.A_WORK]),
                     doc="work [J] the bodies did moving the displaced soil so far")
     eroded_volume = property(lambda self: float(self.totals[K.A_ERODED]),

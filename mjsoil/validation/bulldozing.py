@@ -12,6 +12,11 @@ velocity servo tows the carriage at ``speed`` over ``distance``. Measured:
   compaction capacity), to 2 %;
 - the berms: the rut section 0.2 m behind the start of the tow, its berm
   height, and its steepest slope against the angle of repose;
+The load is the larger of ``LOAD`` and the one that sinks the wheel (by
+Bekker's rolling closed form) ``DISPLACE`` past the compaction capacity of
+the 0.3 m column (``z_c = 0.3 (1 - ρ/ρ_max)``); presets that compact more
+than a quarter of the wheel's diameter are skipped (snow).
+
 - the motion resistance with and without bulldozing (mean soil force on the
   wheel against the travel over the second half of the tow); the growth is
   compared with Bekker's bulldozing resistance of a blade
@@ -28,12 +33,19 @@ import numpy as np
 from .. import terramechanics as T
 from ..cosim.coupler import attach
 from ..soil import presets as _presets
+from ..soil.bulldozing import compaction_capacity
 from .result import Check, Curve
 
 #: rig: wheel radius, half width [m], carriage mass [kg], MuJoCo step [s]
 RADIUS, HALF_WIDTH, LOAD, DT = 0.2, 0.06, 40.0, 0.002
 #: [m/s] towing speed
 SPEED = 0.3
+#: [kg] the wheel's own mass; [m] the soil depth (the default flat terrain's)
+WHEEL_MASS, DEPTH = 2.0, 0.3
+#: [m] sinkage past the compaction capacity the suite's load aims at (Bekker's
+#: rolling sinkage); presets whose target passes MAX_SINKAGE wheel diameters
+#: (snow: its column compacts 24 cm) are skipped, nothing to displace
+DISPLACE, MAX_SINKAGE = 0.015, 0.25
 
 
 def rig_xml(radius=RADIUS, half_width=HALF_WIDTH, load=LOAD, timestep=DT) -> str:
@@ -52,7 +64,7 @@ def rig_xml(radius=RADIUS, half_width=HALF_WIDTH, load=LOAD, timestep=DT) -> str
       <body name="wheel">
         <joint name="spin" type="hinge" axis="0 1 0" damping="0.01"/>
         <geom name="wheel_geom" type="cylinder" zaxis="0 1 0" size="{radius} {half_width}"
-              mass="2"/>
+              mass="{WHEEL_MASS}"/>
       </body>
     </body>
   </worldbody>
@@ -138,12 +150,25 @@ def measure(preset, *, quick=False, progress=None):
     bek = _presets.bekker(name)
     distance = 0.6 if quick else 0.8
     cell = 0.02
-    case = (f"towed wheel D={2 * RADIUS:.2f} m b={2 * HALF_WIDTH:.2f} m W={LOAD + 2:.0f} kg, "
-            f"{SPEED} m/s over {distance} m, cell {cell * 100:.0f} cm")
-    _progress(progress, f"bulldozing {name}: towed wheel without bulldozing")
-    off = towed_wheel(preset, bulldozing=False, distance=distance, cell=cell)
+    load = LOAD
+    if bek is not None:
+        # a load that sinks the wheel DISPLACE past the column's compaction
+        # capacity (Bekker's rolling sinkage, inverted), at least LOAD
+        zc = float(compaction_capacity(params.bulk_density, DEPTH))
+        z_t = zc + DISPLACE
+        if z_t > MAX_SINKAGE * 2 * RADIUS:
+            _progress(progress, f"bulldozing {name}: skipped, its column compacts "
+                                f"{zc * 1e3:.0f} mm, past {MAX_SINKAGE:g} D of sinkage")
+            return [], [], {}
+        k = bek.k_c + 2 * HALF_WIDTH * bek.k_phi
+        w_t = (z_t ** ((2 * bek.n + 1) / 2) * (3 - bek.n) * k * math.sqrt(2 * RADIUS) / 3)
+        load = max(LOAD, w_t / 9.81 - WHEEL_MASS)
+    case = (f"towed wheel D={2 * RADIUS:.2f} m b={2 * HALF_WIDTH:.2f} m W={load + WHEEL_MASS:.0f}"
+            f" kg, {SPEED} m/s over {distance} m, cell {cell * 100:.0f} cm")
+    _progress(progress, f"bulldozing {name}: towed wheel without bulldozing ({case})")
+    off = towed_wheel(preset, bulldozing=False, distance=distance, cell=cell, load=load)
     _progress(progress, f"bulldozing {name}: towed wheel with bulldozing")
-    on = towed_wheel(preset, bulldozing=True, distance=distance, cell=cell)
+    on = towed_wheel(preset, bulldozing=True, distance=distance, cell=cell, load=load)
     soil = on["soil"]
     bz = soil.bulldozing
     checks = []
