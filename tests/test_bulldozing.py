@@ -1,10 +1,11 @@
 """Bulldozing (mjsoil.soil.bulldozing, attach(..., bulldozing=True)): a towed
 rigid wheel (D 0.4 m, b 0.12 m, 412 N) on dry sand through the coupler.
 
-Measured with this revision (2 cm cells, 0.6 m tow at 0.3 m/s): berm volume
-= the displaced volume from the compaction field to 1e-4; berms ~9 mm beside
-the rut; the section's steepest slope 28 deg (the repose angle); resistance
-+1.7 N, the work charged for moving the soil."""
+Measured with this revision (2 cm cells, 0.8 m tow at 0.3 m/s, the suite's
+case): berm volume 1496 cm3 = the displaced volume from the compaction field
+(1496 cm3); berms ~8 mm beside the rut; the section's steepest slope 28.03
+deg (repose 28); resistance 76.6 -> 78.2 N, +1.6 N against 1.5 N/m of
+charged pushing work."""
 import math
 
 import mujoco

@@ -82,10 +82,11 @@ def bulldoze_region(cs, rest_top, j0, j1, i0, i1, shadow, cgeom, bs):
     bodies' footprints (rows j0:j1, columns i0:i1 of the soil each geom can
     touch: the coupler's ``grect``); ``cgeom`` (ny, nx) the geom (index in
     the coupler's list) in contact with each node, -1 for none. ``bs = (zc,
-    seen_s, seen_e, level, disp, bpar, bacc, gwork)``: ``zc`` (ny, nx) compaction capacity of
-    each column [m] (compaction past it displaces); ``seen_s``, ``seen_e``
-    (ny, nx) the column's total compaction and excavation [m] at the last
-    call (state); ``level``, ``disp`` (ny, nx) work buffers; ``bpar`` (:data:`N_BPAR`)
+    seen_s, added, level, disp, bpar, bacc, gwork)``: ``zc`` (ny, nx)
+    compaction capacity of each column [m] (compaction past it displaces);
+    ``seen_s`` (ny, nx) the column's total compaction [m] at the last call,
+    ``added`` (ny, nx) the vertical height [m] of material bulldozing has
+    added to each node so far (< 0: taken away) (state); ``level``, ``disp`` (ny, nx) work buffers; ``bpar`` (:data:`N_BPAR`)
     ``tan`` of the repose angle, erosion sweeps per call, cell area [m²],
     ``dx``, ``dy`` [m] (``dy`` <= 0: a 2D chain, no y links), the soil's
     unit weight ``ρ g`` [N/m³]; ``bacc`` (:data:`N_BACC`) running totals:
@@ -100,8 +101,8 @@ def bulldoze_region(cs, rest_top, j0, j1, i0, i1, shadow, cgeom, bs):
 
     1. Each column's compaction since the last call beyond its capacity
        ``zc`` (``max(0, S - zc)`` now less than at the last call; a fall of
-       it, heave by the tension cut-off, is owed back), and its excavation by
-       shear slip, are displaced; the domain's
+       it, heave by the tension cut-off, is owed back) is displaced (not the
+       excavation by shear slip: the carpet's own ``dig`` model); the domain's
        total goes in equal heights to the free boundary of the contact: the
        nodes out of contact beside a node in contact, not lower than the
        mean plastic level of the displacing nodes (so not into the rut
@@ -122,7 +123,7 @@ def bulldoze_region(cs, rest_top, j0, j1, i0, i1, shadow, cgeom, bs):
     """
     (c, kv_l, kphia_l, preload_l, nrm, cap, floor, u, vel, S, H, E, slip, px, py, hx, hy,
      fext, cn, ck, cc, cpen, cvn, fc, bufc, bufn, lf) = cs
-    zc, seen_s, seen_e, level, disp, bpar, bacc, gwork = bs
+    zc, seen_s, added, level, disp, bpar, bacc, gwork = bs
     nl, ny, nx = S.shape
     top = nl - 1
     j0 = max(j0, 0); j1 = min(j1, ny)
@@ -143,17 +144,13 @@ def bulldoze_region(cs, rest_top, j0, j1, i0, i1, shadow, cgeom, bs):
             lev = rest_top[j, i] - (st + et) / n2
             level[j, i] = lev
             ds = st - seen_s[j, i]
-            de = et - seen_e[j, i]
             seen_s[j, i] = st
-            seen_e[j, i] = et
             d = 0.0
             if ds != 0.0:
                 # the change of the compaction past the capacity, of either sign
                 over = st - zc[j, i]
                 was = over - ds
                 d = (over if over > 0.0 else 0.0) - (was if was > 0.0 else 0.0)
-            if de > 0.0:
-                d += de
             a = d / n2
             disp[j, i] = a
             vol += a
@@ -190,8 +187,8 @@ def bulldoze_region(cs, rest_top, j0, j1, i0, i1, shadow, cgeom, bs):
                 for i in range(i0, i1):
                     if (_boundary(ck, floor, top, j, i, j0, j1, i0, i1)
                             and (level[j, i] >= lmean or not high)):
-                        t = _add(u, E, px, py, hx, hy, nrm, top, j, i, a)
-                        seen_e[j, i] -= t
+                        _add(u, E, px, py, hx, hy, nrm, top, j, i, a)
+                        added[j, i] += a
                         level[j, i] += a
                         lb += level[j, i]; jb += j; ib += i
             lb /= nb; jb /= nb; ib /= nb
@@ -224,10 +221,10 @@ def bulldoze_region(cs, rest_top, j0, j1, i0, i1, shadow, cgeom, bs):
                 if not _free(ck, floor, top, j, i):
                     continue
                 if i + 1 < i1 and _free(ck, floor, top, j, i + 1):
-                    moved += _relax(cap, floor, u, S, E, px, py, hx, hy, nrm, top, seen_e,
+                    moved += _relax(cap, floor, u, S, E, px, py, hx, hy, nrm, top, added,
                                     level, shadow, j, i, j, i + 1, lim_x)
                 if has_y and j + 1 < j1 and _free(ck, floor, top, j + 1, i):
-                    moved += _relax(cap, floor, u, S, E, px, py, hx, hy, nrm, top, seen_e,
+                    moved += _relax(cap, floor, u, S, E, px, py, hx, hy, nrm, top, added,
                                     level, shadow, j, i, j + 1, i, lim_y)
     bacc[A_ERODED] += moved * area
 
@@ -257,7 +254,7 @@ def _shaded(shadow, j, i):
 
 
 @njit
-def _relax(cap, floor, u, S, E, px, py, hx, hy, nrm, top, seen_e, level, shadow, ja, ia, jb, ib,
+def _relax(cap, floor, u, S, E, px, py, hx, hy, nrm, top, added, level, shadow, ja, ia, jb, ib,
            lim):
     """Repose relaxation of neighbours a, b whose plastic levels differ by
     more than ``lim`` [m]: half the excess flows from the higher to the
@@ -278,8 +275,10 @@ def _relax(cap, floor, u, S, E, px, py, hx, hy, nrm, top, seen_e, level, shadow,
     d = d if d < room else room
     if d <= 0.0:
         return 0.0
-    seen_e[jg, ig] -= _add(u, E, px, py, hx, hy, nrm, top, jg, ig, -d)
-    seen_e[jr, ir] -= _add(u, E, px, py, hx, hy, nrm, top, jr, ir, d)
+    _add(u, E, px, py, hx, hy, nrm, top, jg, ig, -d)
+    _add(u, E, px, py, hx, hy, nrm, top, jr, ir, d)
+    added[jg, ig] -= d
+    added[jr, ir] += d
     level[jg, ig] -= d
     level[jr, ir] += d
     return d

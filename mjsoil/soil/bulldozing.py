@@ -20,7 +20,11 @@ its plastic compaction. Where that falls back (the carpet's tension
 cut-off lifts a column: heave), the volume is owed back and paid from the
 next displacement, so the berms hold ``Σ max(0, S - z_c) A`` at all times
 but for what is owed. Material carried away by shear slip (the carpet's
-excavation ``E``, ``dig`` per metre of slip) is displaced too. The column
+excavation, ``dig`` per metre of slip) stays the carpet's own model, not
+relocated: moving it into the berm ahead of a heavy wheel fed a runaway (a
+3.4 kN wheel on LETE sand: soil masses at 42 m/s, sinkage 88 mm against 35
+mm without bulldozing; 26 mm with bulldozing and the excavation left out)
+-- the material ahead was run over, sheared and dug again. The column
 depth ``d`` is the carpet's own soil depth above the substratum: it is the
 depth the carpet compacts (its compaction capacity). Default ``ρ_max``:
 quartz grains (2650 kg/m³) at random close packing (solid fraction 0.64),
@@ -140,9 +144,10 @@ class Bulldozing:
     notes). Made by the coupler (``attach(..., bulldozing=True)``); its
     kernel runs once per physics step on each active domain.
 
-    ``zc`` (ny, nx): each column's compaction capacity [m]; ``seen_s``,
-    ``seen_e`` (ny, nx): its total compaction and excavation [m] when last
-    visited; ``totals``: :attr:`displaced_volume` [m³] (moved to berms),
+    ``zc`` (ny, nx): each column's compaction capacity [m]; ``seen_s``
+    (ny, nx): its total compaction [m] when last visited; ``added`` (ny, nx):
+    the vertical height [m] of material bulldozing added to each node (< 0:
+    took away); ``totals``: :attr:`displaced_volume` [m³] (moved to berms),
     :attr:`kept_volume` (past the capacity, but with no free surface
     beside the contact to take it: left as compaction),
     :attr:`eroded_volume` (moved by the repose relaxation), :attr:`work` [J]
@@ -167,7 +172,7 @@ class Bulldozing:
         self.zc = np.ascontiguousarray(compaction_capacity(sp.bulk_density, depth,
                                                            self.dense_density))
         self.seen_s = np.zeros(shp)
-        self.seen_e = np.zeros(shp)
+        self.added = np.zeros(shp)
         self.level = np.zeros(shp)
         self.disp = np.zeros(shp)
         #: (G,) work [J] of each coupled geom on the soil it displaced, this step
@@ -185,19 +190,19 @@ class Bulldozing:
 
     def args(self) -> tuple:
         """The kernel's ``bs`` tuple (views, not copies)."""
-        return (self.zc, self.seen_s, self.seen_e, self.level, self.disp, self.bpar,
+        return (self.zc, self.seen_s, self.added, self.level, self.disp, self.bpar,
                 self.totals, self.gwork)
 
     def sync(self) -> None:
-        """Take the carpet's present compaction and excavation as seen (after
-        a reset or a restore: nothing of it is displaced again)."""
-        s = self._carpet.state
-        self.seen_s[...] = s.S.sum(axis=0)
-        self.seen_e[...] = s.E.sum(axis=0)
+        """Take the carpet's present compaction as seen (after a restore:
+        none of it is displaced again; ``added`` is not restored with a
+        carpet snapshot)."""
+        self.seen_s[...] = self._carpet.state.S.sum(axis=0)
 
     def reset(self) -> None:
-        """Totals at zero, the carpet's state taken as seen."""
+        """Totals and ``added`` at zero, the carpet's state taken as seen."""
         self.totals[:] = 0.0
+        self.added[:] = 0.0
         self.sync()
 
     def apply(self, j0=0, j1=None, i0=0, i1=None) -> None:
@@ -223,9 +228,9 @@ class Bulldozing:
                              doc="volume [m³] moved by the repose relaxation so far")
 
     def berm_volume(self) -> float:
-        """Volume [m³] of soil added to the rest level of the carpet, net:
-        ``-Σ E × area / n_z`` minus nothing else -- with ``dig = 0`` (no
-        excavation by slip) it equals :attr:`displaced_volume` (a check of
-        the bookkeeping from the soil's own state)."""
-        cm, s = self._carpet.model, self._carpet.state
-        return float(-(s.E.sum(axis=0) / cm.normal[2]).sum() * cm.cell_area)
+        """Volume [m³] bulldozing has added to the carpet's rest level, net
+        (``Σ added × area``: berms, less what the relaxation moved into ruts
+        from their walls, which is the same volume taken and given). It
+        equals the displaced volume ``Σ max(0, S - z_c) A`` of the
+        compaction field, less :attr:`kept_volume` and :attr:`owed_volume`."""
+        return float(self.added.sum() * self._carpet.model.cell_area)

@@ -242,4 +242,5 @@ if __name__ == "__main__":      # the picture in docs/: python -m mjsoil.validat
         print(f"{'PASS' if c.passed else 'FAIL'} {c.metric}: sim {c.sim:.4g} ref {c.ref:.4g} "
               f"({c.reference})")
     print({k: v for k, v in raw.items() if not isinstance(v, dict)})
-    plot(crv, sys.argv[2] if len(sys.argv) > 2 else "docs/rut_section_bulldozing.png")
+    if crv:
+        plot(crv, sys.argv[2] if len(sys.argv) > 2 else "docs/rut_section_bulldozing.png")
