@@ -35,7 +35,7 @@ A_DISPLACED, A_KEPT, A_ERODED, A_WORK, A_DEBT = 0, 1, 2, 3, 4
 N_BACC = 5
 
 
-@njit
+@njit(forceinline=True)
 def _add(u, E, px, py, hx, hy, nrm, top, j, i, a):
     """Add the vertical height ``a`` [m] of material (``a < 0`` takes it
     away) on surface node (top, j, i): its rest level and the node move by
@@ -60,7 +60,7 @@ def _add(u, E, px, py, hx, hy, nrm, top, j, i, a):
     return t
 
 
-@njit
+@njit(forceinline=True)
 def _room(cap, floor, u, S, E, nrm, top, j, i):
     """Vertical height [m] that may be taken from surface node (top, j, i):
     its layer's soil above the substratum, and no more than lowers the node
@@ -229,13 +229,13 @@ def bulldoze_region(cs, rest_top, j0, j1, i0, i1, shadow, cgeom, bs):
     bacc[A_ERODED] += moved * area
 
 
-@njit
+@njit(forceinline=True)
 def _free(ck, floor, top, j, i):
     """A free-surface node: out of contact, and soil (not rock)."""
     return not (ck[j, i] > 0.0) and floor[top, j, i] < 0.0
 
 
-@njit
+@njit(forceinline=True)
 def _boundary(ck, floor, top, j, i, j0, j1, i0, i1):
     """A free node of the domain beside a node in contact."""
     if not _free(ck, floor, top, j, i):
@@ -244,7 +244,7 @@ def _boundary(ck, floor, top, j, i, j0, j1, i0, i1):
             or (j > j0 and ck[j - 1, i] > 0.0) or (j + 1 < j1 and ck[j + 1, i] > 0.0))
 
 
-@njit
+@njit(forceinline=True)
 def _shaded(shadow, j, i):
     """Node (j, i) lies in a body's footprint."""
     for g in range(shadow.shape[0]):
@@ -253,7 +253,7 @@ def _shaded(shadow, j, i):
     return False
 
 
-@njit
+@njit(forceinline=True)
 def _relax(cap, floor, u, S, E, px, py, hx, hy, nrm, top, added, level, shadow, ja, ia, jb, ib,
            lim):
     """Repose relaxation of neighbours a, b whose plastic levels differ by
