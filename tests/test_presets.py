@@ -68,8 +68,12 @@ def test_presets_carry_their_mohr_coulomb_numbers():
     for n in BEKKER_PRESETS:
         bk, p = presets.bekker(n), presets.get(n)
         assert p.cohesion == bk.cohesion and p.friction_angle == bk.friction_angle
-        assert p.k_phi == bk.k_phi and p.n == bk.n and p.k_c == bk.k_c
         assert p.bulk_density == bk.density
+        # Bekker's z is the whole sinkage: the anchors' plastic law is Bekker's
+        # curve less the elastic give of anchor and contact (calibration.plastic_law)
+        k_phi, n_pl = calibration.plastic_law(bk, p.k_vert)
+        assert (p.k_phi, p.n) == (k_phi, n_pl)
+        assert p.k_c == pytest.approx(bk.k_c * k_phi / bk.k_phi, rel=1e-12)
 
 
 # --- plate sinkage: Bekker ------------------------------------------------------------

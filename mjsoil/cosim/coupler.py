@@ -41,6 +41,7 @@ from numba.extending import intrinsic
 
 from .. import _validate as v
 from .. import geometry as G
+from ..soil import calibration as _calibration
 from ..soil import presets as _presets
 from ..soil import terrain as _terrain
 from . import _mjc
@@ -57,8 +58,9 @@ from ..soil._carpet_kernel import _PIPELINE
 _U = np.uint64        # unsigned grid indices: no negative-index wrap-around checks
 
 PRIMITIVES = (G.SPHERE, G.CAPSULE, G.ELLIPSOID, G.CYLINDER, G.BOX)
-#: contact stiffness per area, as a multiple of the soil's elastic k_vert
-CONTACT_STIFFNESS_RATIO = 3.0
+#: contact stiffness per area, as a multiple of the soil's elastic k_vert (the
+#: presets' plastic law leaves room for its give: see soil.calibration)
+CONTACT_STIFFNESS_RATIO = _calibration.CONTACT_STIFFNESS_RATIO
 #: tangential contact stiffness per area [Pa/m] as a multiple of k_horiz
 TANGENT_STIFFNESS_RATIO = 20.0
 #: cells of soil integrated around the masses in contact: (fewest, most).

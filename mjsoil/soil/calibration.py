@@ -4,9 +4,17 @@ Users think in Bekker ``(k_c, k_φ, n)``, Mohr–Coulomb ``(c, φ)`` and Janosi
 ``K`` (see Wong, *Theory of Ground Vehicles*, 4th ed., §2). The carpet maps
 them onto its links (DESIGN §2.6):
 
-- ``k_φ, n`` -> hardening of the compression anchors: under a uniform load
-  the plastic threshold ``k_φ S^n`` is Bekker's ``k_φ zⁿ``;
-- ``k_c`` -> yield of the neighbour links' vertical shear: at a plate's edge
+- ``k_φ, n`` -> hardening of the compression anchors. Bekker's ``z`` is the
+  plate's whole sinkage, which in the carpet is the anchors' plastic
+  compression ``S`` plus the elastic give of the anchor (``p/k_vert``) and of
+  the body's contact (``p/(CONTACT_STIFFNESS_RATIO k_vert)``, the MuJoCo
+  coupler's). So the plastic threshold is the power law ``k_φ' S^n'`` fitted
+  (log–log, over the sinkage range) to ``S = z - p/k_e`` on Bekker's curve
+  ``p = k_φ zⁿ``; it follows the total sinkage to < 1 % over 5-80 mm, where
+  putting Bekker's law on ``S`` alone made every plate sink 3-4 % more (its
+  elastic share), 4-5 % through the coupler's softer contact;
+- ``k_c`` -> yield of the neighbour links' vertical shear (scaled like
+  ``k_φ``, on the same hardening variable ``S^n'``): at a plate's edge
   they carry ``k_c zⁿ / 2`` per unit perimeter into the soil around it,
   which over the area of a strip of width ``b`` (or a disc of radius ``b``)
   is ``(k_c / b) zⁿ``;
@@ -37,6 +45,12 @@ EDGE_YIELD_FRACTION = 0.2
 EDGE_REF_CELL = 0.02
 #: reference normal pressure [Pa] for the Janosi slope
 SIGMA_REF = 1.0e4
+#: the MuJoCo coupler's contact stiffness per area, as a multiple of k_vert
+#: (mjsoil.cosim.coupler uses it): its give is part of a body's sinkage, so
+#: the plastic law leaves room for it
+CONTACT_STIFFNESS_RATIO = 3.0
+#: sinkage range [m] of the plastic-law fit (plates to 50 mm, wheels to 80 mm)
+FIT_RANGE = (0.005, 0.08)
 
 
 @dataclass(frozen=True)
@@ -96,15 +110,36 @@ def calibrate(soil: BekkerSoil, *, layer_thickness: float = 0.05, dig: float = 0
     # after an offset EDGE_YIELD_FRACTION·z at z_min with EDGE_REF_CELL cells
     g_shear = (math.pi / 4 * 0.5 * soil.k_c * EDGE_REF_CELL * max(zlo ** (n - 1), zhi ** (n - 1))
                / EDGE_YIELD_FRACTION)
+    k_phi, n_plastic = plastic_law(soil, k_vert, z_range=(zlo, max(zhi, FIT_RANGE[1])))
     tan_phi = math.tan(math.radians(soil.friction_angle))
     k_horiz = (soil.cohesion + SIGMA_REF * tan_phi) / soil.janosi_k
     mu = contact_friction if contact_friction is not None else max(0.8, 1.2 * tan_phi)
     return SoilParams(
         name=soil.name, bulk_density=soil.density, layer_thickness=layer_thickness,
-        k_vert=k_vert, hardening="power", k_phi=soil.k_phi, n=n, k_c=soil.k_c,
+        k_vert=k_vert, hardening="power", k_phi=k_phi, n=n_plastic,
+        k_c=soil.k_c * k_phi / soil.k_phi,
         g_shear=g_shear, tension=soil.cohesion, k_horiz=k_horiz, cohesion=soil.cohesion,
         friction_angle=soil.friction_angle, janosi_k=soil.janosi_k, k_plane=g_shear,
         dig=dig, contact_friction=mu)
+
+
+def plastic_law(soil: BekkerSoil, k_vert: float, *, z_range=FIT_RANGE,
+                contact_ratio: float = CONTACT_STIFFNESS_RATIO) -> tuple[float, float]:
+    """``(k_φ', n')`` [N/m^(n'+2)], [-] of the anchors' plastic threshold
+    ``k_φ' S^n'`` such that the plastic compression ``S`` plus the elastic
+    give of anchor and contact, ``p/k_e`` with
+    ``1/k_e = (1 + 1/contact_ratio)/k_vert`` [Pa/m], is Bekker's sinkage ``z``
+    at ``p = k_φ zⁿ``: a least-squares power law in log–log over ``z_range``
+    [m]."""
+    k_e = k_vert / (1.0 + 1.0 / v.positive("contact_ratio", contact_ratio))
+    z = np.geomspace(z_range[0], z_range[1], 64)
+    p = soil.k_phi * z ** soil.n
+    s = z - p / k_e
+    if np.any(s <= 0.0):
+        raise ValueError(f"k_vert = {k_vert!r} Pa/m is invalid: softer than Bekker's secant "
+                         f"modulus, the elastic give alone exceeds the sinkage")
+    n_fit, log_k = np.polyfit(np.log(s), np.log(p), 1)
+    return float(math.exp(log_k)), float(n_fit)
 
 
 def fit_bekker(b1: float, z1, p1, b2: float, z2, p2):

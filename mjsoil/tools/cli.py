@@ -22,6 +22,12 @@ Commands:
     agglomerate; writes ``balltest.json``, ``balltest_penetration.png``,
     ``balltest_unloading.png`` and ``agglomerates.md``.
 
+``validate``
+    the validation battery (:mod:`mjsoil.validation`): each suite run per
+    preset through real MuJoCo rigs against terramechanics references;
+    writes ``validation.md`` (tables, pass/fail, plots) and its PNGs into
+    ``--out`` (default ``docs``); exit 1 if any check fails.
+
 ``--out`` is always a folder (created if missing); the files go into it
 under fixed names, and each file written is printed as ``wrote PATH``.
 
@@ -53,6 +59,43 @@ def _wrote(paths) -> None:
     """The files a command wrote, one ``wrote PATH`` line each."""
     for path in paths:
         print(f"wrote {path}")
+
+
+# ------------------------------------------------------------------ validate
+def _cmd_validate(args) -> int:
+    from ..soil import presets
+    from ..validation import SUITES
+    from ..validation.report import validate
+
+    prog = "mjsoil validate"
+    names = [n for n in presets.names()] if args.presets is None else \
+        [n.strip() for n in args.presets.split(",") if n.strip()]
+    for n in names:
+        if n not in presets.names():
+            return _err(prog, f"unknown preset {n!r}; valid: {', '.join(presets.names())}")
+    suites = list(SUITES) if args.suites is None else \
+        [s.strip() for s in args.suites.split(",") if s.strip()]
+    for s in suites:
+        if s not in SUITES:
+            return _err(prog, f"unknown suite {s!r}; valid: {', '.join(SUITES)}")
+    if not names or not suites:
+        return _err(prog, "--presets and --suites need at least one name each")
+
+    def progress(msg):
+        print(msg, file=sys.stderr, flush=True)
+
+    checks, paths, missing = validate(names, suites, quick=args.quick, out=args.out,
+                                      progress=progress)
+    counted = [c for c in checks if c.tol != float("inf")]
+    fails = [c for c in counted if not c.passed]
+    for c in fails:
+        print(f"FAIL {c.group} | {c.preset} | {c.case} | {c.metric}: sim {c.sim:.4g}, "
+              f"ref {c.ref:.4g}", file=sys.stderr)
+    if missing:
+        print(f"not available: {', '.join(missing)}")
+    print(f"{len(counted) - len(fails)} passed, {len(fails)} failed")
+    _wrote(paths)
+    return 1 if fails else 0
 
 
 # ------------------------------------------------------------------- rollout
@@ -371,6 +414,21 @@ def build_parser() -> argparse.ArgumentParser:
                     help="agglomerates to test (default all three)")
     bt.add_argument("--seed", type=int, default=0, help="seed of the beds' grain mix")
     bt.set_defaults(func=_cmd_balltest)
+
+    va = sub.add_parser("validate", help="the validation battery against terramechanics; "
+                                         "write validation.md and plots",
+                        description="Run the validation suites (static, wheel, feet, "
+                                    "bulldozing, slope; those not yet available are listed) "
+                                    "per preset through real MuJoCo rigs; write validation.md "
+                                    "and one PNG per plot into --out. Exit 1 if a check fails.")
+    va.add_argument("--presets", default=None, metavar="A,B",
+                    help="comma-separated presets (default all)")
+    va.add_argument("--suites", default=None, metavar="A,B",
+                    help="comma-separated suites (default all)")
+    va.add_argument("--quick", action="store_true", help="a small subset of each suite")
+    va.add_argument("--out", default="docs", metavar="FOLDER",
+                    help="output folder, created if missing (default docs)")
+    va.set_defaults(func=_cmd_validate)
     return p
 
 
