@@ -6,6 +6,7 @@ quasi-statically: plates against Bekker's ``p = (k_c/b + k_φ) zⁿ``, a wheel
 pressed straight down against Bekker's pressure over both arcs, within the
 10 % the issue's targets allow; the soil watched (at rest, above the
 substratum, carrying the load)."""
+import functools
 import math
 import sys
 import types
@@ -20,6 +21,7 @@ from mjsoil.validation import report, static
 from mjsoil.validation.result import Check, Curve
 
 
+@functools.lru_cache(maxsize=None)
 def _plate(name, shape, b, zs, cell=0.01):
     bk = presets.bekker(name)
     area = math.pi * b * b if shape == "disc" else b * static.STRIP_LENGTH
@@ -27,14 +29,21 @@ def _plate(name, shape, b, zs, cell=0.01):
     return static._rig(name, shape, b, cell, loads=loads, length=static.STRIP_LENGTH)
 
 
+DISC_Z = (0.01, 0.03)
+
+
 @pytest.mark.parametrize("name", ["dry_sand", "clay"])
 def test_disc_through_attach_follows_bekker(name):
-    zs = (0.01, 0.03)
-    sink, speed, clear, force = _plate(name, "disc", 0.1, zs)
-    np.testing.assert_allclose(sink, zs, rtol=static.TOL)
-    assert speed.max() < static.REST_SPEED          # the soil is at rest
+    sink, speed, clear, force = _plate(name, "disc", 0.1, DISC_Z)
+    np.testing.assert_allclose(sink, DISC_Z, rtol=static.TOL)
     assert clear > 0.0                               # nothing at the substratum
     assert np.abs(force).max() < 0.01                # the soil carries the load
+
+
+@pytest.mark.parametrize("name", ["dry_sand", "clay"])
+def test_soil_is_at_rest_under_a_settled_plate(name):
+    sink, speed, clear, force = _plate(name, "disc", 0.1, DISC_Z)
+    assert speed.max() < static.REST_SPEED
 
 
 def test_strip_size_effect_follows_kc_over_b():

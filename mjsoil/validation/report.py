@@ -32,11 +32,13 @@ def load_suite(name: str):
 
 def run_suites(presets, suites, *, quick=False, progress=None):
     """Run each available suite on each preset. Returns ``(checks, curves,
-    missing, timings)``: all checks and curves, the names of suites not
-    available, and the wall time [s] of each (suite, preset)."""
+    missing, timings, notes)``: all checks and curves, the names of suites
+    not available, the wall time [s] of each (suite, preset), and each
+    suite's ``NOTES`` (markdown: what it compares and what is known)."""
     checks: list[Check] = []
     curves: list[Curve] = []
     missing, timings = [], {}
+    notes = OrderedDict()
     for s in suites:
         mod = load_suite(s)
         if mod is None:
@@ -44,13 +46,15 @@ def run_suites(presets, suites, *, quick=False, progress=None):
             if progress:
                 progress(f"{s}: not available")
             continue
+        if getattr(mod, "NOTES", ""):
+            notes[s] = mod.NOTES
         for p in presets:
             t0 = time.perf_counter()
             c, k = mod.run(p, quick=quick, progress=progress)
             timings[(s, p)] = time.perf_counter() - t0
             checks.extend(c)
             curves.extend(k)
-    return checks, curves, missing, timings
+    return checks, curves, missing, timings, notes
 
 
 def _fmt(x: float) -> str:
@@ -85,9 +89,12 @@ def plot_curves(curves, out: pathlib.Path) -> list[pathlib.Path]:
     for stem, cs in groups.items():
         fig = Figure(figsize=(7.0, 4.5), dpi=100)
         ax = fig.subplots()
+        drawn = set()
         for k, c in enumerate(cs):
             col = f"C{k % 10}"
-            if len(c.x_ref):
+            key = (tuple(c.x_ref), tuple(c.y_ref))
+            if len(c.x_ref) and key not in drawn:    # one line per distinct reference
+                drawn.add(key)
                 ax.plot(c.x_ref, c.y_ref, "-", color=col, lw=1.2, alpha=0.8,
                         label=c.ref_label or f"{c.label} reference")
             ax.plot(c.x, c.y, "o", color=col, ms=5, label=c.label)
@@ -104,7 +111,7 @@ def plot_curves(curves, out: pathlib.Path) -> list[pathlib.Path]:
 
 
 def write_markdown(checks, curves, missing, timings, out: pathlib.Path, *, suites, presets,
-                   quick=False, plots=()) -> pathlib.Path:
+                   quick=False, plots=(), notes=None) -> pathlib.Path:
     """``out/validation.md``: the summary, a table per group, the plots."""
     counted = [c for c in checks if not math.isinf(c.tol)]
     n_pass = sum(c.passed for c in counted)
@@ -124,6 +131,8 @@ def write_markdown(checks, curves, missing, timings, out: pathlib.Path, *, suite
     if timings:
         lines += ["Wall time per suite and preset: "
                   + ", ".join(f"{s}/{p} {t:.0f} s" for (s, p), t in timings.items()) + ".", ""]
+    for s, text in (notes or {}).items():
+        lines += [f"## Notes: {s}", "", text.strip(), ""]
     groups: OrderedDict[str, list[Check]] = OrderedDict()
     for c in checks:
         groups.setdefault(c.group, []).append(c)
@@ -154,9 +163,9 @@ def validate(presets, suites=SUITES, *, quick=False, out="docs", progress=None):
     """Run, plot and write. Returns ``(checks, written paths, missing suites)``."""
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    checks, curves, missing, timings = run_suites(presets, suites, quick=quick,
-                                                  progress=progress)
+    checks, curves, missing, timings, notes = run_suites(presets, suites, quick=quick,
+                                                         progress=progress)
     plots = plot_curves(curves, out)
     md = write_markdown(checks, curves, missing, timings, out, suites=suites, presets=presets,
-                        quick=quick, plots=plots)
+                        quick=quick, plots=plots, notes=notes)
     return checks, [md, *plots], missing

@@ -4,7 +4,7 @@ Real MuJoCo rigs: a rigid body on a vertical slide joint, the soil laid
 under it by :func:`mjsoil.attach`, loaded quasi-statically. The body's mass
 is the largest load over ``g``; an upward support force in
 ``data.xfrc_applied`` holds it and is taken away in ramps (each over
-``RAMP`` s, then held ``HOLD`` s to settle), so that one run walks up the
+``RAMP`` s, then held at least ``HOLD`` s, on until the body is at rest), so that one run walks up the
 virgin pressure–sinkage curve through several load levels. A dead load
 dropped on plastic soil would sink up to ~2x deeper (energy balance), so the
 ramps are slow and the slide joint has a light damper that does no work at
@@ -41,10 +41,14 @@ from .result import Check, Curve
 
 #: [s] each load ramp (the support force taken away linearly) ...
 RAMP = 1.5
-#: ... then held this long to settle [s]
+#: ... then held at least this long [s] ...
 HOLD = 0.6
+#: ... and on until the body moves slower than this [m/s] ...
+SETTLED_SPEED = 1e-4
+#: ... or this long [s]
+HOLD_MAX = 3.0
 #: the slide joint's damper, as a fraction of sqrt(M k) with k = load / 1 cm
-DAMPING = 2.0
+DAMPING = 1.0
 #: physics timestep [s]
 TIMESTEP = 0.002
 #: relative tolerance of a sinkage against its Bekker reference
@@ -72,6 +76,44 @@ WHEELS_QUICK = ((0.5, 0.2, (0.02,)),)
 #: [m] of soil around the body on each side
 MARGIN = 0.15
 EXCLUDED = {"rigid": "near-rigid ground: sub-millimetre sinkage, outside Bekker's 5-50 mm range"}
+
+
+NOTES = """
+Rigs: a body on a vertical slide joint (mass = largest load / g), an upward
+support in `xfrc_applied` taken away in 1.5 s ramps, each level held until the
+body is at rest (0.6-3 s); sinkage = original surface minus the body's bottom.
+Plates: discs (radius b) and strips (width b, 0.4 m long, spanning the soil's
+y extent so only the long edges count; on a 3D grid and on a 2D soil of that
+width) against Bekker's `p = (k_c/b + k_phi) z^n` at the sinkage the pressure
+was chosen for. Wheels pressed straight down carry on both arcs: the
+reference is Bekker's pressure integrated over the symmetric arc
+(`terramechanics.bekker_wheel_sinkage_exact(..., contact="both")`); the rolling
+closed form (front arc only, what a towed wheel sinks) is shown as `info`,
+30-65 % above. The soil is watched at the end of every hold: its fastest mass
+(from its displacement over the last step) and the body at rest, nothing at the
+substratum, the rig in equilibrium.
+
+Straight edges are placed midway between node lines (the midpoint rule then
+gives the footprint its true area; discs off-centre). A straight edge *on* a
+node line loses that line: its nodes sit on the body's side face, whose contact
+normal is sideways, so they carry nothing (measured, dry sand: a 0.1 m strip
+sinks +11 % instead of +1 %, the 0.5 m wheel +9 % instead of +2 %; mud's 2D
+strip +36 % instead of 0 %). That is the contact law's (the normal at a box's
+or cylinder's edge), not the soil's.
+
+Known failures (not of this suite's making): the 3D strip carries only pi/4 of
+Bekker's k_c/b (the 3D edge links' yield is scaled by pi/4 for every link:
+right for a disc's staircase edge, weak for a grid-aligned one; the 2D strip
+is exact), which shows where k_c/b matters (clay, LETE sand, mud, whose n = 0.2
+turns 4 % of pressure into 20 % of sinkage); the soil at the border of the
+adaptive active domain keeps moving at 4-17 mm/s under a settled wheel on the
+stiffer presets (zero with a fixed margin of 8 cells: the border flickers);
+mud's wheels sink 12-44 % less than the arc integral, and small, deep wheels
+(D = 0.2 m at 40 mm on LETE sand, +31 %) more.
+
+Presets left out: `rigid` (sub-millimetre sinkage, outside Bekker's 5-50 mm
+range), `pulverulent` (exponential hardening, no Bekker parameters).
+"""
 
 
 def _presets_checked():
@@ -161,6 +203,7 @@ def _rig(preset, shape, b, cell, *, loads, length=None, diameter=None, dims=3,
     bid = model.body("load").id
     n_ramp = int(round(RAMP / TIMESTEP))
     n_hold = int(round(HOLD / TIMESTEP))
+    n_max = int(round(HOLD_MAX / TIMESTEP))
     car = soil.carpet
     floor = car.model.substratum
     sink, speed, force, body_speed = [], [], [], []
@@ -170,12 +213,14 @@ def _rig(preset, shape, b, cell, *, loads, length=None, diameter=None, dims=3,
         # the damper against this level's contact stiffness (~W / 1 cm): one
         # sized for the largest load would make the small ones creep
         model.dof_damping[0] = DAMPING * math.sqrt(mass * W / 0.01)
-        for s in range(1, n_ramp + n_hold + 1):
+        for s in range(1, n_ramp + n_max + 1):
             w = w_prev + (W - w_prev) * min(1.0, s / n_ramp)
             data.xfrc_applied[bid, 2] = W_max - w      # support: weight minus the load
-            if s == n_ramp + n_hold:
-                u0 = car.state.u[:, -1].copy()
+            u0 = car.state.u[:, -1].copy()
             soil.step()
+            # settled: held at least HOLD and the body at rest (or HOLD_MAX)
+            if s >= n_ramp + n_hold and abs(float(data.qvel[0])) < SETTLED_SPEED:
+                break
         w_prev = W
         sink.append(bottom - float(data.xpos[bid, 2]))
         # the masses' speed over the last physics step, from their displacement
