@@ -736,12 +736,20 @@ def test_plane_strain_strip_2d_equals_3d(name):
 def _on_slope(angle, pressure=5e3, t_end=1.0):
     soil = Carpet("dry_sand", T.slope(angle), extent=(0.0, 0.18, 0.0, 0.18), cell=0.02)
     m = soil.model
-    soil.f_ext[2] = -pressure * m.cell_area
     th = math.radians(angle)
     up = np.array([math.cos(th), 0.0, math.sin(th)])         # up the slope
     hist = []
-    for _ in range(int(round(t_end / 0.1))):
-        soil.step(0.1)
+    for k in range(int(round(t_end / 0.1))):
+        if k == 0:
+            # the pressure ramped in over the first 0.1 s: a load step on
+            # plastic soil loads the shear link at once, before the normal
+            # force (its Mohr-Coulomb cap) has built up as the anchor yields,
+            # and slips it transiently (1.7 mm at 20 deg on dry sand)
+            for r in range(1, 11):
+                soil.f_ext[2] = -pressure * (r / 10) * m.cell_area
+                soil.step(0.01)
+        else:
+            soil.step(0.1)
         along = np.tensordot(up, soil.state.u[:, -1], 1)
         hist.append((along.copy(), soil.state.slip[-1].copy()))
     return soil, hist
