@@ -73,6 +73,10 @@ WHEELS = ((0.2, 0.1, (0.005, 0.015, 0.04)), (0.5, 0.2, (0.005, 0.02, 0.06)),
           (1.0, 0.4, (0.01, 0.04, 0.08)))
 WHEEL_CELLS = (0.02, 0.01)
 WHEELS_QUICK = ((0.5, 0.2, (0.02,)),)
+#: (b [m], cell [m]) of the 2D strip, and (D, b, cell) [m] of the wheel, run
+#: again with their straight edges on node lines
+ALIGNED_PLATE = (0.1, 0.01)
+ALIGNED_WHEEL = (0.5, 0.2, 0.02)
 #: [m] of soil around the body on each side
 MARGIN = 0.15
 EXCLUDED = {"rigid": "near-rigid ground: sub-millimetre sinkage, outside Bekker's 5-50 mm range"}
@@ -99,7 +103,9 @@ node line loses that line: its nodes sit on the body's side face, whose contact
 normal is sideways, so they carry nothing (measured, dry sand: a 0.1 m strip
 sinks +11 % instead of +1 %, the 0.5 m wheel +9 % instead of +2 %; mud's 2D
 strip +36 % instead of 0 %). That is the contact law's (the normal at a box's
-or cylinder's edge), not the soil's.
+or cylinder's edge), not the soil's; the groups "edges on node lines" measure
+it (a 0.1 m 2D strip at 1 cm cells, the 0.5 m x 0.2 m wheel at 2 cm cells,
+placed at the origin of a grid whose nodes lie on multiples of the cell).
 
 Known failures (not of this suite's making): the 3D strip carries only pi/4 of
 Bekker's k_c/b (the 3D edge links' yield is scaled by pi/4 for every link:
@@ -279,6 +285,19 @@ def plates(preset, *, quick=False, progress=None):
                             tuple(1e3 * zz), tuple(bk.pressure(zz, b) / 1e3),
                             f"{name} Bekker"))
         at_z[(shape, b)] = (sink, np.array(p))
+    if not quick:
+        # the same plate with its edges on node lines (a body placed at round
+        # coordinates on a grid of round cells: the common case)
+        b, cell = ALIGNED_PLATE
+        p = [float(bk.pressure(z, b)) for z in zs]
+        _say(progress, f"static/{preset}: strip2d b={b} m on node lines, cell {cell} m")
+        sink, speed, clear, force = _rig(preset, "strip2d", b, cell, loads=[pi * b * STRIP_LENGTH
+                                         for pi in p], length=STRIP_LENGTH, centre=(0.0, 0.0))
+        for z_ref, pi, z in zip(zs, p, sink):
+            checks.append(Check("plate, edges on node lines",
+                                f"strip b={b:g} m (2D soil), {pi / 1e3:.3g} kPa, cell {cell * 100:g} cm",
+                                preset, "sinkage [mm]", 1e3 * z, 1e3 * z_ref, TOL,
+                                reference="Bekker plate law"))
     # the size effect at equal sinkage: pressures interpolated in log-log
     for shape in ("disc", "strip", "strip2d"):
         sizes = sorted(b for s, b in at_z if s == shape)
@@ -331,6 +350,17 @@ def wheels(preset, *, quick=False, progress=None):
                                 f"D={D:g} b={b:g} m, cell {cell * 100:g} cm (sim)",
                                 tuple(loads), tuple(1e3 * sink), tuple(WW),
                                 tuple(1e3 * np.array(zref)), f"D={D:g} b={b:g} m both-arc Bekker"))
+        if not quick and (D, b) == ALIGNED_WHEEL[:2]:
+            cell = ALIGNED_WHEEL[2]
+            _say(progress, f"static/{preset}: wheel D={D} b={b} m on node lines, cell {cell} m")
+            sink = _rig(preset, "wheel", b, cell, loads=loads, diameter=D, centre=(0.0, 0.0))[0]
+            for W, z in zip(loads, sink):
+                z_both = tm.bekker_wheel_sinkage_exact(W, D, b, bk.n, bk.k_c, bk.k_phi,
+                                                       contact="both")
+                checks.append(Check("static wheel, edges on node lines",
+                                    f"wheel D={D:g} b={b:g} m, W={W:.4g} N, cell {cell * 100:g} cm",
+                                    preset, "sinkage [mm]", 1e3 * z, 1e3 * z_both, TOL,
+                                    reference="Bekker, both arcs (pressed down)"))
         if len(by_cell) == 2:
             coarse, fine = by_cell[cells[0]], by_cell[cells[1]]
             for W, zc, zf in zip(loads, coarse, fine):
