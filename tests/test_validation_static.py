@@ -116,14 +116,22 @@ def test_validate_lists_missing_suites_and_fails_on_a_failed_check(tmp_path, mon
         return [c], [k]
 
     fake.run = run
+    broken = types.ModuleType("mjsoil.validation.broken")
+
+    def crash(preset, *, quick=False, progress=None):
+        raise RuntimeError("rig fell over")
+
+    broken.run = crash
+    monkeypatch.setitem(sys.modules, "mjsoil.validation.broken", broken)
     monkeypatch.setitem(sys.modules, "mjsoil.validation.fake", fake)
-    monkeypatch.setattr("mjsoil.validation.SUITES", ("fake", "no_such_suite"))
-    rc = cli.main(["validate", "--presets", "dry_sand", "--suites", "fake,no_such_suite",
+    monkeypatch.setattr("mjsoil.validation.SUITES", ("fake", "broken", "no_such_suite"))
+    rc = cli.main(["validate", "--presets", "dry_sand", "--suites", "fake,broken,no_such_suite",
                    "--out", str(tmp_path)])
     out = capsys.readouterr()
     assert rc == 1
     md = (tmp_path / "validation.md").read_text()
     assert "not available: no_such_suite" in md
     assert "**FAIL**" in md and "+20.0%" in md and (tmp_path / "fake_plot.png").exists()
+    assert "## broken (error)" in md and "RuntimeError: rig fell over" in md
     assert cli.main(["validate", "--suites", "nope", "--out", str(tmp_path)]) == 2
     assert report.load_suite("no_such_suite") is None

@@ -50,7 +50,16 @@ def run_suites(presets, suites, *, quick=False, progress=None):
             notes[s] = mod.NOTES
         for p in presets:
             t0 = time.perf_counter()
-            c, k = mod.run(p, quick=quick, progress=progress)
+            try:
+                c, k = mod.run(p, quick=quick, progress=progress)
+            except Exception as e:                    # noqa: BLE001 - reported, not hidden
+                # one suite's crash (a diverged soil, a bad rig) fails its own
+                # row and the battery goes on
+                c = [Check(f"{s} (error)", f"{type(e).__name__}: {e}"[:300], p, "ran [-]",
+                           0.0, 1.0, 0.0, rel=False, reference="the suite runs")]
+                k = []
+                if progress:
+                    progress(f"{s}/{p}: {type(e).__name__}: {e}")
             timings[(s, p)] = time.perf_counter() - t0
             checks.extend(c)
             curves.extend(k)
