@@ -114,8 +114,13 @@ is exact), which shows where k_c/b matters (clay, LETE sand, mud, whose n = 0.2
 turns 4 % of pressure into 20 % of sinkage); the soil at the border of the
 adaptive active domain keeps moving at 4-17 mm/s under a settled wheel on the
 stiffer presets (zero with a fixed margin of 8 cells: the border flickers);
-mud's wheels sink 12-44 % less than the arc integral, and small, deep wheels
-(D = 0.2 m at 40 mm on LETE sand, +31 %) more.
+mud's wheels sink 12-44 % less than the arc integral (clay's small ones up
+to 17 % less): the edge links carry k_c on the whole perimeter of the contact
+patch, its front and back arcs too (length 2 sqrt(D z), much shorter than b at
+small sinkage), where Bekker's wheel takes k_c/b with the width only; with
+k_c = 0 in soil and reference alike the same wheels are within -3..+4 % (mud)
+and -2..+4 % (clay). Small, deep wheels (D = 0.2 m at 40 mm on LETE sand,
++31 %) sink more.
 
 Presets left out: `rigid` (sub-millimetre sinkage, outside Bekker's 5-50 mm
 range), `pulverulent` (exponential hardening, no Bekker parameters).
