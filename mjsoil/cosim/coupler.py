@@ -1082,6 +1082,17 @@ class SoilCoupling:
         return self._wsum.copy()
 
     @property
+    def world_force(self) -> np.ndarray:
+        """(3,) force [N] of the fixed world on the soil during the last
+        physics step, the mean over its substeps, as the soil kernel reports
+        it (:func:`carpet_region`'s ``diag``): the anchors, the substratum
+        and rock (with what a body pressing a mass on the rock puts on it),
+        the anchors' viscosity. With the masses stepped, their weight, the
+        user's ``carpet.f_ext`` and the bodies' reaction it balances the
+        soil's momentum: Δp = dt (W + F_ext + world_force - F_on_bodies)."""
+        return self.carpet.world_force.copy()
+
+    @property
     def nrect(self) -> int:
         """Number of active domains at the last step."""
         return int(self._ipar[I_NRECT])

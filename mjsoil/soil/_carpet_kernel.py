@@ -526,8 +526,15 @@ def carpet_region(h, cs, j0, j1, i0, i1, diag):
                         # surface mass resting on the rock, the load the rock carries
                         # (the contact's last force, which then goes to the floor)
                         sig = fn
-                        if l == top and uz[l, j, i] <= floor[l, j, i] and ck[j, i] > 0.0:
-                            sig += fc[j, i] * (-cn[2, j, i] if cn[2, j, i] < 0.0 else 0.0)
+                        if l == top and uz[l, j, i] <= floor[l, j, i]:
+                            if ck[j, i] > 0.0:
+                                sig += fc[j, i] * (-cn[2, j, i] if cn[2, j, i] < 0.0 else 0.0)
+                            elif fext[2, j, i] < 0.0:
+                                # out of contact, the external force pressing it onto
+                                # the rock (a user's push, the refinement surface's
+                                # weight) is on the shear plane too: else a mass
+                                # pushed sideways there slides off at once
+                                sig -= fext[2, j, i]
                         capt = coha + (sig if sig > 0.0 else 0.0) * tanphi
                         if kh * kh * tn2 > capt * capt:
                             tn = math.sqrt(tn2)

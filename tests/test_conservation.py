@@ -1,0 +1,126 @@
+"""Conservation laws of the coupled soil, checked from independent sides.
+
+Action–reaction between MuJoCo bodies and the soil is checked by a momentum
+balance of the soil alone, from quantities that do not come from the
+coupler's own sums: the soil masses' velocities (their momentum), the
+weight of the masses stepped, the external forces the user put on them, the
+fixed world's force on the soil as the kernel reports it (its ``diag``
+output: anchors, substratum, viscosity toward the world) and the bodies'
+force read from the bodies' own momentum change in MuJoCo. Over a run of
+several soil substeps per physics step,
+
+    Δp_soil = Σ_steps dt (W_soil + F_ext + F_world − F_on_bodies),
+
+with ``F_on_bodies = Δ(m v)_bodies / dt − W_bodies``. The coupler's own
+body wrenches are then compared with the bodies' side, which they must
+equal exactly (MuJoCo integrates them, nothing else touches the bodies).
+"""
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from mjsoil.cosim.coupler import attach
+from mjsoil.soil import terrain
+
+#: two free balls: A starts pressed 3 mm into the soil, sliding sideways and
+#: spinning (tangential contact, stick-slip); B falls onto the soil from 4 cm
+#: (an impact). A 4 ms step gives the soil several substeps.
+BALLS = """
+<mujoco>
+  <option timestep="0.004" integrator="implicitfast"/>
+  <worldbody>
+    <body name="A" pos="-0.1 0 0.077">
+      <freejoint/>
+      <geom name="A" type="sphere" size="0.08" mass="12"/>
+    </body>
+    <body name="B" pos="0.15 0.05 0.1">
+      <freejoint/>
+      <geom name="B" type="sphere" size="0.06" mass="6"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def _momentum_run(preset, steps=150, terr=None):
+    m = mujoco.MjModel.from_xml_string(BALLS)
+    d = mujoco.MjData(m)
+    d.qvel[0:3] = [0.8, 0.1, -0.05]           # A: sideways and down
+    d.qvel[3:6] = [0.0, 6.0, 0.0]             # A: spinning about y (skids forward)
+    # the whole grid is one active domain while anything touches it (a margin
+    # larger than the grid): every mass is stepped at every substep, so the
+    # soil's weight in the balance is all of its masses'
+    soil = attach(m, d, preset=preset, terrain=terr, extent=(-0.4, 0.4, -0.3, 0.3),
+                  cell=0.02, margin_cells=1000)
+    car, cm = soil.carpet, soil.carpet.model
+    assert soil.substeps >= 2, soil.substeps
+    # a user's push on soil masses far from the balls (they stay out of contact)
+    f_user = np.zeros((3, cm.ny, cm.nx))
+    f_user[:, :3, :3] = np.array([4.0, -2.0, -30.0])[:, None, None]
+    car.f_ext[:] += f_user
+    ext = f_user.reshape(3, -1).sum(axis=1)
+    dt = m.opt.timestep
+    g = np.asarray(m.opt.gravity, float)
+    w_soil = cm.node_mass * cm.n_masses * g
+    mass = np.array([m.body_mass[m.body(b).id] for b in ("A", "B")])
+    w_bodies = mass.sum() * g
+
+    def p_bodies():
+        return mass[0] * d.qvel[0:3] + mass[1] * d.qvel[6:9]
+
+    p_soil0, pb = car.momentum(), p_bodies()
+    impulse = np.zeros(3)        # Σ dt (W_soil + F_ext + F_world − F_on_bodies)
+    scale = 0.0                  # Σ dt (|W_soil| + |F_ext| + |F_world| + |F_on_bodies|)
+    worst_wrench = 0.0           # coupler's wrench vs the bodies' own momentum change
+    for _ in range(steps):
+        soil.step()
+        assert soil.nrect == 1 and tuple(soil.rects[0]) == (0, cm.ny, 0, cm.nx)
+        pb_new = p_bodies()
+        f_bodies = (pb_new - pb) / dt - w_bodies      # the soil's force on the bodies [N]
+        pb = pb_new
+        world = soil.world_force
+        impulse += dt * (w_soil + ext + world - f_bodies)
+        scale += dt * (np.abs(w_soil) + np.abs(ext) + np.abs(world) + np.abs(f_bodies)).sum()
+        wb = soil.wrench_body[:, :3].sum(axis=0)
+        worst_wrench = max(worst_wrench, float(np.abs(wb - f_bodies).max())
+                           / (float(np.abs(f_bodies).sum()) + 1.0))
+    dp = car.momentum() - p_soil0
+    return dict(dp=dp, impulse=impulse, scale=scale, worst_wrench=worst_wrench, soil=soil,
+                d=d, m=m)
+
+
+@pytest.mark.parametrize("preset", ["dry_sand", "clay"])
+def test_soil_momentum_balance_with_substeps_against_the_bodies(preset):
+    """The soil's momentum change equals the impulse of its weight, the
+    user's push, the world's force (kernel diag) and the reaction of the
+    bodies' momentum change, to round-off (measured: 1.5e-15 dry sand, 2
+    substeps; 4.3e-16 clay, 7 substeps, of the impulses summed; the balls did touch, slide and hit: the impulses are large)."""
+    r = _momentum_run(preset)
+    d = r["d"]
+    # it was a real exchange: the falling ball hit the soil, the soil carries both
+    assert r["soil"].wrench_body[:, 2].sum() > 0.5 * 18 * 9.81
+    assert abs(d.qvel[0]) < 0.8 or abs(d.qvel[4]) < 6.0         # friction acted on A
+    err = np.abs(r["dp"] - r["impulse"]).max()
+    assert err <= 1e-11 * r["scale"], (r["dp"], r["impulse"], err / r["scale"])
+    # the coupler's body wrenches are exactly what MuJoCo integrated
+    assert r["worst_wrench"] < 1e-9, r["worst_wrench"]
+
+
+def test_soil_momentum_balance_on_rock_and_substratum():
+    """The same on a shallow soil (2 cm over rock, and rock at the surface
+    where x > 0.1 m): the substratum's and the rock's reactions are in the
+    world force; the balance still closes to round-off (measured 2.6e-15)."""
+    terr = terrain.flat().with_depth(lambda x, y: np.where(x > 0.1, 0.0, 0.02))
+    r = _momentum_run("dry_sand", terr=terr)
+    err = np.abs(r["dp"] - r["impulse"]).max()
+    assert err <= 1e-11 * r["scale"], (r["dp"], r["impulse"], err / r["scale"])
+    assert r["worst_wrench"] < 1e-9
+    # the pushed corner (-30 N, ~75 kPa, onto the rock 2 cm down, 4.5 N
+    # sideways) holds: Mohr–Coulomb with the rock's load on the shear plane,
+    # c A + 30 N tan φ = 16 N per mass > 4.5 N. (Before the kernel counted an
+    # external force's load there, these masses ran off at 54 m/s.)
+    st = r["soil"].carpet.state
+    assert np.abs(st.vel[:, 0, :3, :3]).max() < 1e-3
+    assert st.slip[0, :3, :3].max() < 1e-3
