@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 from mjsoil.vehicles import controllers, rovers
-from mjsoil.soil import terrain
+from mjsoil import terramechanics
+from mjsoil.soil import presets, terrain
 from mjsoil.cosim.coupler import attach
 
 DT = 0.002                     # the bundled rovers' MuJoCo step [s]
@@ -71,21 +72,46 @@ def _wheel_rig(radius=0.16, half_width=0.05, load=15.0, hold_x=False):
 
 # --------------------------------------------------------------------------- sinking
 def test_parked_rover_sinks_settles_and_stays_put():
-    """rover4 (50 kg) set down on dry sand: its wheels sink (about 20 mm),
-    the rover comes to rest within 1.5 s, the soil carries its weight, and it
-    does not move (< 1 mm) or sink further (< 0.5 mm) over the next 2 s."""
+    """rover4 (50 kg) lowered quasi-statically onto dry sand (an upward
+    support on the chassis taken away over 2 s, then 1 s to settle): each
+    wheel sinks as Bekker's pressure over the wheel's true arc says for a
+    wheel pressed straight down, carrying on both arcs
+    (``bekker_wheel_sinkage_exact(W/4, D, b, contact="both")`` = 14.2 mm;
+    measured 14.9 mm, +5 %; the closed form, for a rolling wheel, is 22.0 mm),
+    within the 10 % the static-wheel target allows. Every wheel carries a
+    quarter of the weight, the soil under it is at rest (measured: fastest
+    mass 0.2 mm/s), and over the next 2 s the rover neither moves (< 1 mm)
+    nor sinks further (< 0.5 mm)."""
     m, d, soil = _rover()
     wg = _wheel_geoms(m)
-    soil.step(int(1.5 / DT))
-    sink1 = -_lowest(m, d, wg)
+    ch = m.body("chassis").id
+    weight = m.body_subtreemass[ch] * -m.opt.gravity[2]
+    n = int(2.0 / DT)
+    for k in range(n):
+        d.xfrc_applied[ch, 2] = weight * (1.0 - (k + 1) / n)
+        soil.step()
+    d.xfrc_applied[ch, 2] = 0.0
+    soil.step(int(1.0 / DT))
+    mujoco.mj_kinematics(m, d)
+    sinks = np.array([-rovers.lowest_point(m, d, [g]) for g in wg])
+    bk = presets.bekker("dry_sand")
+    wheel = m.geom_size[wg[0]]                     # cylinder: radius, half width
+    z_ref = terramechanics.bekker_wheel_sinkage_exact(
+        weight / 4, 2 * wheel[0], 2 * wheel[1], bk.n, bk.k_c, bk.k_phi, contact="both")
+    np.testing.assert_allclose(sinks, z_ref, rtol=0.10)
+    assert np.ptp(sinks) < 1e-4                    # symmetric rover, symmetric sinkage
+    loads = np.array([soil.geom_wrench(g)[2] for g in wg])
+    np.testing.assert_allclose(loads, weight / 4, rtol=1e-3)
+    st = soil.carpet.state
+    assert float(np.sqrt((st.vel ** 2).sum(axis=0)).max()) < 1e-3, "soil not at rest"
+    assert np.abs(d.qvel[:3]).max() < 1e-4, f"not settled: chassis speed {d.qvel[:3]} m/s"
     x1 = d.qpos[:3].copy()
-    assert sink1 > 0.005, f"wheel sinkage {sink1 * 1e3:.1f} mm: the rover did not sink"
-    assert np.abs(d.qvel[:3]).max() < 2e-3, f"not settled: chassis speed {d.qvel[:3]} m/s"
-    weight = m.body_subtreemass[m.body("chassis").id] * -m.opt.gravity[2]
-    assert soil.wrench_body[:, 2].sum() == pytest.approx(weight, rel=0.02)
+    sink1 = -_lowest(m, d, wg)
+    slip0 = st.slip.copy()
     soil.step(int(2.0 / DT))
     assert np.linalg.norm(d.qpos[:3] - x1) < 1e-3
     assert -_lowest(m, d, wg) - sink1 < 5e-4
+    assert float((st.slip - slip0).max()) < 1e-4, "the soil under a parked rover slips"
     assert np.isfinite(d.qpos).all()
 
 
@@ -154,43 +180,89 @@ def test_spinning_wheel_digs_deeper_than_rolling():
 
 
 # --------------------------------------------------------------------------- slopes
-def test_braked_rover_skids_down_a_steep_sand_slope():
-    """rover4 braked (Brake: P-D hold of every wheel, up to the 30 N m stall
-    torque) on dry sand (φ = 28°, c = 1.04 kPa). Under the wheels' ~25 kPa
-    the soil's friction is about tan φ + c/σ = 0.57 (30°): at 34° the brakes
-    hold the wheels but the soil under them cannot, the anchors slip
-    (Mohr–Coulomb failure of the soil, not of the tyre contact) and the rover
-    skids downhill, wheels locked. Measured: 0.48 m in 2 s at 34°; it holds
-    at 28° (-3 mm) and creeps 6 mm at 31°."""
-    ang = 34.0
+def _braked_on_slope(ang, seconds=2.0):
+    """rover4 braked on a dry-sand slope of ``ang`` degrees: 0.5 s to settle,
+    then ``seconds`` watched. Returns the chassis' slide downhill [m], how
+    far the wheels rolled [m], the soil's plastic slip growth [m] (all
+    masses, and mean under the wheels at the end), the fastest soil mass and
+    chassis speed seen [m/s], the tyres' friction use |f_t| / (mu f_n) of the
+    carrying contacts at the end, and how far any soil mass moved over the
+    last 0.5 s [m]."""
     m, d, soil = _rover(terr=terrain.slope(ang), extent=(-1.6, 1.0, -0.7, 0.7))
     _on_slope(d, ang)
     ctl = controllers.Brake()
     _run(m, d, soil, ctl, 0.5)
+    st, c = soil.carpet.state, soil.carpet
     p0 = d.qpos[:3].copy()
+    slip0 = st.slip.copy()
     spin = [m.joint(f"spin_{w}").qposadr[0] for w in WHEELS4]
     q0 = d.qpos[spin].copy()
-    _run(m, d, soil, ctl, 2.0)
+    seen = dict(soil=0.0, chassis=0.0)
+    n = int(round(seconds / DT))
+    late = {}
+
+    def each(k):
+        seen["soil"] = max(seen["soil"], float(np.sqrt((st.vel ** 2).sum(axis=0)).max()))
+        seen["chassis"] = max(seen["chassis"], float(np.linalg.norm(d.qvel[:3])))
+        if k == n - int(round(0.5 / DT)):
+            late["u"] = st.u.copy()
+    _run(m, d, soil, ctl, seconds, each=each)
     a = math.radians(ang)
     down = np.array([-math.cos(a), 0.0, -math.sin(a)])        # downhill, along the slope
-    slide = float((d.qpos[:3] - p0) @ down)
-    rolled = float(np.abs(d.qpos[spin] - q0).max()) * 0.16
-    assert slide > 0.2, f"braked rover slid only {slide * 1e3:.1f} mm in 2 s on {ang} deg"
-    assert rolled < 0.1 * slide, f"wheels turned {rolled:.3f} m: rolling, not a skid"
-    assert np.isfinite(d.qpos).all()
+    mask = soil.cgeom >= 0
+    fn = c.contact["f"][mask]
+    use = np.linalg.norm(soil.ft[:, mask], axis=0) / np.maximum(soil.mu * fn, 1e-12)
+    grow = st.slip - slip0
+    return dict(slide=float((d.qpos[:3] - p0) @ down),
+                rolled=float(np.abs(d.qpos[spin] - q0).max()) * 0.16,
+                slip=float(grow.max()), slip_under=float(grow[-1][mask].mean()),
+                v_soil=seen["soil"], v_chassis=seen["chassis"],
+                friction_use=use[fn > 0.05 * fn.max()],
+                moved=float(np.abs(st.u - late["u"]).max()), finite=np.isfinite(d.qpos).all())
+
+
+def test_braked_rover_skids_down_a_steep_sand_slope():
+    """rover4 braked (Brake: P-D hold of every wheel, up to the 30 N m stall
+    torque) on dry sand (φ = 28°, c = 1.04 kPa). Under the wheels' ~25 kPa
+    the soil's friction is about tan φ + c/σ = 0.57 (29.7°), the tyre's
+    contact friction μ = 0.8 (38.7°): between the two the soil fails first.
+    The onset is bracketed: at 28° the rover holds (measured -4.8 mm in 2 s,
+    soil slip growth 2.3 mm); at 34° the brakes hold the wheels (they turn
+    1.5 mm) but the soil under them cannot: the rover skids 1.24 m in 2 s.
+    It is the soil that fails, not the tyre: the tyre contacts stay below
+    their friction cap (measured: median use 0.41, none at the cap) while
+    the soil's anchors under the wheels slip by a contact length (mean
+    82 mm per mass in contact, 146 mm at most): the material is carried
+    along under the locked wheels. The soil moves no faster than twice the
+    rover (measured 1.17 vs 0.73 m/s)."""
+    hold = _braked_on_slope(28.0)
+    assert abs(hold["slide"]) < 0.01, f"braked rover slid {hold['slide'] * 1e3:.1f} mm at 28 deg"
+    assert hold["slip"] < 5e-3
+    r = _braked_on_slope(34.0)
+    assert r["slide"] > 0.2, f"braked rover slid only {r['slide'] * 1e3:.1f} mm in 2 s on 34 deg"
+    assert r["rolled"] < 0.01 * r["slide"], f"wheels turned {r['rolled']:.3f} m: rolling, not a skid"
+    # the soil fails, the tyre does not slide on it
+    assert r["friction_use"].max() < 0.999, "a tyre contact slides at its friction cap"
+    assert r["slip_under"] > 0.03, f"soil under the wheels slipped {r['slip_under'] * 1e3:.1f} mm"
+    assert r["v_soil"] < 2.0 * r["v_chassis"], (r["v_soil"], r["v_chassis"])
+    assert hold["finite"] and r["finite"]
 
 
 def test_braked_rover_holds_below_the_soils_friction_angle():
     """The same rover on 25° (below φ = 28°) holds: it moves less than 1 cm
-    in 2 s once settled."""
-    ang = 25.0
-    m, d, soil = _rover(terr=terrain.slope(ang), extent=(-1.6, 1.0, -0.7, 0.7))
-    _on_slope(d, ang)
-    ctl = controllers.Brake()
-    _run(m, d, soil, ctl, 0.5)
-    p0 = d.qpos[:3].copy()
-    _run(m, d, soil, ctl, 2.0)
-    assert float(np.linalg.norm(d.qpos[:3] - p0)) < 0.01
+    in 2 s once settled (measured -2.7 mm), and so does the soil under it:
+    plastic slip grows by less than 5 mm in those 2 s (measured 1.7 mm, in
+    the first moments), no soil mass moves more than 0.5 mm over the last
+    0.5 s (measured 0.19 mm: a jitter of ~0.04 m/s, no slip), the soil is at rest (every mass slower than 0.1 m/s; measured
+    0.089 m/s at most), and the tyres do not slide (their contacts' friction
+    use stays below the cap; measured median 0.19)."""
+    r = _braked_on_slope(25.0)
+    assert abs(r["slide"]) < 0.01
+    assert r["slip"] < 5e-3, f"soil slipped {r['slip'] * 1e3:.1f} mm under a holding rover"
+    assert r["moved"] < 5e-4, f"a soil mass moved {r['moved'] * 1e3:.2f} mm in the last 0.5 s"
+    assert r["v_soil"] < 0.1
+    assert r["friction_use"].max() < 0.999
+    assert r["finite"]
 
 
 def test_parked_rover_on_15_degree_sand_slope_creeps_less_than_1cm_in_10s():
