@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from mjsoil.cosim.coupler import attach
-from mjsoil.soil import terrain
+from mjsoil.soil import presets, terrain
 
 #: two free balls: A starts pressed 3 mm into the soil, sliding sideways and
 #: spinning (tangential contact, stick-slip); B falls onto the soil from 4 cm
@@ -124,3 +124,68 @@ def test_soil_momentum_balance_on_rock_and_substratum():
     st = r["soil"].carpet.state
     assert np.abs(st.vel[:, 0, :3, :3]).max() < 1e-3
     assert st.slip[0, :3, :3].max() < 1e-3
+
+
+# --------------------------------------------------------------------------- sliding block
+def _block_on_slope(theta, mu, preset, depth, M=20.0, dt=0.001, T=0.5):
+    """A rigid box (0.2 x 0.2 x 0.04 m, ``M`` kg) on a dry-sand-like slope of
+    ``theta`` deg (``depth`` [m] of soil, 0 = rock at the surface), contact
+    friction ``mu``: settled 0.5 s held by an uphill push of exactly its
+    weight's downhill part, then released. Returns the distance slid
+    downhill in ``T`` s, the sideways drift [m], the soil's largest plastic
+    slip [m], and the coupling."""
+    xml = f"""<mujoco><option timestep="{dt}" integrator="implicitfast"/><worldbody>
+      <body name="b"><freejoint/><geom name="b" type="box" size="0.1 0.1 0.02" mass="{M}"/>
+      </body></worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    a = math.radians(theta)
+    nrm = np.array([-math.sin(a), 0.0, math.cos(a)])
+    down = np.array([-math.cos(a), 0.0, -math.sin(a)])
+    d.qpos[:3] = 0.3 * np.array([math.cos(a), 0.0, math.sin(a)]) + 0.02 * nrm
+    d.qpos[3:7] = [math.cos(-a / 2), 0.0, math.sin(-a / 2), 0.0]
+    p = presets.get(preset).replace(contact_friction=mu)
+    soil = attach(m, d, preset=p, terrain=terrain.slope(theta, depth=depth),
+                  extent=(-0.7, 0.5, -0.2, 0.2), cell=0.02)
+    b = m.body("b").id
+    weight = M * -m.opt.gravity[2]
+    d.xfrc_applied[b, :3] = -weight * math.sin(a) * down
+    soil.step(int(0.5 / dt))
+    p0 = d.qpos[:3].copy()
+    d.xfrc_applied[b, :3] = 0.0
+    soil.step(int(round(T / dt)))
+    return (float((d.qpos[:3] - p0) @ down), float(d.qpos[1] - p0[1]),
+            float(soil.carpet.state.slip.max()), soil)
+
+
+@pytest.mark.parametrize("preset, depth", [
+    pytest.param("dry_sand", 0.0, marks=pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
+        "on rock the block's contact friction is not mu f_n: it slides 0.408 m, not 0.402 "
+        "(+1.6 %); later in the slide the mean friction is 0.304 f_n for mu 0.3, and 0.89 "
+        "f_n for mu 0.8 on 45 deg (a 46 % short). The cap is mu times the last substep's "
+        "normal force, or a penetration estimate for a mass entering contact "
+        "(_contact_prepare)"))),
+    pytest.param("lete_sand", 0.3, marks=pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
+        "on compressible soil a sliding block ploughs: its front edge meets fresh soil and "
+        "compacts it dynamically (sinkage grows 0.7 -> 2.3 mm with speed, Bekker's static "
+        "0.09 mm): it slides 0.368 m, not 0.402 (-8.4 %), and 0.5 s later the soil's mean "
+        "resistance is 0.52 f_n for mu 0.3"))),
+])
+def test_block_beyond_its_friction_limit_slides_by_half_a_t_squared(preset, depth):
+    """A block on a 35° slope whose contact friction is μ = 0.3: the soil
+    under it holds (Mohr–Coulomb c + σ tan φ = 3.7 kPa under its σ = 4.0 kPa,
+    far above the μ σ = 1.2 kPa the contact passes on), so the contact
+    governs and the block slides downhill with a = g (sin θ − μ cos θ)
+    = 3.216 m/s², ½ a T² = 0.402 m in T = 0.5 s from release, within 1 %,
+    straight down the slope, the soil's anchors not slipping."""
+    theta, mu, T = 35.0, 0.3, 0.5
+    p = presets.get(preset)
+    a_r = math.radians(theta)
+    sigma = 20.0 * 9.81 * math.cos(a_r) / 0.04
+    assert mu * sigma < p.cohesion + sigma * p.tan_phi     # the contact slides first
+    assert math.tan(a_r) > mu                                # and it does slide
+    acc = 9.81 * (math.sin(a_r) - mu * math.cos(a_r))
+    s, drift, slip, soil = _block_on_slope(theta, mu, preset, depth, T=T)
+    assert s == pytest.approx(0.5 * acc * T * T, rel=0.01), (s, 0.5 * acc * T * T)
+    assert abs(drift) < 1e-3 * s
+    assert slip < 1e-3
