@@ -189,3 +189,28 @@ def test_block_beyond_its_friction_limit_slides_by_half_a_t_squared(preset, dept
     assert s == pytest.approx(0.5 * acc * T * T, rel=0.01), (s, 0.5 * acc * T * T)
     assert abs(drift) < 1e-3 * s
     assert slip < 1e-3
+
+
+# --------------------------------------------------------------------------- validation suite
+def test_validation_slope_suite_quick_on_dry_sand():
+    """``mjsoil.validation.slope.run`` follows the suites' contract and its
+    quick subset passes where the physics holds today: the slope holds below
+    the infinite-slope limit with the anchors' elastic displacement (1 %)
+    and no slip, flows beyond it, the momentum balance closes to round-off.
+    The sliding block is reported, and today misses (ploughing, see the
+    xfail above): its check is there and fails."""
+    from mjsoil.validation import slope
+    from mjsoil.validation.result import Check, Curve
+    checks, curves = slope.run("dry_sand", quick=True, progress=lambda s: None)
+    assert checks and all(isinstance(c, Check) for c in checks)
+    assert curves and all(isinstance(c, Curve) for c in curves)
+    by = {}
+    for c in checks:
+        by.setdefault(c.group, []).append(c)
+    assert set(by) == {"slope holding", "sliding block", "momentum balance"}
+    assert all(c.passed for c in by["slope holding"] + by["momentum balance"]), \
+        [(c.case, c.metric, c.sim, c.ref) for c in checks if not c.passed]
+    (block,) = by["sliding block"]
+    assert block.ref == pytest.approx(0.5 * 9.81 * (math.sin(math.radians(35.0))
+                                                    - 0.3 * math.cos(math.radians(35.0))) * 0.25)
+    assert not block.passed and block.sim > 0.5 * block.ref      # it slides, short of 1/2 a t^2

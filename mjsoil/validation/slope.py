@@ -1,0 +1,252 @@
+"""Validation suite ``slope``: slopes that hold, blocks that slide, momentum.
+
+- **slope holding** (the carpet under a uniform load ``p`` on a slope of
+  angle θ): below the infinite-slope limit ``tan θ = tan φ + c/σ``
+  (``σ = (ρ t g + p) cos θ``) the soil holds, with the tangential anchors
+  carrying the downhill load elastically: displacement ``(ρ t g + p) sin θ /
+  k_horiz`` along the slope, no plastic slip; beyond it the soil flows;
+- **sliding block** (a 20 kg box, 0.2 x 0.2 m, on the soil of a 35° slope
+  through :func:`mjsoil.attach`, its contact friction lowered to μ = 0.3 so
+  that the contact, not the soil, governs: μ σ < c + σ tan φ): released from
+  rest it slides ``½ a T²`` with ``a = g (sin θ − μ cos θ)``, within 1 %;
+- **momentum balance** (two balls sliding on and falling onto the soil,
+  several substeps per physics step): the soil's momentum change equals the
+  impulse of its weight, a user's push on it, the world's force (the
+  kernel's ``diag``) and the bodies' reaction, read from the bodies' own
+  momentum in MuJoCo, to round-off.
+
+``run(preset, quick=False, progress=None) -> (checks, curves)``
+(:mod:`mjsoil.validation`); ``quick``: one holding angle, about a minute.
+"""
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from ..cosim.coupler import attach
+from ..soil import presets as _presets
+from ..soil import terrain as _terrain
+from ..soil.carpet import Carpet, SoilDivergenceError
+from .result import Check, Curve
+
+#: uniform load on the slope's carpet [Pa]
+SLOPE_PRESSURE = 5.0e3
+#: the sliding block: slope [deg], contact friction, mass [kg], time [s]
+BLOCK_THETA, BLOCK_MU, BLOCK_MASS, BLOCK_TIME = 35.0, 0.3, 20.0, 0.5
+BLOCK_DT = 0.001
+#: relative tolerance of the block's distance (the reference is exact)
+BLOCK_TOL = 0.01
+#: momentum residual allowed, relative to the impulses summed (round-off)
+MOMENTUM_TOL = 1e-11
+
+
+def _limit_angle(p, pressure):
+    """Infinite-slope limit [deg]: tan θ = tan φ + c / ((ρ t g + p) cos θ)."""
+    load = p.areal_density * 9.81 + pressure
+    lo, hi = 0.0, 89.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        th = math.radians(mid)
+        if math.tan(th) < p.tan_phi + p.cohesion / (load * math.cos(th)):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def _carpet_on_slope(p, angle, pressure=SLOPE_PRESSURE, ramp=0.5, hold=1.0):
+    """The carpet on a slope, its load put on quasi-statically (over ``ramp``
+    s; at once, the compaction it starts leaves a loose soil without its
+    frictional strength for a moment, and low-cohesion soils slip) and held
+    ``hold`` s. Returns the downhill displacement of the surface masses [m]
+    (mean), their largest plastic slip [m] and its growth over the last
+    half of the hold [m]."""
+    soil = Carpet(p, _terrain.slope(angle), extent=(0.0, 0.18, 0.0, 0.18), cell=0.02)
+    m = soil.model
+    th = math.radians(angle)
+    up = np.array([math.cos(th), 0.0, math.sin(th)])
+    nr, nh = int(round(ramp / 0.05)), int(round(hold / 0.05))
+    slip_half = 0.0
+    for k in range(nr + nh):
+        soil.f_ext[2] = -pressure * m.cell_area * min(1.0, (k + 1) / nr)
+        soil.step(0.05)
+        if k == nr + nh // 2 - 1:
+            slip_half = float(soil.state.slip.max())
+    along = np.tensordot(up, soil.state.u[:, -1], 1)
+    slip = float(soil.state.slip.max())
+    return float(-along.mean()), slip, slip - slip_half
+
+
+def _slope_checks(name, p, quick):
+    checks, xs, ys, xr, yr = [], [], [], [], []
+    lim = _limit_angle(p, SLOPE_PRESSURE)
+    load = p.areal_density * 9.81 + SLOPE_PRESSURE
+    fractions = (0.6,) if quick else (0.3, 0.6, 0.8)   # (at 0.9 the ramp slips lunar 0.1 mm)
+    for f in fractions:
+        ang = min(f * lim, 75.0)         # (terrain slopes stop short of 80 deg)
+        down, slip, _ = _carpet_on_slope(p, ang)
+        ref = load * math.sin(math.radians(ang)) / p.k_horiz
+        checks.append(Check("slope holding", f"{ang:.1f} deg ({ang / lim:.0%} of the {lim:.1f} deg limit), "
+                            f"{SLOPE_PRESSURE / 1e3:.0f} kPa, cell 2 cm", name,
+                            "downhill displacement [mm]", down * 1e3, ref * 1e3, 0.01,
+                            reference="elastic anchors: (rho t g + p) sin(theta) / k_horiz"))
+        checks.append(Check("slope holding", f"{ang:.1f} deg", name, "plastic slip [mm]",
+                            slip * 1e3, 0.0, 1e-3, rel=False,
+                            reference="Mohr-Coulomb: below the infinite-slope limit"))
+        xs.append(ang); ys.append(down * 1e3)
+    for ang in np.linspace(0.0, lim, 20):
+        xr.append(float(ang))
+        yr.append(load * math.sin(math.radians(ang)) / p.k_horiz * 1e3)
+    if lim < 75.0:
+        ang = min(lim + 8.0, 79.0)
+        _, slip, grow = _carpet_on_slope(p, ang)
+        checks.append(Check("slope holding", f"{ang:.1f} deg (beyond the {lim:.1f} deg limit)",
+                            name, "flows (slip still growing) [1 = yes]",
+                            1.0 if grow > 1e-3 else 0.0, 1.0, 0.0, rel=False,
+                            reference="Mohr-Coulomb: beyond the infinite-slope limit"))
+    curve = Curve(f"slope_{name}", f"{name}: slope holding under {SLOPE_PRESSURE / 1e3:.0f} kPa",
+                  "slope [deg]", "downhill displacement [mm]", "carpet", tuple(xs), tuple(ys),
+                  tuple(xr), tuple(yr), "elastic anchors (to the limit)")
+    return checks, [curve]
+
+
+def block_slide(p, theta=BLOCK_THETA, mu=BLOCK_MU, mass=BLOCK_MASS, T=BLOCK_TIME,
+                dt=BLOCK_DT, depth=0.3, cell=0.02):
+    """A box (0.2 x 0.2 x 0.04 m, ``mass`` [kg]) on the soil ``p`` of a
+    ``theta`` [deg] slope (``depth`` [m]), contact friction ``mu``: held by an
+    uphill push equal to its weight's downhill part for 0.5 s, released,
+    ``T`` s watched. Returns times [s] and distances slid downhill [m]."""
+    xml = f"""<mujoco><option timestep="{dt}" integrator="implicitfast"/><worldbody>
+      <body name="b"><freejoint/><geom name="b" type="box" size="0.1 0.1 0.02" mass="{mass}"/>
+      </body></worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    a = math.radians(theta)
+    nrm = np.array([-math.sin(a), 0.0, math.cos(a)])
+    down = np.array([-math.cos(a), 0.0, -math.sin(a)])
+    d.qpos[:3] = 0.3 * np.array([math.cos(a), 0.0, math.sin(a)]) + 0.02 * nrm
+    d.qpos[3:7] = [math.cos(-a / 2), 0.0, math.sin(-a / 2), 0.0]
+    soil = attach(m, d, preset=p.replace(contact_friction=mu),
+                  terrain=_terrain.slope(theta, depth=depth), extent=(-0.7, 0.5, -0.2, 0.2),
+                  cell=cell)
+    b = m.body("b").id
+    d.xfrc_applied[b, :3] = -mass * -m.opt.gravity[2] * math.sin(a) * down
+    soil.step(int(round(0.5 / dt)))
+    p0 = d.qpos[:3].copy()
+    d.xfrc_applied[b, :3] = 0.0
+    ts, ss = [], []
+    every = max(1, int(round(0.01 / dt)))
+    for k in range(int(round(T / dt)) // every):
+        soil.step(every)
+        ts.append((k + 1) * every * dt)
+        ss.append(float((d.qpos[:3] - p0) @ down))
+    return np.array(ts), np.array(ss)
+
+
+def _block_checks(name, p):
+    th = math.radians(BLOCK_THETA)
+    sigma = BLOCK_MASS * 9.81 * math.cos(th) / 0.04
+    acc = 9.81 * (math.sin(th) - BLOCK_MU * math.cos(th))
+    soil_governs = BLOCK_MU * sigma >= p.cohesion + sigma * p.tan_phi
+    ref = 0.5 * acc * BLOCK_TIME ** 2
+    case = (f"box {BLOCK_MASS:.0f} kg on {BLOCK_THETA:.0f} deg, mu {BLOCK_MU}, "
+            f"sigma {sigma / 1e3:.1f} kPa, T {BLOCK_TIME} s"
+            + (" (the soil, not the contact, governs here)" if soil_governs else ""))
+    try:
+        t, s = block_slide(p)
+        sim = float(s[-1])
+    except SoilDivergenceError as e:         # an unstable coupling is a failed check
+        t, s, sim = np.zeros(0), np.zeros(0), math.nan
+        case += f" [{str(e)[:60]}...]"
+    check = Check("sliding block", case, name, "distance downhill [m]", sim, ref, BLOCK_TOL,
+                  reference="Coulomb: 1/2 g (sin(theta) - mu cos(theta)) T^2")
+    tr = np.linspace(0.0, BLOCK_TIME, 26)
+    curve = Curve(f"block_{name}", f"{name}: block sliding on a {BLOCK_THETA:.0f} deg slope",
+                  "time since release [s]", "distance downhill [m]", "MuJoCo box on the soil",
+                  tuple(t), tuple(s), tuple(tr), tuple(0.5 * acc * tr ** 2), "1/2 a t^2")
+    return [check], [curve]
+
+
+_BALLS = """
+<mujoco>
+  <option timestep="0.004" integrator="implicitfast"/>
+  <worldbody>
+    <body name="A" pos="-0.1 0 0.077"><freejoint/><geom type="sphere" size="0.08" mass="12"/></body>
+    <body name="B" pos="0.15 0.05 0.1"><freejoint/><geom type="sphere" size="0.06" mass="6"/></body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def momentum_residual(p, steps=150):
+    """The soil's momentum balance over ``steps`` physics steps of two balls
+    (A sliding and spinning, B falling onto the soil), the whole grid stepped:
+    returns (|Δp_soil − Σ dt (W + F_ext + F_world − F_on_bodies)| max,
+    Σ dt |each term|, substeps)."""
+    m = mujoco.MjModel.from_xml_string(_BALLS)
+    d = mujoco.MjData(m)
+    d.qvel[0:3] = [0.8, 0.1, -0.05]
+    d.qvel[3:6] = [0.0, 6.0, 0.0]
+    soil = attach(m, d, preset=p, extent=(-0.4, 0.4, -0.3, 0.3), cell=0.02, margin_cells=1000)
+    car, cm = soil.carpet, soil.carpet.model
+    push = np.zeros((3, cm.ny, cm.nx))
+    push[:, :3, :3] = np.array([4.0, -2.0, -30.0])[:, None, None]
+    car.f_ext[:] += push
+    ext = push.reshape(3, -1).sum(axis=1)
+    dt = m.opt.timestep
+    g = np.asarray(m.opt.gravity, float)
+    w_soil = cm.node_mass * cm.n_masses * g
+    mass = m.body_mass[1:3]
+    w_bodies = mass.sum() * g
+
+    def p_bodies():
+        return mass[0] * d.qvel[0:3] + mass[1] * d.qvel[6:9]
+
+    p0, pb = car.momentum(), p_bodies()
+    imp, scale = np.zeros(3), 0.0
+    for _ in range(steps):
+        soil.step()
+        # the soil's weight counts every mass: all must be stepped. (Checked
+        # at the step's last substep; a substep without contact earlier in
+        # the step would show as a residual of its weight, not pass.)
+        if soil.nrect != 1 or tuple(soil.rects[0]) != (0, cm.ny, 0, cm.nx):
+            raise RuntimeError("momentum balance not measured: the balls left the soil "
+                               "(it stops being stepped)")
+        new = p_bodies()
+        f_b = (new - pb) / dt - w_bodies
+        pb = new
+        wf = soil.world_force
+        imp += dt * (w_soil + ext + wf - f_b)
+        scale += dt * float((np.abs(w_soil) + np.abs(ext) + np.abs(wf) + np.abs(f_b)).sum())
+    return float(np.abs(car.momentum() - p0 - imp).max()), scale, soil.substeps
+
+
+def _momentum_checks(name, p):
+    try:
+        err, scale, sub = momentum_residual(p)
+        sim, case = err / scale, f"two balls, 4 ms step, {sub} substeps, cell 2 cm"
+    except (SoilDivergenceError, RuntimeError) as e:
+        sim, case = math.nan, f"two balls, 4 ms step [{str(e)[:60]}...]"
+    return [Check("momentum balance", case, name, "residual / impulses [-]", sim, 0.0,
+                  MOMENTUM_TOL, rel=False,
+                  reference="dp_soil = dt (W + F_ext + F_world(diag) - F_on_bodies(MuJoCo))")]
+
+
+def run(preset, *, quick=False, progress=None):
+    """The suite on ``preset`` (a name or SoilParams): see the module's
+    docstring. ``progress(str)`` is told each step."""
+    p = _presets.get(preset) if isinstance(preset, str) else preset
+    name = p.name
+    say = progress or (lambda s: None)
+    checks, curves = [], []
+    say(f"slope {name}: slopes holding")
+    c, cu = _slope_checks(name, p, quick)
+    checks += c; curves += cu
+    say(f"slope {name}: sliding block")
+    c, cu = _block_checks(name, p)
+    checks += c; curves += cu
+    say(f"slope {name}: momentum balance")
+    checks += _momentum_checks(name, p)
+    return checks, curves
