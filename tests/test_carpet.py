@@ -630,9 +630,10 @@ def test_sinkage_and_plastic_deformation_after_unloading():
     assert np.abs(plastic[far]).max() < 0.01 * plastic[c]
     spring_back = loaded - after
     assert np.all(spring_back[patch] > 0)
-    assert spring_back[c] == pytest.approx(pres / p.k_vert, rel=0.05)
+    assert spring_back[c] == pytest.approx(pres / p.k_vert, rel=1e-6)   # elastic: exact (2e-15)
     assert spring_back[c] < 0.1 * loaded[c]                          # small: mostly plastic
-    assert plastic[c] == pytest.approx((pres / p.k_phi) ** (1 / p.n), rel=0.05)
+    # (measured +0.28 %: the patch edge's k_c/b term, k_c/(0.2 m k_phi) = 0.3 %)
+    assert plastic[c] == pytest.approx((pres / p.k_phi) ** (1 / p.n), rel=0.01)
     assert after[c] == pytest.approx(plastic[c], rel=1e-3)           # at rest on its plastic state
 
 
@@ -681,11 +682,11 @@ def test_anchor_shear_saturates_at_mohr_coulomb(name, pressure):
     sigma_run, j, x, tau, soil = _uniform_shear(p, pressure, travel=2.5 * j_yield + 0.02)
     assert sigma_run == pytest.approx(sigma)
     plateau = tau[j > 1.5 * j_yield + 0.01]
-    assert plateau.mean() == pytest.approx(tau_max, rel=0.03)
+    assert plateau.mean() == pytest.approx(tau_max, rel=1e-4)      # measured <= 3e-5
     assert soil.state.slip.max() > 0.02                      # it did flow
     elastic = (tau > 0.3 * tau_max) & (tau < 0.8 * tau_max) & (j < 0.06)
     slope = np.polyfit(x[elastic], tau[elastic], 1)[0]
-    assert slope == pytest.approx(p.k_horiz, rel=0.03)
+    assert slope == pytest.approx(p.k_horiz, rel=1e-6)             # measured <= 3e-9
 
 
 @pytest.mark.parametrize("name", ["dry_sand", "clay"])
@@ -696,13 +697,13 @@ def test_shear_test_plateau_is_mohr_coulomb(name, pressure):
     tau_max = p.cohesion + curve.sigma * p.tan_phi
     assert curve.sigma == pytest.approx(pressure + p.areal_density * G)
     plateau = curve.tau[curve.j > 0.07]
-    assert plateau.mean() == pytest.approx(tau_max, rel=0.03)
+    assert plateau.mean() == pytest.approx(tau_max, rel=1e-3)      # measured <= 1.3e-4
     assert np.ptp(plateau) < 0.1 * tau_max
     # elastic part: slope k_horiz (in series with the 50x stiffer pull springs)
     elastic = (curve.tau > 0.3 * tau_max) & (curve.tau < 0.8 * tau_max) \
         & (curve.j < tau_max / p.k_horiz)
     slope = np.polyfit(curve.j[elastic], curve.tau[elastic], 1)[0]
-    assert slope == pytest.approx(p.k_horiz * 50 / 51, rel=0.05)
+    assert slope == pytest.approx(p.k_horiz * 50 / 51, rel=0.01)   # measured <= 0.42 %
 
 
 @pytest.mark.parametrize("pressure", [5e3, 20e3])
@@ -756,11 +757,11 @@ def test_slope_holds_where_the_soil_is_strong_enough():
     assert math.tan(th) < p.tan_phi + p.cohesion / sigma     # infinite slope: stable
     soil, hist = _on_slope(angle, pres)
     along_02, along_1 = hist[1][0], hist[-1][0]
-    assert np.abs(along_1 - along_02).max() < 1e-3      # no creep after the elastic response
+    assert np.abs(along_1 - along_02).max() < 1e-4      # no creep after the elastic response (3.7e-6)
     assert soil.state.slip.max() == 0.0
     assert np.abs(soil.state.vel).max() < 1e-6
     # the shear link carries the tangential load elastically: k_h t = (ρ t g + p) sin θ
-    np.testing.assert_allclose(along_1, -load * math.sin(th) / p.k_horiz, rtol=0.01)
+    np.testing.assert_allclose(along_1, -load * math.sin(th) / p.k_horiz, rtol=1e-6)   # (3e-16)
 
 
 def test_slope_creeps_beyond_the_infinite_slope_limit():

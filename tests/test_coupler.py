@@ -70,7 +70,7 @@ def test_ball_sinks_settles_and_floor_is_replaced():
     assert np.isfinite(d.qpos).all()
     # the soil carries the weight
     w = soil.body_wrench("ball")
-    assert w[2] == pytest.approx(20 * 9.81, rel=0.05)
+    assert w[2] == pytest.approx(20 * 9.81, rel=1e-4)     # at rest: exact (measured 4e-7)
 
 
 def test_action_reaction_exact():
@@ -90,7 +90,9 @@ def test_rock_at_surface_only_the_contact_yields():
     soil.step(500)
     delta = 0.1 - d.qpos[2]
     predicted = math.sqrt(20 * 9.81 / (math.pi * 0.1 * soil.kn))
-    assert delta == pytest.approx(predicted, rel=0.2)
+    # the bed of points converges to it with the cell: measured +4.9 % at 2 cm,
+    # +3.7 % at 1 cm, +1.2 % at 5 mm (the contact patch is about one cell wide)
+    assert delta == pytest.approx(predicted, rel=0.1)
     assert soil.carpet.sinkage().max() == 0.0          # the rock did not move
 
 
