@@ -732,6 +732,25 @@ def test_plane_strain_strip_2d_equals_3d(name):
     np.testing.assert_allclose(c3.p[sel], c2.p[sel], rtol=0.02)
 
 
+@pytest.mark.parametrize("name", ["dry_sand", "lete_sand", "sandy_loam", "clay", "snow",
+                                  "lunar", "mud"])
+def test_3d_strip_plate_follows_bekker(name):
+    """A strip plate 0.1 m wide across a 3D grid: its edges lie along the
+    grid, as a wheel's sides do. Its pressure follows Bekker's
+    (k_c/b + k_φ) zⁿ over 5-50 mm within the presets' 10 %. Measured, worst
+    point: dry sand -3.9 %, LETE sand -6.0 %, sandy loam -3.1 %, clay
+    -5.0 %, snow -8.9 %, lunar -4.5 %, mud -8.4 %: the uniform π/4 scaling
+    of the edge links (see the strict xfail above) costs grid-aligned edges
+    21 % of k_c/b; shared by direction (commit b7f0f59, reverted for now)
+    they were -3.7, -2.6, -2.4, -1.7, -5.3, -4.1, -0.5 %."""
+    bk = presets.bekker(name)
+    c = plate.plate_test(name, 0.1, shape="strip", dims=3, cell=0.02)
+    sel = (c.z >= 0.005) & (c.z <= 0.05)
+    assert sel.sum() >= 30
+    err = c.p[sel] / bk.pressure(c.z[sel], 0.1) - 1
+    assert np.abs(err).max() < 0.10, f"{name}: error {err.min():+.3f}..{err.max():+.3f}"
+
+
 # --- slopes ---------------------------------------------------------------------------
 
 def _on_slope(angle, pressure=5e3, t_end=1.0):

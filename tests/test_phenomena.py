@@ -211,13 +211,19 @@ def _braked_on_slope(ang, seconds=2.0):
     down = np.array([-math.cos(a), 0.0, -math.sin(a)])        # downhill, along the slope
     mask = soil.cgeom >= 0
     fn = c.contact["f"][mask]
-    use = np.linalg.norm(soil.ft[:, mask], axis=0) / np.maximum(soil.mu * fn, 1e-12)
+    ftan = np.linalg.norm(soil.ft[:, mask], axis=0)
+    # the tyres' friction use: the share of the carrying contacts at their
+    # cap (each capped at mu times its normal force of the substep before),
+    # and the whole tread's |f_t| / (mu f_n)
+    carry = fn > 0.05 * fn.max()
+    at_cap = float(np.mean(ftan[carry] >= 0.999 * soil.mu * fn[carry]))
+    use = float(ftan.sum() / (soil.mu * fn.sum()))
     grow = st.slip - slip0
     return dict(slide=float((d.qpos[:3] - p0) @ down),
                 rolled=float(np.abs(d.qpos[spin] - q0).max()) * 0.16,
                 slip=float(grow.max()), slip_under=float(grow[-1][mask].mean()),
                 v_soil=seen["soil"], v_chassis=seen["chassis"],
-                friction_use=use[fn > 0.05 * fn.max()],
+                at_cap=at_cap, friction_use=use,
                 moved=float(np.abs(st.u - late["u"]).max()), finite=np.isfinite(d.qpos).all())
 
 
@@ -230,7 +236,8 @@ def test_braked_rover_skids_down_a_steep_sand_slope():
     soil slip growth 2.3 mm); at 34° the brakes hold the wheels (they turn
     1.5 mm) but the soil under them cannot: the rover skids 1.24 m in 2 s.
     It is the soil that fails, not the tyre: the tyre contacts stay below
-    their friction cap (measured: median use 0.41, none at the cap) while
+    their friction cap (measured: the treads use 0.47 of mu f_n, no carrying
+    contact is at its cap; a sliding tyre would use all of it) while
     the soil's anchors under the wheels slip by a contact length (mean
     82 mm per mass in contact, 146 mm at most): the material is carried
     along under the locked wheels. The soil moves no faster than twice the
@@ -242,7 +249,8 @@ def test_braked_rover_skids_down_a_steep_sand_slope():
     assert r["slide"] > 0.2, f"braked rover slid only {r['slide'] * 1e3:.1f} mm in 2 s on 34 deg"
     assert r["rolled"] < 0.01 * r["slide"], f"wheels turned {r['rolled']:.3f} m: rolling, not a skid"
     # the soil fails, the tyre does not slide on it
-    assert r["friction_use"].max() < 0.999, "a tyre contact slides at its friction cap"
+    assert r["at_cap"] < 0.1, f"{r['at_cap']:.0%} of the tyre contacts slide at their cap"
+    assert r["friction_use"] < 0.8, f"the treads use {r['friction_use']:.2f} of their friction"
     assert r["slip_under"] > 0.03, f"soil under the wheels slipped {r['slip_under'] * 1e3:.1f} mm"
     assert r["v_soil"] < 2.0 * r["v_chassis"], (r["v_soil"], r["v_chassis"])
     assert hold["finite"] and r["finite"]
@@ -255,13 +263,13 @@ def test_braked_rover_holds_below_the_soils_friction_angle():
     the first moments), no soil mass moves more than 0.5 mm over the last
     0.5 s (measured 0.19 mm: a jitter of ~0.04 m/s, no slip), the soil is at rest (every mass slower than 0.1 m/s; measured
     0.089 m/s at most), and the tyres do not slide (their contacts' friction
-    use stays below the cap; measured median 0.19)."""
+    use stays below the cap: measured 0.27 of mu f_n, none at the cap)."""
     r = _braked_on_slope(25.0)
     assert abs(r["slide"]) < 0.01
     assert r["slip"] < 5e-3, f"soil slipped {r['slip'] * 1e3:.1f} mm under a holding rover"
     assert r["moved"] < 5e-4, f"a soil mass moved {r['moved'] * 1e3:.2f} mm in the last 0.5 s"
     assert r["v_soil"] < 0.1
-    assert r["friction_use"].max() < 0.999
+    assert r["at_cap"] < 0.1 and r["friction_use"] < 0.8
     assert r["finite"]
 
 
