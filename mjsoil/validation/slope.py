@@ -151,9 +151,13 @@ def _block_checks(name, p):
     acc = 9.81 * (math.sin(th) - BLOCK_MU * math.cos(th))
     soil_governs = BLOCK_MU * sigma >= p.cohesion + sigma * p.tan_phi
     ref = 0.5 * acc * BLOCK_TIME ** 2
+    # under and around the box the slope itself may be past this soil's limit
+    flows = BLOCK_THETA >= _limit_angle(p, BLOCK_MASS * 9.81 / 0.04)
     case = (f"box {BLOCK_MASS:.0f} kg on {BLOCK_THETA:.0f} deg, mu {BLOCK_MU}, "
             f"sigma {sigma / 1e3:.1f} kPa, T {BLOCK_TIME} s"
-            + (" (the soil, not the contact, governs here)" if soil_governs else ""))
+            + (" (the soil, not the contact, governs here)" if soil_governs else "")
+            + (" (the slope is past this soil's infinite-slope limit: it flows too)"
+               if flows else ""))
     try:
         t, s = block_slide(p)
         sim = float(s[-1])
