@@ -612,8 +612,10 @@ def test_sinkage_and_plastic_deformation_after_unloading():
     far = (np.abs(xx) > 0.27) | (np.abs(yy) > 0.27)
     c = (m.ny // 2, m.nx // 2)
     pres = 20e3
-    for k in range(20):                      # load quasi-statically, over 0.2 s
-        soil.f_ext[2][patch] = -pres * m.cell_area * (k + 1) / 20
+    # load quasi-statically, over 2 s (a 0.2 s ramp overshoots: +2.7 % of
+    # plastic sinkage, the plastic branch is undamped; 2 s: +0.3 %, 4 s: +0.2 %)
+    for k in range(200):
+        soil.f_ext[2][patch] = -pres * m.cell_area * (k + 1) / 200
         soil.step(0.01)
     for _ in range(20):
         soil.step(0.01)
@@ -632,7 +634,7 @@ def test_sinkage_and_plastic_deformation_after_unloading():
     assert np.all(spring_back[patch] > 0)
     assert spring_back[c] == pytest.approx(pres / p.k_vert, rel=1e-6)   # elastic: exact (2e-15)
     assert spring_back[c] < 0.1 * loaded[c]                          # small: mostly plastic
-    # (measured +0.28 %: the patch edge's k_c/b term, k_c/(0.2 m k_phi) = 0.3 %)
+    # (measured +0.30 %: the patch edge's k_c/b term, k_c/(0.2 m k_phi) = 0.3 %)
     assert plastic[c] == pytest.approx((pres / p.k_phi) ** (1 / p.n), rel=0.01)
     assert after[c] == pytest.approx(plastic[c], rel=1e-3)           # at rest on its plastic state
 
@@ -693,17 +695,21 @@ def test_anchor_shear_saturates_at_mohr_coulomb(name, pressure):
 @pytest.mark.parametrize("pressure", [5e3, 20e3])
 def test_shear_test_plateau_is_mohr_coulomb(name, pressure):
     p = presets.get(name)
-    curve = plate.shear_test(name, pressure)
+    curve = plate.shear_test(name, pressure)        # 50 samples, each a 2 mm mean
     tau_max = p.cohesion + curve.sigma * p.tan_phi
     assert curve.sigma == pytest.approx(pressure + p.areal_density * G)
     plateau = curve.tau[curve.j > 0.07]
     assert plateau.mean() == pytest.approx(tau_max, rel=1e-3)      # measured <= 1.3e-4
     assert np.ptp(plateau) < 0.1 * tau_max
-    # elastic part: slope k_horiz (in series with the 50x stiffer pull springs)
+    # elastic part: slope k_horiz (in series with the 50x stiffer pull springs),
+    # dragged quasi-statically (at 0.05 m/s clay's 4.5 mm elastic range passes
+    # in two periods of its masses on their anchors: -4.6 %) and sampled
+    # finely enough to resolve that range
+    curve = plate.shear_test(name, pressure, travel=0.03, speed=0.005, samples=300)
     elastic = (curve.tau > 0.3 * tau_max) & (curve.tau < 0.8 * tau_max) \
         & (curve.j < tau_max / p.k_horiz)
     slope = np.polyfit(curve.j[elastic], curve.tau[elastic], 1)[0]
-    assert slope == pytest.approx(p.k_horiz * 50 / 51, rel=0.01)   # measured <= 0.42 %
+    assert slope == pytest.approx(p.k_horiz * 50 / 51, rel=1e-3)   # measured < 5e-5
 
 
 @pytest.mark.parametrize("pressure", [5e3, 20e3])

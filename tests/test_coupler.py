@@ -223,7 +223,7 @@ def test_margin_fixed_or_following_the_soil():
         for _ in range(100):
             soil.step(1)
             box = soil._cbox[0]
-            j0, j1, i0, i1 = soil._gdom[0]
+            j0, j1, i0, i1 = soil._gdom[0, :4]
             if box[1] > box[0]:
                 widest = max(widest, box[0] - j0, j1 - box[1], box[2] - i0, i1 - box[3])
         runs.append((d.qpos.copy(), soil.carpet.surface().copy(), widest))

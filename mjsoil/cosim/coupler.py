@@ -333,6 +333,28 @@ def _line_speed(vel, j0, j1, i0, i1):
     return best
 
 
+#: a side of a geom's active domain that has to grow again within this many
+#: physics steps of shrinking keeps the larger margin (see _domains)
+REGROW_STEPS = 25
+
+
+@njit(forceinline=True)
+def _side(gdom, g, k, m, fast, mmin, mmax):
+    """Side ``k`` of geom ``g``'s domain: its margin after this step [cells]
+    from last step's ``m`` and whether the soil on it moves (``fast``); keeps
+    its floor and shrink age in ``gdom`` (see :func:`_domains`)."""
+    if fast:
+        if gdom[g, 12 + k] <= REGROW_STEPS:           # it shrank just before
+            gdom[g, 4 + k] = max(gdom[g, 4 + k], m + 1)
+        new = m + 1
+    else:
+        new = max(m - 1, gdom[g, 4 + k])
+        if new < m:
+            gdom[g, 12 + k] = 0
+    gdom[g, 12 + k] = min(gdom[g, 12 + k] + 1, REGROW_STEPS + 1)
+    return min(max(new, mmin), mmax)
+
+
 @njit(forceinline=True)
 def _domains(cbox, gdom, vel, mmin, mmax, wake, ny, nx, rects):
     """Active domains ``rects``: the masses in contact (each geom's contact
@@ -341,31 +363,55 @@ def _domains(cbox, gdom, vel, mmin, mmax, wake, ny, nx, rects):
     deformation), and a domain's border is a free edge.
 
     A free edge is only right where the soil is at rest, so each side of a
-    geom's domain ``gdom`` (G, 4), kept from step to step in grid cells,
-    follows the soil's motion: it grows by a cell while the masses on it move
-    faster than ``wake`` [m/s] (the bow wave ahead of a slipping wheel, the
-    rebound of the soil released behind it), else it shrinks back by a cell;
-    always between ``mmin`` and ``mmax`` cells from the contact box
-    (``mmin = mmax``: a fixed margin). Returns the number of domains."""
+    geom's domain follows the soil's motion: it grows by a cell while the
+    masses on it move faster than ``wake`` [m/s] (the bow wave ahead of a
+    slipping wheel, the rebound of the soil released behind it), else it
+    shrinks back by a cell; always between ``mmin`` and ``mmax`` cells from
+    the contact box (``mmin = mmax``: a fixed margin).
+
+    Shrinking cuts the links across the new border: where the soil around a
+    body is deformed and at rest, their elastic forces are released and set
+    the border's masses moving, the side grows back, the soil settles,
+    shrinks again... a limit cycle that keeps a parked load's soil
+    jittering. So a side that must grow again within :data:`REGROW_STEPS`
+    of shrinking keeps that margin as its floor for as long as the contact
+    box stays where it is (a rolling wheel's box moves, and its floors go
+    back to ``mmin``).
+
+    ``gdom`` (G, 16) int64, kept from step to step: columns 0-3 the domain
+    (rows j0:j1, columns i0:i1), 4-7 each side's floor margin [cells], 8-11
+    the contact box it was set for, 12-15 steps since each side last shrank.
+    Returns the number of domains."""
     n = 0
     for g in range(cbox.shape[0]):
         if cbox[g, 1] <= cbox[g, 0]:
-            gdom[g, 0] = 0; gdom[g, 1] = 0; gdom[g, 2] = 0; gdom[g, 3] = 0
+            for a in range(16):
+                gdom[g, a] = 0
             continue
+        moved = False
+        for a in range(4):
+            moved = moved or gdom[g, 8 + a] != cbox[g, a]
+        if moved:
+            for a in range(4):
+                gdom[g, 4 + a] = mmin
+                gdom[g, 8 + a] = cbox[g, a]
+                gdom[g, 12 + a] = REGROW_STEPS + 1
         j0 = cbox[g, 0] - mmin; j1 = cbox[g, 1] + mmin
         i0 = cbox[g, 2] - mmin; i1 = cbox[g, 3] + mmin
         if mmax > mmin and gdom[g, 1] > gdom[g, 0]:
-            # the last step's domain: each side one cell out if its soil
-            # still moves, one cell in if at rest
             a0, a1, b0, b1 = gdom[g, 0], gdom[g, 1], gdom[g, 2], gdom[g, 3]
-            s = -1 if _line_speed(vel, a0, a0 + 1, b0, b1) > wake else 1
-            j0 = max(min(j0, a0 + s), cbox[g, 0] - mmax)
-            s = 1 if _line_speed(vel, a1 - 1, a1, b0, b1) > wake else -1
-            j1 = min(max(j1, a1 + s), cbox[g, 1] + mmax)
-            s = -1 if _line_speed(vel, a0, a1, b0, b0 + 1) > wake else 1
-            i0 = max(min(i0, b0 + s), cbox[g, 2] - mmax)
-            s = 1 if _line_speed(vel, a0, a1, b1 - 1, b1) > wake else -1
-            i1 = min(max(i1, b1 + s), cbox[g, 3] + mmax)
+            # each side's margin [cells]: last step's, grown or shrunk by the
+            # motion of the soil on it
+            mj0 = _side(gdom, g, 0, cbox[g, 0] - a0, _line_speed(vel, a0, a0 + 1, b0, b1) > wake,
+                        mmin, mmax)
+            mj1 = _side(gdom, g, 1, a1 - cbox[g, 1], _line_speed(vel, a1 - 1, a1, b0, b1) > wake,
+                        mmin, mmax)
+            mi0 = _side(gdom, g, 2, cbox[g, 2] - b0, _line_speed(vel, a0, a1, b0, b0 + 1) > wake,
+                        mmin, mmax)
+            mi1 = _side(gdom, g, 3, b1 - cbox[g, 3], _line_speed(vel, a0, a1, b1 - 1, b1) > wake,
+                        mmin, mmax)
+            j0 = cbox[g, 0] - mj0; j1 = cbox[g, 1] + mj1
+            i0 = cbox[g, 2] - mi0; i1 = cbox[g, 3] + mi1
         gdom[g, 0] = max(j0, 0); gdom[g, 1] = min(j1, ny)
         gdom[g, 2] = max(i0, 0); gdom[g, 3] = min(i1, nx)
         for a in range(4):
@@ -970,7 +1016,7 @@ class SoilCoupling:
         self._gold = np.zeros((ng, 4), dtype=np.int64)
         self._cbox = np.zeros((ng, 4), dtype=np.int64)     # contact boxes
         self._act_work = np.zeros((2, model.nu))            # per actuator: positive, signed
-        self._gdom = np.zeros((ng, 4), dtype=np.int64)     # each geom's active domain
+        self._gdom = np.zeros((ng, 16), dtype=np.int64)    # each geom's active domain (_domains)
         self._geo = (self.geom_ids, self.geom_body, np.ascontiguousarray(model.body_rootid,
                      dtype=np.int64), self.gtype, self.gsize, self.grb, self.gpos, self._gpos0,
                      self.gmat, self.gvel, self.gomg, self._soil_bodies)

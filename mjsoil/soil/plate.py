@@ -114,13 +114,14 @@ class ShearCurve:
 
 
 def shear_test(params, pressure: float, *, size: float = 0.2, cell: float = 0.02,
-               travel: float = 0.1, speed: float = 0.05) -> ShearCurve:
+               travel: float = 0.1, speed: float = 0.05, samples: int = 50) -> ShearCurve:
     """A shear box: a square of soil of side ``size`` [m] (the whole carpet,
     so no unsheared soil holds its edges) under ``pressure`` [Pa] is dragged
     along x at ``speed`` [m/s] for ``travel`` [m] through stiff springs
     attached to the material (displacement control). The material's
     displacement is the masses' elastic displacement plus the plastic slip
-    that flowed past them. Returns the shear stress–displacement curve."""
+    that flowed past them. Returns the shear stress–displacement curve,
+    ``samples`` points (each the mean over its stretch of the travel)."""
     pressure = v.nonnegative("pressure", pressure, "Pa")
     size = v.positive("size", size, "m")
     soil = Carpet(params, extent=(-size / 2, size / 2, -size / 2, size / 2), cell=cell)
@@ -136,7 +137,7 @@ def shear_test(params, pressure: float, *, size: float = 0.2, cell: float = 0.02
     n_steps = int(math.ceil(travel / speed / dt))
     js, taus = [], []
     x_start = s.u[0, -1] + s.slip[-1]
-    every = max(1, n_steps // 50)
+    every = max(1, n_steps // v.positive_int("samples", samples, 2))
     acc = 0.0
     jacc = 0.0
     for k in range(1, n_steps + 1):
