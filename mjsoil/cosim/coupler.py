@@ -253,6 +253,67 @@ def _contact_reaction(grect, gbody, xipos, x, y, rest_top, ux, uy, uz,
                 wrench_geom[g, 3] += tx; wrench_geom[g, 4] += ty; wrench_geom[g, 5] += tz
 
 
+@njit(forceinline=True)
+def _substratum_contact(grect, gtype, gsize, grb, gbody, gpos, gmat, gvel, gomg, xipos, x, y,
+                        sub, sub_top, cgeom, uz, floor, area, kn, cn_visc, wrench_body,
+                        wrench_geom):
+    """The rigid substratum holds the geoms where the soil above it has been
+    pushed away. Each node of a geom's footprint has a point of rock, at the
+    substratum's height ``sub`` [m] under it; where that point lies inside
+    the geom, and the node's own mass is not the rock under this geom
+    already (a mass resting on the substratum in contact with it carries
+    the body, see the carpet's kernel), the point pushes the body out along
+    the geom's normal with the soil contact's own law, ``kn A pen + c A
+    v_pen`` [N] (``kn`` [Pa/m], ``c`` [Pa s/m], ``A`` the cell's area; a
+    penalty of the signed distance, so conservative but for the damping).
+    Its reaction goes to the fixed world: no soil mass feels it.
+    ``sub_top`` [m]: the highest substratum, for a cheap test per geom."""
+    for g in range(gtype.shape[0]):
+        if gpos[g, 2] - grb[g] >= sub_top:
+            continue                      # far above the rock
+        b = gbody[g]
+        t = gtype[g]
+        s0, s1, s2 = gsize[g, 0], gsize[g, 1], gsize[g, 2]
+        cx, cy, cz = gpos[g, 0], gpos[g, 1], gpos[g, 2]
+        m0, m1, m2, m3, m4, m5, m6, m7, m8 = (gmat[g, 0], gmat[g, 1], gmat[g, 2], gmat[g, 3],
+                                              gmat[g, 4], gmat[g, 5], gmat[g, 6], gmat[g, 7],
+                                              gmat[g, 8])
+        rb2 = grb[g] * grb[g]
+        for j in range(_U(grect[g, 0]), _U(grect[g, 1])):
+            for i in range(_U(grect[g, 2]), _U(grect[g, 3])):
+                if cgeom[j, i] == g and uz[j, i] <= floor[j, i]:
+                    continue              # the mass there is the rock under this geom
+                px = x[i]; py = y[j]; pz = sub[j, i]
+                dx = px - cx; dy = py - cy; dz = pz - cz
+                if dx * dx + dy * dy + dz * dz > rb2:
+                    continue
+                lx = m0 * dx + m3 * dy + m6 * dz
+                ly = m1 * dx + m4 * dy + m7 * dz
+                lz = m2 * dx + m5 * dy + m8 * dz
+                if _surely_outside(t, s0, s1, s2, lx, ly, lz):
+                    continue
+                d, l0, l1, l2 = G.sdf_local(t, s0, s1, s2, lx, ly, lz)
+                if not (d < 0.0):
+                    continue
+                n0 = m0 * l0 + m1 * l1 + m2 * l2
+                n1 = m3 * l0 + m4 * l1 + m5 * l2
+                n2 = m6 * l0 + m7 * l1 + m8 * l2
+                # the body's surface velocity at the point, along the normal
+                wx, wy, wz = gomg[g, 0], gomg[g, 1], gomg[g, 2]
+                vn = ((gvel[g, 0] + wy * dz - wz * dy) * n0 + (gvel[g, 1] + wz * dx - wx * dz) * n1
+                      + (gvel[g, 2] + wx * dy - wy * dx) * n2)
+                f = (kn * (-d) + cn_visc * vn) * area
+                if f <= 0.0:
+                    continue
+                fx = -f * n0; fy = -f * n1; fz = -f * n2     # on the body
+                rx = px - xipos[b, 0]; ry = py - xipos[b, 1]; rz = pz - xipos[b, 2]
+                tx = ry * fz - rz * fy; ty = rz * fx - rx * fz; tz = rx * fy - ry * fx
+                wrench_body[b, 0] += fx; wrench_body[b, 1] += fy; wrench_body[b, 2] += fz
+                wrench_body[b, 3] += tx; wrench_body[b, 4] += ty; wrench_body[b, 5] += tz
+                wrench_geom[g, 0] += fx; wrench_geom[g, 1] += fy; wrench_geom[g, 2] += fz
+                wrench_geom[g, 3] += tx; wrench_geom[g, 4] += ty; wrench_geom[g, 5] += tz
+
+
 @njit
 def _index_range(lo, hi, o, step, n):
     """Grid indices [a, b) of the nodes o + k step within [lo, hi] grown by
@@ -477,7 +538,7 @@ def _body_work(sb, rootid, cvel, xipos, subtree_com, twist, last_wrench, have, d
 # the step's accumulators (acc[A_*]) and scalar settings (par[P_*], ipar[I_*])
 A_WORK, A_MUJOCO, A_CONTACT, A_CARPET, A_STEPS, A_MOTOR, A_REFINE = 0, 1, 2, 3, 4, 5, 6
 N_ACC = 7
-P_DT, P_AREA, P_KN, P_CN, P_KT, P_CT, P_MU, P_ZMAX, P_WLIM, P_WAKE = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
+P_DT, P_AREA, P_KN, P_CN, P_KT, P_CT, P_MU, P_ZMAX, P_WLIM, P_WAKE, P_SUBTOP = range(11)
 I_SUB, I_MARGIN, I_CHAIN, I_BIAS, I_NRECT, I_HAVE, I_MMAX = 0, 1, 2, 3, 4, 5, 6
 #: why a run of steps stopped early
 OK, SOIL_DIVERGED, MUJOCO_BAD, SOIL_GAVE_ENERGY = 0, 1, 2, 3
@@ -502,6 +563,8 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
     last_wrench = work[13]
     cbox = work[17]
     gdom = work[19]
+    sub = work[20]
+    floor_top = cs[6][-1]
     dt = par[P_DT]; area = par[P_AREA]; kn = par[P_KN]; cn_visc = par[P_CN]
     kt = par[P_KT]; ct_visc = par[P_CT]; mu = par[P_MU]
     substeps = ipar[I_SUB]
@@ -564,6 +627,9 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
         t3 = _mjc.now(clock, ts)
         _contact_reaction(grect, gbody, xipos, x, y, rest_top, ux, uy, uz,
                           cgeom, cn, fc, ft, dbest, wrench_body, wrench_geom, soil_force)
+        _substratum_contact(grect, gtype, gsize, grb, gbody, gpos, gmat, gvel, gomg, xipos,
+                            x, y, sub, par[P_SUBTOP], cgeom, uz, floor_top, area, kn, cn_visc,
+                            wrench_body, wrench_geom)
         t4 = _mjc.now(clock, ts)
         t_contact += (t2 - t1) + (t4 - t3)
         t_carpet += t3 - t2
@@ -907,6 +973,8 @@ class SoilCoupling:
         self._cbox = np.zeros((ng, 4), dtype=np.int64)     # contact boxes
         self._act_work = np.zeros((2, model.nu))            # per actuator: positive, signed
         self._gdom = np.zeros((ng, 4), dtype=np.int64)     # each geom's active domain
+        #: (ny, nx) the rigid substratum's height [m], which holds the geoms too
+        self._sub = np.ascontiguousarray(cm.substratum, dtype=np.float64)
         self._geo = (self.geom_ids, self.geom_body, np.ascontiguousarray(model.body_rootid,
                      dtype=np.int64), self.gtype, self.gsize, self.grb, self.gpos, self._gpos0,
                      self.gmat, self.gvel, self.gomg, self._soil_bodies)
@@ -918,9 +986,11 @@ class SoilCoupling:
         self._work = (self.grect, self._gold, self.rects, self.dbest, self.cgeom, self.st,
                       self.ft, self.bias, self.wrench_body, self.wrench_geom, self.soil_force,
                       carpet.world_force, self._twist, self._last_wrench, self._body_work,
-                      self._warn_seen, self._wsum, self._cbox, self._act_work, self._gdom)
+                      self._warn_seen, self._wsum, self._cbox, self._act_work, self._gdom,
+                      self._sub)
         self._par = np.array([dt, cm.cell_area, self.kn, self.cn_visc, self.kt, self.ct_visc,
-                              self.mu, self.zmax_soil, self.work_limit, WAKE_SPEED])
+                              self.mu, self.zmax_soil, self.work_limit, WAKE_SPEED,
+                              float(self._sub.max())])
         self._ipar = np.array([self.substeps, self.margin[0], cm.dims == 2,
                                refinement is not None, 0, 0, self.margin[1]], dtype=np.int64)
         self._args = _pack(_mjc.STEP1, _mjc.STEP2, model._address, data._address, _mjc.CLOCK,

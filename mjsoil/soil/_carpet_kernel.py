@@ -186,18 +186,44 @@ def _parent_elastic(rx, ry, rz, n0, n1, n2, s, e, hv, law):
 
 
 @njit(fastmath=_FASTMATH, forceinline=True)
-def _contact(wx, wy, wz, kc, c0, c1, c2, ccv, pen, cvel, h, m):
+def _contact(wx, wy, wz, kc, c0, c1, c2, ccv, pen, cvel, h, m, n0, n1, n2, kp, coha2, fprev):
     """Contact along ``c`` on the undamped velocity ``w``: backward Euler on
-    the penetration, repulsive only. Returns the new velocity and the
-    contact force [N] (0 where there is no contact)."""
+    the penetration, repulsive only. Returns the new velocity, the contact
+    force [N] along ``c`` (0 where there is no contact; its opposite acts on
+    the body) and the part of it [N, world frame] that the soil around the
+    column carries to the fixed ground instead of the node.
+
+    Confinement. A column under a curved body is pushed along ``c``, which
+    leans away from the terrain normal ``n``. Its in-plane part would shove
+    the column sideways, out from under the body; in soil it meets the soil
+    around the column, which carries an in-plane stress up to Rankine's
+    passive pressure ``Kp σ + 2 c sqrt(Kp)``, ``Kp = (1 + sin φ)/(1 - sin φ)``
+    (σ the compressive part of the push per area: the most lateral stress
+    a Mohr–Coulomb soil takes under it). Only the excess reaches the node:
+    a column under an indenter is compacted along ``n`` as Bekker's columns
+    are, and is squeezed out sideways only where the body's surface is
+    steeper than ``atan(Kp)`` (70° for φ = 28°). The body feels the whole
+    push along ``c``; the carried part goes to the fixed world (the anchors
+    of the soil around). ``kp`` is Kp, ``coha2`` is ``2 c sqrt(Kp)`` times
+    the cell's area [N], ``fprev`` [N] the last substep's force (for the
+    cohesion's share)."""
+    cv = c0 * n0 + c1 * n1 + c2 * n2
+    t0 = c0 - cv * n0; t1 = c1 - cv * n1; t2 = c2 - cv * n2
+    tt = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+    # in-plane push the confinement carries, per newton of contact force
+    carry = (-cv if cv < 0.0 else 0.0) * kp + (coha2 / fprev if fprev > 0.0 else 1e300)
+    s = (tt - carry) / tt if tt > carry else 0.0
+    # the push on the node: e = cv n + s t; e.c = cv^2 + s |t|^2
+    e0 = cv * n0 + s * t0; e1 = cv * n1 + s * t1; e2 = cv * n2 + s * t2
+    ec = cv * cv + s * tt * tt
     qn = wx * c0 + wy * c1 + wz * c2
     a = h * (h * kc + ccv)
-    qn_new = (m * qn + h * kc * pen + a * cvel) / (m + a)
-    fcn = m * (qn_new - qn) / h
+    fcn = (kc * pen + (h * kc + ccv) * (cvel - qn)) * (m / (m + a * ec))
     push = kc > 0.0 and fcn > 0.0
-    dq = qn_new - qn
-    return (wx + dq * c0 if push else wx, wy + dq * c1 if push else wy,
-            wz + dq * c2 if push else wz, fcn if push else 0.0)
+    dv = fcn * h / m if push else 0.0
+    fw = fcn * (1.0 - s) if push else 0.0
+    return (wx + dv * e0, wy + dv * e1, wz + dv * e2, fcn if push else 0.0,
+            fw * t0, fw * t1, fw * t2)
 
 
 @njit(fastmath=_FASTMATH, forceinline=True)
@@ -295,6 +321,10 @@ def carpet_region(h, cs, j0, j1, i0, i1, diag):
     inv_kpx = 1.0 / kpx if kpx > 0.0 else 0.0
     inv_kpy = 1.0 / kpy if kpy > 0.0 else 0.0
     inv_kh = 1.0 / kh
+    # Rankine's passive coefficient, for the confinement of a pressed column
+    sphi = tanphi / math.sqrt(1.0 + tanphi * tanphi)
+    kpas = (1.0 + sphi) / (1.0 - sphi)
+    coha2 = 2.0 * coha * math.sqrt(kpas)
     has_x = gx > 0.0 or kpx > 0.0
     has_y = gy > 0.0 or kpy > 0.0
     # a link part of zero stiffness keeps no rest offset: it follows
@@ -578,11 +608,16 @@ def carpet_region(h, cs, j0, j1, i0, i1, diag):
                         # contact first, on the undamped velocity: backward Euler
                         # on the penetration along the contact normal
                         kc = ck[j, i]; c0 = cn[0, j, i]; c1 = cn[1, j, i]; c2 = cn[2, j, i]
-                        wx, wy, wz, fcn = _contact(wx, wy, wz, kc, c0, c1, c2, cc[j, i],
-                                                   cpen[j, i], cvn[j, i], h, m)
+                        n0 = nrm[0, j, i]; n1 = nrm[1, j, i]; n2 = nrm[2, j, i]
+                        wx, wy, wz, fcn, fwx, fwy, fwz = _contact(
+                            wx, wy, wz, kc, c0, c1, c2, cc[j, i], cpen[j, i], cvn[j, i], h, m,
+                            n0, n1, n2, kpas, coha2, fc[j, i])
+                        # the confinement's share goes to the ground: the world's
+                        # force on the soil takes it away from the body's push
+                        dgx -= fwx; dgy -= fwy; dgz -= fwz
                         # then the viscosity of the anchors, implicit (unconditionally
                         # stable); the contact answers it at the next step
-                        qx, qy, qz = _damp(wx, wy, wz, nrm[0, j, i], nrm[1, j, i], nrm[2, j, i],
+                        qx, qy, qz = _damp(wx, wy, wz, n0, n1, n2,
                                            bufc[3, l, i], bufc[4, l, i], damph, False)
                         fl = floor[l, j, i]
                         rock = fl >= 0.0
