@@ -186,44 +186,71 @@ def _parent_elastic(rx, ry, rz, n0, n1, n2, s, e, hv, law):
 
 
 @njit(fastmath=_FASTMATH, forceinline=True)
-def _contact(wx, wy, wz, kc, c0, c1, c2, ccv, pen, cvel, h, m, n0, n1, n2, kp, coha2, fprev):
+def _contact(wx, wy, wz, kc, c0, c1, c2, ccv, pen, cvel, h, m, n0, n1, n2, sphi, cphi,
+             coha2):
     """Contact along ``c`` on the undamped velocity ``w``: backward Euler on
-    the penetration, repulsive only. Returns the new velocity, the contact
-    force [N] along ``c`` (0 where there is no contact; its opposite acts on
-    the body) and the part of it [N, world frame] that the soil around the
-    column carries to the fixed ground instead of the node.
+    the penetration, repulsive only; then the column's confinement. Returns
+    the new velocity, the contact force [N] along ``c`` (0 where there is no
+    contact; its opposite acts on the body) and the confinement's force [N,
+    world frame] on the node, which the fixed world carries.
 
     Confinement. A column under a curved body is pushed along ``c``, which
-    leans away from the terrain normal ``n``. Its in-plane part would shove
-    the column sideways, out from under the body; in soil it meets the soil
-    around the column, which carries an in-plane stress up to Rankine's
-    passive pressure ``Kp σ + 2 c sqrt(Kp)``, ``Kp = (1 + sin φ)/(1 - sin φ)``
-    (σ the compressive part of the push per area: the most lateral stress
-    a Mohr–Coulomb soil takes under it). Only the excess reaches the node:
-    a column under an indenter is compacted along ``n`` as Bekker's columns
-    are, and is squeezed out sideways only where the body's surface is
-    steeper than ``atan(Kp)`` (70° for φ = 28°). The body feels the whole
-    push along ``c``; the carried part goes to the fixed world (the anchors
-    of the soil around). ``kp`` is Kp, ``coha2`` is ``2 c sqrt(Kp)`` times
-    the cell's area [N], ``fprev`` [N] the last substep's force (for the
-    cohesion's share)."""
+    leans away from the terrain normal ``n``: its in-plane part ``t`` would
+    shove the column sideways, out from under the body (the anchor's own
+    in-plane stiffness, Janosi's, is ~100x softer than its vertical one).
+    In soil the column meets the soil around it, which resists being pushed
+    outward up to Rankine's passive pressure ``Kp σ + 2 c sqrt(Kp)``,
+    ``Kp = (1 + sin φ)/(1 - sin φ)`` (σ the compressive part of the push per
+    area: the most lateral stress a Mohr–Coulomb soil takes under it). It
+    acts as a one-sided, rate-independent resistance (a friction against the
+    ground, so it only ever takes energy) to the node's outward motion along
+    ``t``, and only of the outward speed the push itself gives the node
+    this step: a column under an indenter stays under it and is compacted
+    along ``n``, as Bekker's columns are, and is squeezed out only where the
+    push beats the passive pressure (surfaces steeper than ``atan(Kp)``, 70°
+    at φ = 28°). Shear from the body's friction (traction, a braked wheel on
+    a slope) is not resisted: that is the anchor's Mohr–Coulomb law. On a
+    slope ``Kp`` is Coulomb's for the ground's rise along ``t`` (greater
+    uphill, smaller downhill, none where the ground falls away steeper than
+    φ). ``sphi``, ``cphi``: sin φ, cos φ; ``coha2``: the
+    cohesion's part ``2 c sqrt(Kp)`` on flat ground times the cell's area [N]."""
+    qn = wx * c0 + wy * c1 + wz * c2
+    a = h * (h * kc + ccv)
+    qn_new = (m * qn + h * kc * pen + a * cvel) / (m + a)
+    fcn = m * (qn_new - qn) / h
+    push = kc > 0.0 and fcn > 0.0
+    dq = qn_new - qn
+    wx = wx + dq * c0 if push else wx
+    wy = wy + dq * c1 if push else wy
+    wz = wz + dq * c2 if push else wz
+    # the outward in-plane direction of the push, and the node's speed along it
     cv = c0 * n0 + c1 * n1 + c2 * n2
     t0 = c0 - cv * n0; t1 = c1 - cv * n1; t2 = c2 - cv * n2
     tt = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
-    # in-plane push the confinement carries, per newton of contact force
-    carry = (-cv if cv < 0.0 else 0.0) * kp + (coha2 / fprev if fprev > 0.0 else 1e300)
-    s = (tt - carry) / tt if tt > carry else 0.0
-    # the push on the node: e = cv n + s t; e.c = cv^2 + s |t|^2
-    e0 = cv * n0 + s * t0; e1 = cv * n1 + s * t1; e2 = cv * n2 + s * t2
-    ec = cv * cv + s * tt * tt
-    qn = wx * c0 + wy * c1 + wz * c2
-    a = h * (h * kc + ccv)
-    fcn = (kc * pen + (h * kc + ccv) * (cvel - qn)) * (m / (m + a * ec))
-    push = kc > 0.0 and fcn > 0.0
-    dv = fcn * h / m if push else 0.0
-    fw = fcn * (1.0 - s) if push else 0.0
-    return (wx + dv * e0, wy + dv * e1, wz + dv * e2, fcn if push else 0.0,
-            fw * t0, fw * t1, fw * t2)
+    inv_t = 1.0 / tt if tt > 1e-9 else 0.0
+    ut = (wx * t0 + wy * t1 + wz * t2) * inv_t
+    # Coulomb's passive coefficient for ground rising at beta along t (a
+    # smooth vertical face): cos^2 phi / (1 - sqrt(sin phi sin(phi + beta) /
+    # cos beta))^2, Rankine's (1 + sin phi)/(1 - sin phi) on flat ground; where
+    # the ground falls away steeper than phi (beta < -phi) it has no passive
+    # resistance left (such a slope stands by its cohesion alone, all used)
+    sb = t2 * inv_t
+    cb = math.sqrt(1.0 - sb * sb) if sb * sb < 1.0 else 0.0
+    spb = sphi * cb + cphi * sb
+    q = (sphi * spb / cb if cb > 0.0 else 2.0) if spb > 0.0 else -1.0
+    rt = math.sqrt(q) if 0.0 < q < 0.999999 else 0.0
+    kp = 0.0 if q < 0.0 else (cphi * cphi / ((1.0 - rt) * (1.0 - rt)) if q < 0.999999 else 1e12)
+    comp = fcn * (-cv if cv < 0.0 else 0.0)
+    cap = h * (kp * comp + (coha2 if kp > 0.0 else 0.0)) / m
+    # it takes back at most what the push itself gave the node outward this
+    # step: motion from the anchors, the links or the contact's friction
+    # (shear, traction, a slope's Mohr–Coulomb failure) is not its business
+    cap = cap if cap < dq * tt else dq * tt
+    dv = (ut if ut < cap else cap) if push and ut > 0.0 else 0.0
+    dv *= inv_t
+    fw = m * dv / h
+    return (wx - dv * t0, wy - dv * t1, wz - dv * t2, fcn if push else 0.0,
+            -fw * t0, -fw * t1, -fw * t2)
 
 
 @njit(fastmath=_FASTMATH, forceinline=True)
@@ -321,10 +348,12 @@ def carpet_region(h, cs, j0, j1, i0, i1, diag):
     inv_kpx = 1.0 / kpx if kpx > 0.0 else 0.0
     inv_kpy = 1.0 / kpy if kpy > 0.0 else 0.0
     inv_kh = 1.0 / kh
-    # Rankine's passive coefficient, for the confinement of a pressed column
-    sphi = tanphi / math.sqrt(1.0 + tanphi * tanphi)
-    kpas = (1.0 + sphi) / (1.0 - sphi)
-    coha2 = 2.0 * coha * math.sqrt(kpas)
+    # the friction angle's sine and cosine, and the cohesion's passive
+    # resistance 2 c sqrt(Kp) A on flat ground, for the confinement of a
+    # pressed column (_contact)
+    cphi = 1.0 / math.sqrt(1.0 + tanphi * tanphi)
+    sphi = tanphi * cphi
+    coha2 = 2.0 * coha * math.sqrt((1.0 + sphi) / (1.0 - sphi))
     has_x = gx > 0.0 or kpx > 0.0
     has_y = gy > 0.0 or kpy > 0.0
     # a link part of zero stiffness keeps no rest offset: it follows
@@ -611,10 +640,10 @@ def carpet_region(h, cs, j0, j1, i0, i1, diag):
                         n0 = nrm[0, j, i]; n1 = nrm[1, j, i]; n2 = nrm[2, j, i]
                         wx, wy, wz, fcn, fwx, fwy, fwz = _contact(
                             wx, wy, wz, kc, c0, c1, c2, cc[j, i], cpen[j, i], cvn[j, i], h, m,
-                            n0, n1, n2, kpas, coha2, fc[j, i])
-                        # the confinement's share goes to the ground: the world's
-                        # force on the soil takes it away from the body's push
-                        dgx -= fwx; dgy -= fwy; dgz -= fwz
+                            n0, n1, n2, sphi, cphi, coha2)
+                        # the confinement is the soil around, anchored: a force of
+                        # the fixed world on the soil
+                        dgx += fwx; dgy += fwy; dgz += fwz
                         # then the viscosity of the anchors, implicit (unconditionally
                         # stable); the contact answers it at the next step
                         qx, qy, qz = _damp(wx, wy, wz, n0, n1, n2,
