@@ -3,12 +3,18 @@ RAMP s by an upward push that fades, on a vertical slider), then held: its
 sinkage against Bekker's pressure-sinkage law integrated over the sphere's
 cap, the soil under it, and whether it ends below the substratum.
 
+Two estimates: the parabolic cap (z - r^2/2R, capped at z = R: poor once the
+sinkage nears the radius) and the sphere's true cap
+(mjsoil.validation.feet.bekker_sphere_sinkage, the reference of the feet
+suite and tests/test_feet.py).
+
 python bench/soil_small_foot.py [preset] [radius m] [mass kg] [cell m] [resting]
 """
 import math, sys
 import mujoco, numpy as np
 from mjsoil.cosim.coupler import attach
 from mjsoil.soil import presets
+from mjsoil.validation.feet import bekker_sphere_sinkage
 
 preset = sys.argv[1] if len(sys.argv) > 1 else "dry_sand"
 R = float(sys.argv[2]) if len(sys.argv) > 2 else 0.03
@@ -46,6 +52,7 @@ def bekker_sphere(W, R, p):
 
 p = presets.get(preset)
 zb = bekker_sphere(W, R, p) if p.hardening == "power" else float("nan")
+zt = bekker_sphere_sinkage(W, R, p) if p.hardening == "power" else float("nan")
 n = int(round((RAMP + HOLD) / m.opt.timestep))
 vmax = 0.0; z_low = np.inf
 for k in range(n):
@@ -64,5 +71,5 @@ for k in range(n):
               f"below_substratum={max(0.0, sub - bottom) * 1e3:.2f} mm vmax={float(v.max()):.3f} "
               f"slip={st.slip.max():.4f} max|u_xy|={float(np.abs(st.u[:2]).max()) * 1e3:.1f} mm", flush=True)
 print(f"{preset} R={R} M={M} cell={cell}: final sinkage {(top0 - (d.xpos[b, 2] - R)) * 1e3:.1f} mm, "
-      f"Bekker (sphere cap) {zb * 1e3:.1f} mm, lowest {(top0 - z_low) * 1e3:.1f} mm, "
+      f"Bekker (parabolic cap) {zb * 1e3:.1f} mm, (true cap) {zt * 1e3:.1f} mm, lowest {(top0 - z_low) * 1e3:.1f} mm, "
       f"below substratum {max(0.0, sub - z_low) * 1e3:.2f} mm, soil vmax after ramp {vmax:.3f} m/s")

@@ -197,13 +197,6 @@ BODY = """
 """
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "issue #12: the soil runs away under a small loaded foot (e.g. a 3 kg sphere of 3 cm "
-    "rolling at 1 m/s on dry_sand, dt 0.5 ms: the soil's kinetic energy reaches ~6.6 J from "
-    "~2.4 J in all; the coupler's soil-side energy check runs every 2 s of simulated time, "
-    "after these 0.05-0.25 s runs end, and its body-side check does not see it), and light "
-    "bodies under a stiff contact get energy from one explicit step (found 40 J from 5 J); "
-    "the small-foot contact law is the fix (issue #11): remove this mark when it lands"))
 @_settings(400)
 @given(data=st.data())
 def test_fuzz_body_dropped_or_thrown(data):

@@ -14,7 +14,9 @@ together. One physics step:
    contact (visco-elastic, repulsive, per unit area, integrated implicitly
    by the carpet) and the tangential stick-slip law (an elasto-plastic
    tangential spring capped at ``μ f_n``: the paper's family, real stiction);
-   the carpet advances once;
+   the carpet advances once; where a geom has pushed the soil away and
+   reaches the rigid substratum, the substratum itself holds it
+   (:func:`_substratum_contact`);
 4. every force on a soil mass has its exact opposite summed into the body's
    wrench about its centre of mass, averaged over the substeps, and added to
    the user's own ``data.xfrc_applied`` (what it held as ``step()`` was
@@ -59,6 +61,10 @@ _U = np.uint64        # unsigned grid indices: no negative-index wrap-around che
 PRIMITIVES = (G.SPHERE, G.CAPSULE, G.ELLIPSOID, G.CYLINDER, G.BOX)
 #: contact stiffness per area, as a multiple of the soil's elastic k_vert
 CONTACT_STIFFNESS_RATIO = 3.0
+#: [Pa/m] the least stiffness per area of the substratum's own hold on the
+#: geoms (_substratum_contact): dry sand's contact (1.0e8), which bodies of a
+#: few hundred grams at 2 ms steps take explicitly
+ROCK_STIFFNESS = 1.0e8
 #: tangential contact stiffness per area [Pa/m] as a multiple of k_horiz
 TANGENT_STIFFNESS_RATIO = 20.0
 #: cells of soil integrated around the masses in contact: (fewest, most).
@@ -263,11 +269,15 @@ def _substratum_contact(grect, gtype, gsize, grb, gbody, gpos, gmat, gvel, gomg,
     the geom, and the node's own mass is not the rock under this geom
     already (a mass resting on the substratum in contact with it carries
     the body, see the carpet's kernel), the point pushes the body out along
-    the geom's normal with the soil contact's own law, ``kn A pen + c A
+    the geom's normal with the soil contact's law, ``kn A pen + c A
     v_pen`` [N] (``kn`` [Pa/m], ``c`` [Pa s/m], ``A`` the cell's area; a
     penalty of the signed distance, so conservative but for the damping).
     Its reaction goes to the fixed world: no soil mass feels it.
-    ``sub_top`` [m]: the highest substratum, for a cheap test per geom."""
+    ``sub_top`` [m]: the highest substratum, for a cheap test per geom.
+    The rock is at least :data:`ROCK_STIFFNESS` stiff: a soft soil's own
+    contact (snow: 2.9e6 Pa/m) would not hold a falling body."""
+    krock = kn if kn > ROCK_STIFFNESS else ROCK_STIFFNESS
+    crock = cn_visc * math.sqrt(krock / kn)
     for g in range(gtype.shape[0]):
         if gpos[g, 2] - grb[g] >= sub_top:
             continue                      # far above the rock
@@ -302,7 +312,7 @@ def _substratum_contact(grect, gtype, gsize, grb, gbody, gpos, gmat, gvel, gomg,
                 wx, wy, wz = gomg[g, 0], gomg[g, 1], gomg[g, 2]
                 vn = ((gvel[g, 0] + wy * dz - wz * dy) * n0 + (gvel[g, 1] + wz * dx - wx * dz) * n1
                       + (gvel[g, 2] + wx * dy - wy * dx) * n2)
-                f = (kn * (-d) + cn_visc * vn) * area
+                f = (krock * (-d) + crock * vn) * area
                 if f <= 0.0:
                     continue
                 fx = -f * n0; fy = -f * n1; fz = -f * n2     # on the body

@@ -64,6 +64,10 @@ C_GAMV, C_GAMH, C_DIG, C_N, C_S0, C_EXPO, C_VMAX = 17, 18, 19, 20, 21, 22, 23
 C_FLAT = 24       # 1 if every rest normal is (0, 0, 1): flat ground, no normals to read
 N_CONST = 25
 
+#: [m] shear slip after which a column counts as failed (loosened, flowing
+#: with the soil around it): the contact's confinement no longer holds it
+LOOSE_SLIP = 0.01
+
 #: carpet_region's answer when its arrays' shapes do not match (nothing stepped)
 BAD_SHAPES = -2
 
@@ -187,7 +191,7 @@ def _parent_elastic(rx, ry, rz, n0, n1, n2, s, e, hv, law):
 
 @njit(fastmath=_FASTMATH, forceinline=True)
 def _contact(wx, wy, wz, kc, c0, c1, c2, ccv, pen, cvel, h, m, n0, n1, n2, sphi, cphi,
-             coha2):
+             coha2, flowing):
     """Contact along ``c`` on the undamped velocity ``w``: backward Euler on
     the penetration, repulsive only; then the column's confinement. Returns
     the new velocity, the contact force [N] along ``c`` (0 where there is no
@@ -212,8 +216,12 @@ def _contact(wx, wy, wz, kc, c0, c1, c2, ccv, pen, cvel, h, m, n0, n1, n2, sphi,
     a slope) is not resisted: that is the anchor's Mohr–Coulomb law. On a
     slope ``Kp`` is Coulomb's for the ground's rise along ``t`` (greater
     uphill, smaller downhill, none where the ground falls away steeper than
-    φ). ``sphi``, ``cphi``: sin φ, cos φ; ``coha2``: the
-    cohesion's part ``2 c sqrt(Kp)`` on flat ground times the cell's area [N]."""
+    φ). A column whose anchor slips this step, or has slipped more than
+    :data:`LOOSE_SLIP` (``flowing``: its base fails or failed in shear under
+    a spinning, skidding or ploughing body) flows with the soil around it,
+    and nothing confines it. ``sphi``, ``cphi``: sin φ,
+    cos φ; ``coha2``: the cohesion's part ``2 c sqrt(Kp)`` on flat ground
+    times the cell's area [N]."""
     qn = wx * c0 + wy * c1 + wz * c2
     a = h * (h * kc + ccv)
     qn_new = (m * qn + h * kc * pen + a * cvel) / (m + a)
@@ -246,6 +254,9 @@ def _contact(wx, wy, wz, kc, c0, c1, c2, ccv, pen, cvel, h, m, n0, n1, n2, sphi,
     # step: motion from the anchors, the links or the contact's friction
     # (shear, traction, a slope's Mohr–Coulomb failure) is not its business
     cap = cap if cap < dq * tt else dq * tt
+    # a column whose base already fails in shear (Mohr–Coulomb slip: under a
+    # spinning or skidding body) flows with the soil around: nothing holds it
+    cap = 0.0 if flowing else cap
     dv = (ut if ut < cap else cap) if push and ut > 0.0 else 0.0
     dv *= inv_t
     fw = m * dv / h
@@ -640,7 +651,9 @@ def carpet_region(h, cs, j0, j1, i0, i1, diag):
                         n0 = nrm[0, j, i]; n1 = nrm[1, j, i]; n2 = nrm[2, j, i]
                         wx, wy, wz, fcn, fwx, fwy, fwz = _contact(
                             wx, wy, wz, kc, c0, c1, c2, cc[j, i], cpen[j, i], cvn[j, i], h, m,
-                            n0, n1, n2, sphi, cphi, coha2)
+                            n0, n1, n2, sphi, cphi, coha2,
+                            ((bufc[3, l, i] < 0.0) & (bufc[4, l, i] == 1.0))
+                            | (slip[l, j, i] > LOOSE_SLIP))
                         # the confinement is the soil around, anchored: a force of
                         # the fixed world on the soil
                         dgx += fwx; dgy += fwy; dgz += fwz

@@ -169,38 +169,41 @@ def press_foot(preset, kind, R, W, *, cell=0.01, half=0.0, depth=DEPTH, ramp=RAM
 
 
 def quadruped_xml(foot_radius=0.025, *, timestep=0.002):
-    """A 16.4 kg quadruped: a 12 kg torso (0.5 x 0.3 x 0.1 m) on four legs,
+    """A 16.4 kg quadruped: a 10 kg torso (0.5 x 0.3 x 0.1 m) on four legs,
     each a hip and a knee hinge (about y) under PD position servos (kp 400
-    N m/rad, damping 20 N m s/rad), 0.2 m thigh and shank capsules (0.5 kg
+    N m/rad, damping 5 N m s/rad), 0.2 m thigh and shank capsules (0.75 kg
     each), a sphere foot of ``foot_radius`` [m] (0.1 kg). Standing pose
-    (hip 0.6 rad, knee -1.2 rad): feet under the hips, torso at ~0.34 m.
-    The feet are the only geoms that touch the soil (``geoms="foot*"``)."""
+    (hip 0.6 rad, knee -1.2 rad): feet under the hips, torso at ~0.36 m.
+    The feet are the only geoms that touch the soil (``geoms="foot*"``).
+    MuJoCo's implicitfast integrator: the servos' damping on the light
+    shanks (~0.014 kg m² about the knee) is unstable explicitly."""
     legs = []
     for name, x, y in (("fl", 0.22, 0.17), ("fr", 0.22, -0.17),
                        ("hl", -0.22, 0.17), ("hr", -0.22, -0.17)):
         legs.append(f"""
     <body name="thigh_{name}" pos="{x} {y} 0">
       <joint name="hip_{name}" type="hinge" axis="0 1 0" range="-1.5 1.5" damping="2"/>
-      <geom type="capsule" fromto="0 0 0 0 0 -0.2" size="0.02" mass="0.5" contype="0"
+      <geom type="capsule" fromto="0 0 0 0 0 -0.2" size="0.02" mass="0.75" contype="0"
        conaffinity="0"/>
       <body name="shank_{name}" pos="0 0 -0.2">
         <joint name="knee_{name}" type="hinge" axis="0 1 0" range="-2.5 0.2" damping="2"/>
-        <geom type="capsule" fromto="0 0 0 0 0 -0.2" size="0.015" mass="0.5" contype="0"
+        <geom type="capsule" fromto="0 0 0 0 0 -0.2" size="0.015" mass="0.75" contype="0"
          conaffinity="0"/>
         <geom name="foot_{name}" type="sphere" pos="0 0 -0.2" size="{foot_radius}" mass="0.1"/>
       </body>
     </body>""")
     act = "".join(f"""
-    <position name="a_{j}_{n}" joint="{j}_{n}" kp="400" kv="20" ctrlrange="-2.5 2.5"/>"""
+    <position name="a_{j}_{n}" joint="{j}_{n}" kp="400" kv="5" ctrlrange="-2.5 2.5"/>"""
                   for n in ("fl", "fr", "hl", "hr") for j in ("hip", "knee"))
     # hip q, knee -2q: thigh and shank at +-q from vertical, feet under the hips
     q = 0.6
     h = 2 * 0.2 * math.cos(q) + foot_radius
-    return f"""<mujoco model="quadruped"><option timestep="{timestep}"/>
+    return f"""<mujoco model="quadruped"><compiler angle="radian"/>
+  <option timestep="{timestep}" integrator="implicitfast"/>
   <worldbody>
   <body name="torso" pos="0 0 {h + 0.0005:.5f}">
     <freejoint/>
-    <geom type="box" size="0.25 0.15 0.05" mass="12" contype="0" conaffinity="0"/>{"".join(legs)}
+    <geom type="box" size="0.25 0.15 0.05" mass="10" contype="0" conaffinity="0"/>{"".join(legs)}
   </body></worldbody>
   <actuator>{act}
   </actuator>
@@ -209,14 +212,16 @@ def quadruped_xml(foot_radius=0.025, *, timestep=0.002):
 </mujoco>""", h
 
 
-def stand_quadruped(preset, *, cell=0.02, foot_radius=0.025, depth=DEPTH, ramp=RAMP,
+def stand_quadruped(preset, *, cell=0.01, foot_radius=0.025, depth=DEPTH, ramp=RAMP,
                     hold=1.5):
     """The quadruped standing on ``preset`` under its servos, its weight
     taken over quasi-statically (an upward force on the torso removed over
     ``ramp`` s), then ``hold`` s. Returns: ``sinkage`` (4,) [m] of each
     foot's lowest point below the original surface, ``above`` [m] the
     lowest foot point's smallest height above the substratum over the run,
-    ``load`` (4,) [N] the soil's vertical force on each foot, ``torso_drop``
+    ``load`` (4,) [N] the soil's vertical force on each foot at the end and
+    ``peak`` (4,) [N] its largest over the run (the plastic soil keeps the
+    sinkage of the largest load it carried), ``torso_drop``
     [m] how far the torso went down over the hold, ``vmax`` [m/s] the soil's
     fastest mass at the end, ``mass`` [kg]."""
     xml, h = quadruped_xml(foot_radius)
@@ -235,16 +240,19 @@ def stand_quadruped(preset, *, cell=0.02, foot_radius=0.025, depth=DEPTH, ramp=R
     n = n_ramp + int(round(hold / m.opt.timestep))
     above = math.inf
     z_hold = None
+    names = [f"foot_{n}" for n in ("fl", "fr", "hl", "hr")]
+    peak = np.zeros(4)
     for k in range(n):
         d.xfrc_applied[torso, 2] = mass * _G * max(0.0, 1.0 - d.time / ramp)
         soil.step()
         low = min(d.geom_xpos[g, 2] for g in feet) - foot_radius
         above = min(above, low - sub)
+        peak = np.maximum(peak, [soil.geom_wrench(nm)[2] for nm in names])
         if k == n_ramp:
             z_hold = float(d.xpos[torso, 2])
     sink = np.array([top0 - (d.geom_xpos[g, 2] - foot_radius) for g in feet])
     load = np.array([soil.geom_wrench(f"foot_{n}")[2] for n in ("fl", "fr", "hl", "hr")])
-    return dict(sinkage=sink, above=above, load=load,
+    return dict(sinkage=sink, above=above, load=load, peak=peak,
                 torso_drop=z_hold - float(d.xpos[torso, 2]),
                 vmax=float(np.abs(st.vel[:, -1]).max()), mass=mass)
 
@@ -267,14 +275,18 @@ def run(preset, *, quick=False, progress=None):
     sizes = SPHERES[1:2] if quick else SPHERES
     for R, loads in sizes:
         xs, ys, yr = [], [], []
+        # a foot smaller than 2.5 cm, buried to ~2 R on soft soil, needs cells
+        # of R/6 (dry sand, 1.5 cm at 20 N: +36 % at 1 cm, +28 % at 5 mm,
+        # +18 % at 2.5 mm)
+        c = cell if R >= 0.025 else min(cell, R / 6.0)
         for W in loads:
             if W > bearing_capacity(R, p):
                 continue                          # beyond failure: sinking is right
             ref = bekker_sphere_sinkage(W, R, p)
-            r = press_foot(p, "sphere", R, W, cell=cell)
+            r = press_foot(p, "sphere", R, W, cell=c, extent=min(0.15, 200 * c))
             say(f"{preset} sphere R={R} W={W}: {r['sinkage'] * 1e3:.1f} mm "
                 f"(Bekker {ref * 1e3:.1f})")
-            case = f"sphere R={R * 100:g} cm, {W:g} N, cell {cell * 100:g} cm"
+            case = f"sphere R={R * 100:g} cm, {W:g} N, cell {c * 100:g} cm"
             checks.append(Check("foot", case, preset, "sinkage [mm]", r["sinkage"] * 1e3,
                                 ref * 1e3, SINKAGE_TOL, True, "Bekker over the sphere's cap"))
             checks.append(Check("foot", case, preset, "depth below the substratum [mm]",
@@ -290,20 +302,24 @@ def run(preset, *, quick=False, progress=None):
         for kind in ("capsule_lying", "capsule_standing"):
             ref = (bekker_capsule_sinkage(W, R, half, p) if kind == "capsule_lying"
                    else bekker_sphere_sinkage(W, R, p))
-            r = press_foot(p, kind, R, W, cell=cell, half=half)
+            r = press_foot(p, kind, R, W, cell=min(cell, 0.005), half=half, extent=0.1)
             say(f"{preset} {kind}: {r['sinkage'] * 1e3:.1f} mm (Bekker {ref * 1e3:.1f})")
             checks.append(Check("foot", f"{kind} R={R * 100:g} cm half {half * 100:g} cm, "
-                                f"{W:g} N", preset, "sinkage [mm]", r["sinkage"] * 1e3,
+                                f"{W:g} N, cell {min(cell, 0.005) * 100:g} cm", preset, "sinkage [mm]", r["sinkage"] * 1e3,
                                 ref * 1e3, SINKAGE_TOL, True, "Bekker over the capsule's cap"))
-    if p.k_phi < 5e7:
+    # the quadruped where its feet stand in the soil (Bekker: a foot sinks less
+    # than its diameter at a quarter of the weight); snow buries them (142 mm
+    # at 40 N: the feet reach the rock, which holds them), rigid barely marks
+    if p.k_phi < 5e7 and bekker_sphere_sinkage(16.4 * _G / 4, 0.025, p) < 0.05:
         q = stand_quadruped(p)
         say(f"{preset} quadruped: sinkage {np.round(q['sinkage'] * 1e3, 1)} mm")
-        W = float(np.mean(q["load"]))
-        ref = bekker_sphere_sinkage(W, 0.025, p)
-        checks.append(Check("quadruped", f"{q['mass']:.1f} kg, 2.5 cm feet, cell 2 cm", preset,
-                            "mean foot sinkage [mm]", float(q["sinkage"].mean()) * 1e3,
-                            ref * 1e3, SINKAGE_TOL, True,
-                            "Bekker over the sphere's cap at the mean foot load"))
+        for name, sink, W in zip(("front left", "front right", "hind left", "hind right"),
+                                 q["sinkage"], q["peak"]):
+            ref = bekker_sphere_sinkage(float(W), 0.025, p)
+            checks.append(Check("quadruped", f"{q['mass']:.1f} kg, 2.5 cm feet, cell 1 cm, "
+                                f"{name} foot {W:.0f} N", preset, "foot sinkage [mm]",
+                                float(sink) * 1e3, ref * 1e3, SINKAGE_TOL, True,
+                                "Bekker over the sphere's cap at the foot's largest load"))
         checks.append(Check("quadruped", f"{q['mass']:.1f} kg, 2.5 cm feet", preset,
                             "depth below the substratum [mm]", max(0.0, -q["above"]) * 1e3,
                             0.0, 0.0, False, "rigid substratum (never below)"))
