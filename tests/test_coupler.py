@@ -240,12 +240,8 @@ def test_user_push_acts_with_the_soil():
     the soil's sinkage adds to Coulomb friction, and never farther than the
     free body's F/m t^2/2; the user's value reads back unchanged after every
     call, and the soil's work (passive: it only takes energy) counts the
-    soil's wrench alone, not the push's. 400 N: the sunk wheels plough
-    sideways against the soil's passive pressure (Bekker's bulldozing
-    resistance, ~50 N a wheel at their ~2 cm sinkage) on top of Coulomb
-    friction (~200 N): 300 N barely moves the car on the soil (1.3 cm), 400 N
-    slides it 1.6 m against 4.0 m on the rigid plane (measured)."""
-    F, seconds = 400.0, 1.0
+    soil's wrench alone, not the push's ~+400 J."""
+    F, seconds = 300.0, 1.0
     moved = {}
     for soil_on in (True, False):
         m, d, soil = _car(soil_on)
@@ -255,7 +251,6 @@ def test_user_push_acts_with_the_soil():
         y0 = d.qpos[1]
         d.xfrc_applied[b, 1] = F
         user = d.xfrc_applied.copy()
-        resist = 0.0
         for k in range(int(round(seconds / m.opt.timestep)) // 10):
             if k % 2:
                 step(10)                            # one compiled call
@@ -263,16 +258,14 @@ def test_user_push_acts_with_the_soil():
                 for _ in range(10):
                     step()                          # one call per step
             assert np.array_equal(d.xfrc_applied, user)
-            if soil_on:
-                resist += soil.wrench_body[b + 1, 1]
         moved[soil_on] = d.qpos[1] - y0
         assert abs(d.qpos[0]) < 1e-3 * moved[soil_on]       # along the push only
         if soil_on:
             assert soil.soil_work < 0.0
-            assert resist < 0.0                             # the soil resists the slide
+            assert soil.wrench_body[b + 1, 1] < 0.0         # the soil resists the slide
     free = F / float(m.body_subtreemass[1]) * seconds ** 2 / 2
     assert 0.1 < moved[True] < moved[False] < free
-    assert moved[True] > 0.25 * moved[False]
+    assert moved[True] > 0.4 * moved[False]
 
 
 def test_user_wrench_is_read_back_exactly_and_paths_agree(monkeypatch):
@@ -281,9 +274,8 @@ def test_user_wrench_is_read_back_exactly_and_paths_agree(monkeypatch):
     exactly; step(n), step() x n and the Python fallback (MuJoCo called
     from Python) give the same trajectory bit for bit."""
     import mjsoil.cosim._mjc as mjc
-    # (beyond Coulomb friction plus the sunk wheels' bulldozing: they slide)
-    pushes = [np.array([0.0, 500.0, 0.0, 0.0, 0.0, 0.0]),
-              np.array([-40.0, 450.0, 5.0, 1.5, -2.0, 3.0])]
+    pushes = [np.array([0.0, 120.0, 0.0, 0.0, 0.0, 0.0]),
+              np.array([-40.0, 60.0, 5.0, 1.5, -2.0, 3.0])]
     runs = []
     for available, per_step in ((True, False), (True, True), (False, False)):
         monkeypatch.setattr(mjc, "AVAILABLE", available)
