@@ -61,7 +61,10 @@ def test_ball_sinks_settles_and_floor_is_replaced():
     m, d, soil = _ball(preset="dry_sand")
     assert soil.report["floor_disabled"] == ["floor"]
     zs = []
-    for _ in range(5):
+    # 3.2 s: the dropped ball rings on the soil's elastic stiffness for ~2 s
+    # (within 6 % of its weight at 2 s, 1 % at 3 s) since the columns under it
+    # stay there (confined) instead of sliding out sideways, which damped it
+    for _ in range(8):
         soil.step(200)
         zs.append(d.qpos[2])
     # sinks below the rest contact height (0.1 m) and settles
