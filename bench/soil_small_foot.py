@@ -51,8 +51,9 @@ def bekker_sphere(W, R, p):
     return mid
 
 p = presets.get(preset)
-zb = bekker_sphere(W, R, p) if p.hardening == "power" else float("nan")
-zt = bekker_sphere_sinkage(W, R, p) if p.hardening == "power" else float("nan")
+bk = presets.bekker(preset)          # the terramechanics numbers (the carpet's own law differs)
+zb = bekker_sphere(W, R, bk) if bk is not None else float("nan")
+zt = bekker_sphere_sinkage(W, R, preset) if bk is not None else float("nan")
 n = int(round((RAMP + HOLD) / m.opt.timestep))
 vmax = 0.0; z_low = np.inf
 for k in range(n):

@@ -60,23 +60,38 @@ def _solve(load, W, hi):
     return math.sqrt(lo * hi)
 
 
+def _law(soil):
+    """Bekker's ``(k_c, k_φ, n)`` of ``soil``: a preset name gives its
+    terramechanics numbers (:func:`mjsoil.soil.presets.bekker`: the carpet's
+    own plastic law differs, it leaves room for the elastic give), a
+    :class:`SoilParams` with power hardening its own law."""
+    if isinstance(soil, str):
+        b = presets.bekker(soil)
+        if b is None:
+            raise ValueError(f"soil = {soil!r} has no Bekker parameters (valid: "
+                             f"{', '.join(presets.BEKKER)})")
+        return b.k_c, b.k_phi, b.n
+    if soil.hardening != "power":
+        raise ValueError(f"soil: Bekker's law needs power hardening, {soil.name!r} has "
+                         f"{soil.hardening!r}")
+    return soil.k_c, soil.k_phi, soil.n
+
+
 def bekker_sphere_sinkage(W, R, soil, *, nodes=4001):
     """Sinkage [m] of a sphere of radius ``R`` [m] under load ``W`` [N] on a
-    Bekker soil (``soil`` a preset name or SoilParams with power hardening):
+    Bekker soil (``soil`` a preset name or SoilParams with power hardening, see
+    :func:`_law`):
     ``W = ∫ (k_c/a + k_φ) w(r)^n 2π r dr`` over the patch ``r < a``, with the
     sphere's true depth ``w(r) = z - R + sqrt(R² - r²)`` and ``a`` the patch
     radius (``sqrt(R² - (R - z)²)``, ``R`` once ``z > R``). ``inf`` if the
     soil does not carry W within a sinkage of 10 R."""
-    p = presets.get(soil) if isinstance(soil, str) else soil
-    if p.hardening != "power":
-        raise ValueError(f"soil: Bekker's law needs power hardening, {p.name!r} has "
-                         f"{p.hardening!r}")
+    k_c, k_phi, n = _law(soil)
 
     def load(z):
         a = math.sqrt(R * R - (R - z) ** 2) if z < R else R
         r = np.linspace(0.0, a, nodes)
         w = np.clip(z - R + np.sqrt(np.maximum(R * R - r * r, 0.0)), 0.0, None)
-        return float(np.trapezoid(2 * math.pi * r * (p.k_c / a + p.k_phi) * w ** p.n, r))
+        return float(np.trapezoid(2 * math.pi * r * (k_c / a + k_phi) * w ** n, r))
     return _solve(load, W, 10.0 * R)
 
 
@@ -87,7 +102,7 @@ def bekker_capsule_sinkage(W, R, half, soil, *, nodes=401):
     and the spherical ends beyond, integrated on a fine grid, with
     ``b = 2 A / P`` of the patch (a stadium: ``A = 4 half a + π a²``,
     ``P = 4 half + 2π a``)."""
-    p = presets.get(soil) if isinstance(soil, str) else soil
+    k_c, k_phi, n = _law(soil)
 
     def load(z):
         a = math.sqrt(R * R - (R - z) ** 2) if z < R else R
@@ -98,7 +113,7 @@ def bekker_capsule_sinkage(W, R, half, soil, *, nodes=401):
         w = np.clip(z - R + np.sqrt(np.maximum(R * R - Y * Y - ex * ex, 0.0)), 0.0, None)
         w = np.where(Y * Y + ex * ex < R * R, w, 0.0)
         b = 2.0 * (4 * half * a + math.pi * a * a) / (4 * half + 2 * math.pi * a)
-        f = (p.k_c / b + p.k_phi) * w ** p.n
+        f = (k_c / b + k_phi) * w ** n
         return 4.0 * float(np.trapezoid(np.trapezoid(f, ys, axis=1), xs))
     return _solve(load, W, 10.0 * R)
 
@@ -282,7 +297,7 @@ def run(preset, *, quick=False, progress=None):
         for W in loads:
             if W > bearing_capacity(R, p):
                 continue                          # beyond failure: sinking is right
-            ref = bekker_sphere_sinkage(W, R, p)
+            ref = bekker_sphere_sinkage(W, R, preset)
             r = press_foot(p, "sphere", R, W, cell=c, extent=min(0.15, 200 * c))
             say(f"{preset} sphere R={R} W={W}: {r['sinkage'] * 1e3:.1f} mm "
                 f"(Bekker {ref * 1e3:.1f})")
@@ -300,8 +315,8 @@ def run(preset, *, quick=False, progress=None):
     if not quick:
         R, half, W = 0.02, 0.03, 40.0
         for kind in ("capsule_lying", "capsule_standing"):
-            ref = (bekker_capsule_sinkage(W, R, half, p) if kind == "capsule_lying"
-                   else bekker_sphere_sinkage(W, R, p))
+            ref = (bekker_capsule_sinkage(W, R, half, preset) if kind == "capsule_lying"
+                   else bekker_sphere_sinkage(W, R, preset))
             r = press_foot(p, kind, R, W, cell=min(cell, 0.005), half=half, extent=0.1)
             say(f"{preset} {kind}: {r['sinkage'] * 1e3:.1f} mm (Bekker {ref * 1e3:.1f})")
             checks.append(Check("foot", f"{kind} R={R * 100:g} cm half {half * 100:g} cm, "
@@ -310,12 +325,12 @@ def run(preset, *, quick=False, progress=None):
     # the quadruped where its feet stand in the soil (Bekker: a foot sinks less
     # than its diameter at a quarter of the weight); snow buries them (142 mm
     # at 40 N: the feet reach the rock, which holds them), rigid barely marks
-    if p.k_phi < 5e7 and bekker_sphere_sinkage(16.4 * _G / 4, 0.025, p) < 0.05:
+    if p.k_phi < 5e7 and bekker_sphere_sinkage(16.4 * _G / 4, 0.025, preset) < 0.05:
         q = stand_quadruped(p)
         say(f"{preset} quadruped: sinkage {np.round(q['sinkage'] * 1e3, 1)} mm")
         for name, sink, W in zip(("front left", "front right", "hind left", "hind right"),
                                  q["sinkage"], q["peak"]):
-            ref = bekker_sphere_sinkage(float(W), 0.025, p)
+            ref = bekker_sphere_sinkage(float(W), 0.025, preset)
             checks.append(Check("quadruped", f"{q['mass']:.1f} kg, 2.5 cm feet, cell 1 cm, "
                                 f"{name} foot {W:.0f} N", preset, "foot sinkage [mm]",
                                 float(sink) * 1e3, ref * 1e3, SINKAGE_TOL, True,
