@@ -1283,7 +1283,8 @@ def _select_geoms(model, rule, group):
     return ids
 
 
-def attach(model, data, preset=None, terrain=None, *, cell=None, extent=None, dims=None,
+def attach(model, data, preset=None, terrain=None, *, kind="carpet", grain_radius=None, depth=None,
+           cell=None, extent=None, dims=None,
            width=None, geoms=None, group=None, layers=1, contact_stiffness=None,
            margin_cells=None, dtype=np.float64, refinement=None) -> SoilCoupling:
     """Lay a soil under a MuJoCo model and couple them.
@@ -1323,7 +1324,16 @@ def attach(model, data, preset=None, terrain=None, *, cell=None, extent=None, di
     gets the user's wrench plus the soil's, and after :meth:`SoilCoupling.step`
     ``xfrc_applied`` holds the user's value again, unchanged (the soil's
     wrench is in ``soil.wrench_body``).
+
+    ``kind="grains"`` lays a bed of grains instead (``grain_radius`` [m],
+    ``depth`` [m], ``extent``, ``dims``, ``geoms``, ``group``, a grain
+    ``preset``): :func:`mjsoil.cosim.grain_coupler.attach_grains`.
     """
+    if kind != "carpet" or grain_radius is not None or depth is not None:
+        from .grain_coupler import attach_grains      # the grain bed (issue #13)
+        return attach_grains(model, data, kind=kind, preset=preset, grain_radius=grain_radius,
+                             depth=depth, extent=extent, dims=dims, geoms=geoms, group=group,
+                             terrain=terrain, contact_stiffness=contact_stiffness)
     check_integrator(model)
     gvec = np.asarray(model.opt.gravity, float)
     _check_gravity(gvec)

@@ -140,8 +140,9 @@ class Agglomerate:
     # -- construction ------------------------------------------------------
     @classmethod
     def bed(cls, kinds, *, dims: int = 2, extent=(0.0, 0.1), depth: float = 0.05,
-            fractions=None, seed: int = 0, **kw) -> "Agglomerate":
-        """A bed ``depth`` [m] deep filling ``extent`` [m] (``(x0, x1)`` in 2D,
+            fractions=None, seed: int = 0, floor: float = 0.0, **kw) -> "Agglomerate":
+        """A bed ``depth`` [m] deep on the floor ``z = floor`` [m], filling
+        ``extent`` [m] (``(x0, x1)`` in 2D,
         ``(x0, x1, y0, y1)`` in 3D), grains on a lattice one largest diameter
         apart (hexagonal rows in 2D, offset layers in 3D), each of kind ``t``
         with probability ``fractions[t]`` (seeded), at rest. Not settled:
@@ -150,6 +151,7 @@ class Agglomerate:
         dims = v.choice("dims", dims, (2, 3))
         extent = v.finite_array("extent", extent, (2 * (dims - 1),))
         depth = v.positive("depth", depth, "m")
+        floor = v.finite("floor", floor)
         fr = np.full(len(kinds), 1.0 / len(kinds)) if fractions is None \
             else v.finite_array("fractions", fractions, (len(kinds),))
         if np.any(fr < 0) or not fr.sum() > 0:
@@ -165,7 +167,7 @@ class Agglomerate:
             max(1, int((depth - d) / (d * math.sqrt(2) / 2)) + 1)
         pts = []
         for k in range(rows):
-            z = r + k * d * (math.sqrt(3) / 2 if dims == 2 else math.sqrt(2) / 2)
+            z = floor + r + k * d * (math.sqrt(3) / 2 if dims == 2 else math.sqrt(2) / 2)
             off = 0.5 * d if k % 2 else 0.0
             axes = []
             for l, h in spans:
@@ -176,8 +178,8 @@ class Agglomerate:
         pos = np.array(pts)
         rng = np.random.default_rng(seed)
         typ = rng.choice(len(kinds), size=len(pos), p=fr / fr.sum())
-        lo = np.array([*[s[0] for s in spans], 0.0])
-        hi = np.array([*[s[1] for s in spans], 2.0 * depth + d])
+        lo = np.array([*[s[0] for s in spans], floor])
+        hi = np.array([*[s[1] for s in spans], floor + 2.0 * depth + d])
         return cls(kinds, pos, lo, hi, typ=typ, **kw)
 
     def _check_overlap(self, pos) -> None:

@@ -22,6 +22,9 @@ them; the ball test in ``docs/agglomerates.md`` was measured so).
 """
 from __future__ import annotations
 
+import sys
+import types
+
 from .. import _validate as v
 from .params import GrainParams
 
@@ -33,27 +36,38 @@ COHESION = 2000.0
 STICK = 2.0 / 7.0
 
 
-def _grain(cohesion, phi=30.0, **kw):
-    return GrainParams.from_material(RADIUS * kw.pop("scale", 1.0), DENSITY, cohesion, phi, **kw)
+def _grain(cohesion, phi=30.0, radius=RADIUS, **kw):
+    return GrainParams.from_material(radius * kw.pop("scale", 1.0), DENSITY, cohesion, phi, **kw)
 
 
-def _two_minima():
-    return _grain(0.5 * COHESION, law="two_minima", break_ratio=0.25, compact_ratio=0.15,
-                  compact_cohesion=6.0)
-
-
-def get(name: str):
-    """``(kinds, fractions)`` of the preset ``name``."""
+def get(name: str, radius: float = RADIUS):
+    """``(kinds, fractions)`` of the preset ``name`` with grains of
+    ``radius`` [m] (default :data:`RADIUS`; the mixed preset's second kind
+    is 1.5 times larger). Stiffness and cohesion force follow the radius
+    through :meth:`GrainParams.from_material` (the same cohesion [Pa] and
+    friction angle at every size)."""
     v.choice("grain preset", name, names())
+    r = v.positive("grain_radius", radius, "m")
     if name == "sand":
-        return (_grain(0.0, 32.0, stick_ratio=STICK),), (1.0,)
+        return (_grain(0.0, 32.0, r, stick_ratio=STICK),), (1.0,)
     if name == "agglomerate_2b":
-        return (_grain(COHESION),), (1.0,)
+        return (_grain(COHESION, radius=r),), (1.0,)
     if name == "agglomerate_2c":
-        return (_grain(COHESION, break_ratio=0.1),
-                _grain(COHESION, break_ratio=0.25, scale=1.5)), (0.5, 0.5)
-    return (_two_minima(),), (1.0,)
+        return (_grain(COHESION, radius=r, break_ratio=0.1),
+                _grain(COHESION, radius=r, break_ratio=0.25, scale=1.5)), (0.5, 0.5)
+    return (_grain(0.5 * COHESION, radius=r, law="two_minima", break_ratio=0.25,
+                   compact_ratio=0.15, compact_cohesion=6.0),), (1.0,)
 
 
 def names() -> list[str]:
     return ["sand", "agglomerate_2b", "agglomerate_2c", "agglomerate_3"]
+
+
+class _Presets(types.ModuleType):
+    """The module, callable: ``mjsoil.grains.presets()`` lists the names."""
+
+    def __call__(self) -> list[str]:
+        return names()
+
+
+sys.modules[__name__].__class__ = _Presets
