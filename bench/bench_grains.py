@@ -7,6 +7,12 @@ included), the pairs per grain, the time to copy the state arrays (positions
 and velocities) once — the memory floor, a step must at least read and write
 them — and their ratio, all measured in the same run, best of several.
 
+Then the cost of a coupled physics step (``mjsoil.attach(kind="grains")``,
+a cylinder wheel rolling on a 3D sand bed): the whole
+:meth:`GrainCoupling.step`, and its parts measured alone in the same run
+(the one contact kernel for all geoms and grains, the grains' own step,
+MuJoCo's step), per step and per grain.
+
     python bench/bench_grains.py [--quick]
 """
 from __future__ import annotations
@@ -55,6 +61,43 @@ def bench(preset, dims, width, depth, reps, dt):
           f"ratio {ns / ns_copy:6.0f}")
 
 
+WHEEL = """<mujoco><option timestep="{dt}" gravity="0 0 -9.81"/>
+<worldbody><geom name="floor" type="plane" size="1 1 0.1"/>
+<body name="wheel" pos="-0.02 0 0.03"><freejoint/>
+<geom name="w" type="cylinder" size="0.02 0.01" euler="90 0 0" mass="0.05"/></body>
+</worldbody></mujoco>"""
+
+
+def bench_coupled(width, reps):
+    import mujoco
+    import mjsoil
+    m = mujoco.MjModel.from_xml_string(WHEEL.format(dt=4.5e-5))
+    d = mujoco.MjData(m)
+    soil = mjsoil.attach(m, d, kind="grains", preset="sand", depth=0.02,
+                         extent=(-width / 2, width / 2, -0.025, 0.025), dims=3)
+    ag = soil.soil
+    # set the wheel on the bed, rolling forward at 0.1 m/s
+    d.qpos[2] = soil.report["surface"] + 0.02 + 0.0005
+    d.qvel[0], d.qvel[4] = 0.1, 0.1 / 0.02
+    soil.step(200)                                 # compiled, in contact
+    n = 200
+    t_all = _best(lambda: soil.step(n), reps) / n
+    t_contact = _best(lambda: [soil.contact_forces() for _ in range(n)], reps) / n
+    snap = ag.snapshot()
+    t_grains = _best(lambda: [ag.step(m.opt.timestep) for _ in range(n)], reps) / n
+    ag.restore(snap)
+    d2 = mujoco.MjData(m)
+    d2.qpos[:], d2.qvel[:] = d.qpos, d.qvel
+    t_mj = _best(lambda: [mujoco.mj_step(m, d2) for _ in range(n)], reps) / n
+    us = 1e6
+    print(f"coupled sand 3D {ag.n:6d} grains + wheel ({soil.contacts} in contact), "
+          f"dt = {m.opt.timestep:.3g} s: step {t_all * us:7.1f} us "
+          f"({t_all / ag.n * 1e9:6.1f} ns/grain) = contact kernel {t_contact * us:6.1f} us "
+          f"({t_contact / t_all:4.0%}) + grains {t_grains * us:7.1f} us ({t_grains / t_all:4.0%}) "
+          f"+ MuJoCo {t_mj * us:5.1f} us ({t_mj / t_all:4.0%}) + the rest; "
+          f"{1.0 / (t_all / m.opt.timestep):.3g} x real time")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
@@ -64,6 +107,7 @@ def main():
     bench("agglomerate_2b", 2, 0.3, 0.05, reps, 5e-3)
     bench("sand", 2, 0.3, 0.05, reps, 5e-3)
     bench("agglomerate_2b", 3, 0.06 if a.quick else 0.08, 0.03, reps, 5e-3)
+    bench_coupled(0.07 if a.quick else 0.12, reps)
 
 
 if __name__ == "__main__":

@@ -187,18 +187,22 @@ def _put_on_bed(m, d, ag):
     mujoco.mj_forward(m, d)
 
 
+@pytest.mark.parametrize("stick", [False, True])
 @pytest.mark.parametrize("shape", sorted(SHAPES))
 @pytest.mark.parametrize("dims", [2, 3])
-def test_every_primitive_pushes_grains_with_exact_reaction(shape, dims):
+def test_every_primitive_pushes_grains_with_exact_reaction(shape, dims, stick):
     """Each grain inside a geom's reach gets the thresholded collision along
     the signed distance's normal, and the body the exact opposite at the
-    surface point p - d n: a NumPy reference from geometry.sdf_points."""
+    surface point p - d n: a NumPy reference from geometry.sdf_points. The
+    tangential force: viscous capped at mu f, or (``stick``) the stick-slip
+    spring's first step from rest, (kt h + gt) v_t capped at mu f."""
     ag = _bed(dims)
     m, d = _free(shape, 0.01)
     _put_on_bed(m, d, ag)
     d.qpos[2] -= 0.003                                # 3 mm into the top grains
     d.qvel[:] = [0.05, -0.02, -0.1, 1.0, -2.0, 3.0]   # sliding and spinning: friction acts
-    cp = GrainCoupling(m, d, ag, geoms=["g"])
+    kt = 0.3 * ag.kinds[0].stiffness if stick else 0.0
+    cp = GrainCoupling(m, d, ag, geoms=["g"], tangential_stiffness=kt)
     mujoco.mj_step1(m, d)
     cp.contact_forces()
     g, b = m.geom("g").id, m.body("b").id
@@ -225,7 +229,7 @@ def test_every_primitive_pushes_grains_with_exact_reaction(shape, dims):
         if dims == 2:
             t[1] = 0.0
         vt = np.linalg.norm(t)
-        ft = min(cp.gt * vt, cp.mu * f)
+        ft = min((cp.kt * m.opt.timestep + cp.gt) * vt, cp.mu * f)
         ref[i] = f * nrm[i] - (ft * t / vt if vt > 0 else 0.0)
         if dims == 2:
             ref[i, 1] = 0.0

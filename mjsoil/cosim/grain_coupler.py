@@ -109,7 +109,8 @@ def point_velocity(cvel, subtree_com, b, r, px, py, pz):
 
 @njit(**NO_REFCOUNT)
 def geom_contacts(gtype, gsize, gbody, rootid, geom_xpos, geom_xmat, xipos, cvel,
-                  subtree_com, pos, vel, rad, k, z, mu, gt, axes, f_ext, wrench, gcount):
+                  subtree_com, pos, vel, rad, k, z, mu, gt, kt, hist, h, axes, f_ext, wrench,
+                  gcount):
     """Contact of grains with rigid primitive geoms, for all geoms at once.
 
     Geom ``g`` (row of ``gtype`` (ng,) MuJoCo type codes, ``gsize`` (ng, 3)
@@ -121,8 +122,12 @@ def geom_contacts(gtype, gsize, gbody, rootid, geom_xpos, geom_xmat, xipos, cvel
     pushed by the thresholded visco-elastic collision
     ``f = max(0, k (rad_i - d) - z v_n)`` (``k`` [N/m], ``z`` [N s/m],
     ``v_n`` the grain's speed along ``n`` relative to the body's surface
-    point ``c = p - d n``) and dragged by ``gt |v_t|`` [N] capped at
-    ``mu f`` against the relative sliding. Grain coordinates map to world
+    point ``c = p - d n``) and dragged against the relative sliding ``v_t``:
+    with ``kt = 0`` by ``gt |v_t|`` [N] capped at ``mu f`` (no history, it
+    creeps), with ``kt > 0`` [N/m] by the elasto-plastic tangential spring
+    of the grain pairs (``hist`` (ng, n, 3) [m] the stretch of grain ``i``
+    against geom ``g``, grown by ``v_t h`` over the step ``h`` [s], turned
+    into the tangent plane, slipping at ``mu f``: real stiction). Grain coordinates map to world
     axes ``axes`` (``[0, 2]`` in 2D: the x–z plane through each geom's
     centre, the force's y part dropped on both sides so the pair stays
     exactly opposite; ``[0, 1, 2]`` in 3D). Adds the force on each grain to
@@ -152,10 +157,12 @@ def geom_contacts(gtype, gsize, gbody, rootid, geom_xpos, geom_xmat, xipos, cvel
             px = pos[i, 0]
             pz = pos[i, dim - 1]
             if px < lo0 or px > hi0 or pz < lo2 or pz > hi2:
+                hist[g, i, 0] = hist[g, i, 1] = hist[g, i, 2] = 0.0
                 continue
             if dim == 3:
                 py = pos[i, 1]
                 if py < lo1 or py > hi1:
+                    hist[g, i, 0] = hist[g, i, 1] = hist[g, i, 2] = 0.0
                     continue
             else:
                 py = gp[1]
@@ -165,6 +172,7 @@ def geom_contacts(gtype, gsize, gbody, rootid, geom_xpos, geom_xmat, xipos, cvel
             lz = R[2] * dx + R[5] * dy + R[8] * dz
             d, mx, my, mz = G.sdf_local(t, s0, s1, s2, lx, ly, lz)
             if d >= rad[i]:
+                hist[g, i, 0] = hist[g, i, 1] = hist[g, i, 2] = 0.0
                 continue
             nx = R[0] * mx + R[1] * my + R[2] * mz
             ny = R[3] * mx + R[4] * my + R[5] * mz
@@ -179,6 +187,7 @@ def geom_contacts(gtype, gsize, gbody, rootid, geom_xpos, geom_xmat, xipos, cvel
             ddot = rel0 * nx + rel1 * ny + rel2 * nz
             f = threshold_collision(k, z, rad[i], d, ddot)
             if f <= 0.0:
+                hist[g, i, 0] = hist[g, i, 1] = hist[g, i, 2] = 0.0
                 continue
             cnt += 1
             t0 = rel0 - ddot * nx
@@ -186,16 +195,37 @@ def geom_contacts(gtype, gsize, gbody, rootid, geom_xpos, geom_xmat, xipos, cvel
             t2 = rel2 - ddot * nz
             if dim == 2:
                 t1 = 0.0                  # grains move in the x-z plane only
-            vt = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
-            fo = 0.0
-            if vt > 0.0 and gt > 0.0:
-                ft = gt * vt
-                if ft > mu * f:
-                    ft = mu * f
-                fo = ft / vt
-            g0 = f * nx - fo * t0         # force on the grain (world axes)
-            g1 = f * ny - fo * t1
-            g2 = f * nz - fo * t2
+            if kt > 0.0:
+                xi = hist[g, i]
+                xn = xi[0] * nx + xi[1] * ny + xi[2] * nz
+                xi[0] += h * t0 - xn * nx
+                xi[1] += h * t1 - xn * ny
+                xi[2] += h * t2 - xn * nz
+                if dim == 2:
+                    xi[1] = 0.0
+                o0 = kt * xi[0] + gt * t0
+                o1 = kt * xi[1] + gt * t1
+                o2 = kt * xi[2] + gt * t2
+                on = math.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
+                cap = mu * f
+                if on > cap:              # slips: the spring follows the cap
+                    sc = cap / on
+                    o0, o1, o2 = o0 * sc, o1 * sc, o2 * sc
+                    xi[0] = (o0 - gt * t0) / kt
+                    xi[1] = (o1 - gt * t1) / kt
+                    xi[2] = (o2 - gt * t2) / kt
+            else:
+                fo = 0.0
+                vt = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+                if vt > 0.0 and gt > 0.0:
+                    ft = gt * vt
+                    if ft > mu * f:
+                        ft = mu * f
+                    fo = ft / vt
+                o0, o1, o2 = fo * t0, fo * t1, fo * t2
+            g0 = f * nx - o0              # force on the grain (world axes)
+            g1 = f * ny - o1
+            g2 = f * nz - o2
             if dim == 2:
                 g1 = 0.0
                 f_ext[i, 0] += g0
@@ -251,8 +281,10 @@ class GrainCoupling:
     (default: every collidable primitive geom of a moving body). Contact law
     (default: the agglomerate's first grain kind): normal thresholded
     collision of ``stiffness`` [N/m] and ``damping`` [N s/m] at the grain's
-    radius from the geom's surface; tangential ``tangential_damping``
-    [N s/m] capped at ``friction`` x normal. In 2D the grains lie in the x–z
+    radius from the geom's surface; tangential: ``tangential_stiffness``
+    [N/m] (the stick-slip spring; default 0, none: the viscous law the ball
+    test was measured with) and ``tangential_damping`` [N s/m], capped at
+    ``friction`` x normal. In 2D the grains lie in the x–z
     plane through each geom's centre.
 
     After a step: :attr:`wrench` (nbody, 6) the soil's force and torque on
@@ -263,7 +295,7 @@ class GrainCoupling:
     def __init__(self, model, data, agglomerate: Agglomerate, *, geoms=None, group=None,
                  stiffness: float | None = None, damping: float | None = None,
                  friction: float | None = None, tangential_damping: float | None = None,
-                 report: dict | None = None):
+                 tangential_stiffness: float | None = None, report: dict | None = None):
         if not isinstance(agglomerate, Agglomerate):
             raise ValueError(f"agglomerate must be an Agglomerate, got {type(agglomerate).__name__}")
         check_integrator(model)
@@ -275,6 +307,8 @@ class GrainCoupling:
         self.mu = v.nonnegative("friction", kind.friction if friction is None else friction)
         self.gt = v.nonnegative("tangential_damping", kind.tangential_damping
                                 if tangential_damping is None else tangential_damping, "N s/m")
+        self.kt = v.in_range("tangential_stiffness", 0.0 if tangential_stiffness is None
+                             else tangential_stiffness, 0.0, self.k, "N/m")
         bound = agglomerate.stable_dt(extra_stiffness=self.k)
         if model.opt.timestep > bound:
             raise ValueError(f"model.opt.timestep = {model.opt.timestep:.4g} s exceeds the "
@@ -290,6 +324,8 @@ class GrainCoupling:
         self._gpos = np.zeros((len(self.geoms), 3))
         self._gmat = np.zeros((len(self.geoms), 9))
         self.wrench = np.zeros((model.nbody, 6))
+        #: tangential stretch [m] of each grain against each coupled geom
+        self._hist = np.zeros((len(self.geoms), agglomerate.n, 3))
         self.geom_contacts = np.zeros(len(self.geoms), np.int64)
         self.contacts = 0
         self._bodies = np.unique(self._gbody)
@@ -307,7 +343,8 @@ class GrainCoupling:
         self.contacts = geom_contacts(
             self._gtype, self._gsize, self._gbody, self._rootid, self._gpos, self._gmat,
             d.xipos, d.cvel, d.subtree_com, s.pos, s.vel, s.rad, self.k, self.z, self.mu,
-            self.gt, self._axes, s.f_ext, self.wrench, self.geom_contacts)
+            self.gt, self.kt, self._hist, self.model.opt.timestep, self._axes, s.f_ext,
+            self.wrench, self.geom_contacts)
 
     def step(self, n: int = 1) -> None:
         """``n`` physics steps of the model and the grains."""
@@ -342,6 +379,7 @@ class GrainCoupling:
     def reset(self) -> None:
         """The bed back to its pristine (settled) state; the model is the user's."""
         self.soil.reset()
+        self._hist[:] = 0.0
         self.wrench[:] = 0.0
         self.contacts = 0
 

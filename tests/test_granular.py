@@ -1,0 +1,180 @@
+"""Granular behaviour one can check against a formula (issue #13 item 3):
+a cohesive column that stands under its own weight and one that collapses
+past the height its bonds can carry; a ball dropped into the cohesionless
+sand against the granular impact law of Uehara et al. (2003)."""
+import math
+
+import numpy as np
+import pytest
+
+from mjsoil.grains import Agglomerate, GrainParams, presets
+
+# --- the cohesive column ----------------------------------------------------------
+#
+# A 2D column of grains in hexagonal rows, alternately m and m-1 grains wide,
+# on the frictionless-at-rest floor (the agglomerates' tangential law is
+# viscous: no static friction). Under its own weight the diagonal contacts
+# (+-60 deg) carry the load: a grain of the second row carrying V [N] pushes
+# on the two grains under it with C = V/sqrt(3) each, whose horizontal part
+# C/2 spreads the bottom row; with no floor friction only the bottom row's
+# horizontal bonds hold it, in tension T = V / (2 sqrt(3)) (as in a continuum
+# column, sigma_xx = 0: the 0-deg bonds carry half the diagonals' compression).
+# The one-minimum bond carries at most its well depth f_c = c d^2 (Rumpf,
+# GrainParams.from_material), so the column collapses once
+#     V = W_above / (m - 1) > 2 sqrt(3) f_c,
+# W_above the weight of all grains above the bottom row. V = W/(m-1) takes
+# the load as shared evenly by the m-1 grains of the second row (the edge
+# grains of the wider rows hang on their neighbours): an approximation, so the
+# bracket checked is [0.85, 1.2] of the threshold, not a sharp line.
+#
+# Cohesion: the agglomerates' law (one-minimum profile, presets.RADIUS,
+# presets.DENSITY, 30 deg) with c = 300 Pa instead of the presets' 2000 Pa:
+# with 2000 Pa the threshold is 117 rows (0.41 m) and a 6-grain-wide column
+# fails before that by bending (measured: a 94-row column, 0.8 of it, falls),
+# a different failure than the one the formula describes.
+
+COHESION = 300.0      # [Pa]
+WIDTH = 6             # grains in the wide rows
+
+
+def _kind():
+    return GrainParams.from_material(presets.RADIUS, presets.DENSITY, COHESION, 30.0)
+
+
+def _column(kind, rows):
+    d = 2.0 * kind.radius
+    pts = []
+    for k in range(rows):
+        w = WIDTH if k % 2 == 0 else WIDTH - 1
+        for i in range(w):
+            pts.append([(i - (w - 1) / 2) * d, kind.radius + k * d * math.sqrt(3) / 2])
+    return np.array(pts)
+
+
+def _load_ratio(kind, rows):
+    """V / (2 sqrt(3) f_c): the bottom bonds' tension over what they carry."""
+    n = len(_column(kind, rows))
+    w_above = (n - WIDTH) * kind.mass * 9.81
+    return w_above / (WIDTH - 1) / (2.0 * math.sqrt(3) * kind.cohesion_force)
+
+
+def _stand(kind, rows, ramp=0.4, hold=0.4, dt=1e-3):
+    """The column under gravity brought in over ``ramp`` s (quasi-static:
+    no dynamic overshoot of the bonds), then held: (top / initial top,
+    width / initial width, max grain speed [m/s])."""
+    pos = _column(kind, rows)
+    ag = Agglomerate(kind, pos, lo=[-0.5, 0.0], hi=[0.5, 0.5], gravity=0.0)
+    t = 0.0
+    while t < ramp + hold - 1e-9:
+        ag.gravity = 9.81 * min(1.0, (t + dt) / ramp)
+        ag.step(dt)
+        t += dt
+    width = lambda p: p[:, 0].max() - p[:, 0].min()       # noqa: E731
+    return (ag.pos[:, 1].max() / pos[:, 1].max(), width(ag.pos) / width(pos),
+            float(np.abs(ag.vel).max()))
+
+
+def test_cohesive_column_stands_below_and_collapses_above_its_threshold():
+    kind = _kind()
+    ratios = {r: _load_ratio(kind, r) for r in range(3, 60)}
+    below = max(r for r, x in ratios.items() if x <= 0.85)
+    above = min(r for r, x in ratios.items() if x >= 1.2)
+    top, width, vmax = _stand(kind, below)
+    # it stands: squeezed by its contacts' overlap only, still, as wide as built
+    assert top > 0.99 and abs(width - 1.0) < 0.01 and vmax < 1e-4, (below, top, width, vmax)
+    top, width, vmax = _stand(kind, above)
+    # it collapses: the bottom row spreads and the column slumps
+    assert top < 0.8 and width > 1.3, (above, top, width, vmax)
+
+
+# --- a ball dropped into the sand ---------------------------------------------------
+#
+# Uehara, Ambroso, Ojha, Durian, PRL 90, 194301 (2003): a ball of diameter D
+# and density rho_b dropped from rest into a cohesionless granular bed of
+# bulk density rho_g stops at the depth
+#     d = 0.14 / mu * (rho_b / rho_g)^(1/2) * D^(2/3) * H^(1/3),
+# H = h + d the total drop distance, mu = tan(angle of repose). Measured
+# here: a steel ball (7800 kg/m^3, D = 24 mm, 6 grain diameters) let go
+# 3 mm over the highest grain under it with the speed of a fall from h
+# (H counts from the mean surface), on a poured 'sand' bed (a jittered
+# lattice settled 0.25 s) 8 cm x 8 cm, about 4 cm deep; d, below the mean
+# surface, at 0.12 s after release.
+
+BALL_R = 0.012
+RHO_B = 7800.0
+HEIGHTS = (0.01, 0.025, 0.05, 0.1)
+
+
+def ball_drop(heights=HEIGHTS, *, width=0.08, fill=0.068, seed=0, kinds=None):
+    """Penetration [m] of the ball for each drop height [m]: a list of
+    (h, H, d, final speed / impact speed), and the bed (solid fraction,
+    surface height, depth, grains)."""
+    import mujoco
+    from mjsoil.cosim.grain_coupler import GrainCoupling
+    if kinds is None:
+        kinds, _ = presets.get("sand")
+    ag = Agglomerate.bed(kinds, dims=3, extent=(-width / 2, width / 2) * 2,
+                         depth=fill, spacing=1.15, jitter=0.45, seed=seed)
+    ag.settle(0.25)
+    g = np.linspace(-width / 4, width / 4, 21)
+    X, Y = np.meshgrid(g, g)
+    surf = float(ag.height(X.ravel(), Y.ravel()).mean())
+    phi = float(ag.mass.sum() / kinds[0].density / (width * width * surf))
+    mass = RHO_B * 4.0 / 3.0 * math.pi * BALL_R ** 3
+    dt = 0.95 * ag.stable_dt(extra_stiffness=kinds[0].stiffness)
+    xml = f"""<mujoco><option timestep="{dt:.6g}" gravity="0 0 -9.81"/><worldbody>
+      <body name="ball" pos="0 0 0.1"><freejoint/>
+      <geom name="ball" type="sphere" size="{BALL_R}" mass="{mass}"/></body></worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    cp = GrainCoupling(m, d, ag)
+    out = []
+    gap = 0.003
+    for h in heights:
+        ag.reset()
+        cp.reset()
+        mujoco.mj_resetData(m, d)
+        v0 = math.sqrt(2.0 * 9.81 * h)
+        # let go just clear of the highest grain under the ball
+        rho2 = (ag.pos[:, 0] ** 2 + ag.pos[:, 1] ** 2)
+        reach = (BALL_R + ag.rad) ** 2
+        under = rho2 < reach
+        z0 = float((ag.pos[under, 2] + np.sqrt(reach[under] - rho2[under])).max()) + gap
+        d.qpos[:3] = [0.0, 0.0, z0]
+        d.qvel[2] = -v0
+        cp.step(int(round(0.12 / m.opt.timestep)))
+        pen = surf - (d.qpos[2] - BALL_R)
+        out.append((h, h + (z0 - BALL_R - surf) + pen, pen,
+                    float(np.linalg.norm(d.qvel[:3])) / v0, float(np.abs(ag.vel).max())))
+    return out, dict(solid_fraction=phi, surface=surf, grains=ag.n, rho_g=phi * kinds[0].density)
+
+
+def uehara_depth(H, mu, rho_g, D=2 * BALL_R, rho_b=RHO_B):
+    return 0.14 / mu * math.sqrt(rho_b / rho_g) * D ** (2.0 / 3.0) * H ** (1.0 / 3.0)
+
+
+#: angle of repose [deg] of the 'sand' preset as reported for issue #13 (its
+#: pile test lives on another branch; the grains' own friction angle is 32)
+REPOSE = 44.6
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=(
+    "measured: on the poured 'sand' bed (solid fraction 0.65) the ball rebounds: "
+    "penetration <= 2 mm at 0.12 s, above the surface for h = 1 cm and 10 cm, the ball "
+    "still moving at 0.2-0.4 of its impact speed; restitution 0.05 instead of 0.3 "
+    "changes nothing. The soft grains' jammed bed stores the impact elastically "
+    "(docs/agglomerates.md, 'Granular behaviour')"))
+def test_ball_drop_penetration_follows_the_granular_impact_law():
+    rows, bed = ball_drop()
+    h, H, pen, slow, vgrain = (np.array(c) for c in zip(*rows))
+    assert np.all(np.diff(pen) > 0)                       # deeper from higher
+    assert np.all(pen < bed["surface"] - BALL_R)          # the floor is not reached
+    assert np.all(slow < 0.05) and np.all(vgrain < 1.0)   # ball and grains come to rest
+    beta = np.polyfit(np.log(H), np.log(pen), 1)[0]
+    # Uehara's exponent 1/3 (their data collapse over H = 2 cm .. 1 m)
+    assert abs(beta - 1.0 / 3.0) < 0.1, beta
+    ratio = pen / np.array([uehara_depth(x, math.tan(math.radians(REPOSE)), bed["rho_g"])
+                            for x in H])
+    # the prefactor: the same order as the law's (soft grains: see docs)
+    assert np.all((ratio > 0.5) & (ratio < 2.5)), ratio
