@@ -278,7 +278,8 @@ class GrainCoupling:
     """Primitive geoms of ``(model, data)`` in contact with ``agglomerate``.
 
     ``geoms``: names or ids, or a name pattern, ``group`` geom group(s)
-    (default: every collidable primitive geom of a moving body). Contact law
+    (default: every primitive geom of a moving body; :func:`attach_grains`
+    passes only the collidable ones). Contact law
     (default: the agglomerate's first grain kind): normal thresholded
     collision of ``stiffness`` [N/m] and ``damping`` [N s/m] at the grain's
     radius from the geom's surface; tangential: ``tangential_stiffness``
@@ -300,7 +301,9 @@ class GrainCoupling:
             raise ValueError(f"agglomerate must be an Agglomerate, got {type(agglomerate).__name__}")
         check_integrator(model)
         self.model, self.data, self.soil = model, data, agglomerate
-        self.geoms = np.array(_geom_ids(model, geoms, group), np.int64)
+        # by default every primitive geom of a moving body, collidable in MuJoCo or not (a
+        # geom with contype = conaffinity = 0 may be meant to touch the grains only)
+        self.geoms = np.array(_geom_ids(model, "*" if geoms is None else geoms, group), np.int64)
         kind = agglomerate.kinds[0]
         self.k = v.positive("stiffness", kind.stiffness if stiffness is None else stiffness, "N/m")
         self.z = v.nonnegative("damping", kind.damping if damping is None else damping, "N s/m")
