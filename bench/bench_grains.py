@@ -76,10 +76,14 @@ def bench_coupled(width, reps):
     soil = mjsoil.attach(m, d, kind="grains", preset="sand", depth=0.02,
                          extent=(-width / 2, width / 2, -0.025, 0.025), dims=3)
     ag = soil.soil
-    # set the wheel on the bed, rolling forward at 0.1 m/s
-    d.qpos[2] = soil.report["surface"] + 0.02 + 0.0005
+    # set the wheel (radius 2 cm, axle along y) on the highest grains under it,
+    # rolling forward at 0.1 m/s
+    p, r = ag.pos, ag.rad
+    dx = p[:, 0] - d.qpos[0]
+    under = (np.abs(dx) < 0.02 + r) & (np.abs(p[:, 1]) < 0.01)
+    d.qpos[2] = float((p[under, 2] + np.sqrt((0.02 + r[under]) ** 2 - dx[under] ** 2)).max())
     d.qvel[0], d.qvel[4] = 0.1, 0.1 / 0.02
-    soil.step(200)                                 # compiled, in contact
+    soil.step(400)                                 # compiled, in contact
     n = 200
     t_all = _best(lambda: soil.step(n), reps) / n
     t_contact = _best(lambda: [soil.contact_forces() for _ in range(n)], reps) / n
