@@ -105,7 +105,7 @@ RHO_B = 7800.0
 HEIGHTS = (0.01, 0.025, 0.05, 0.1)
 
 
-def ball_drop(heights=HEIGHTS, *, width=0.08, fill=0.068, seed=0, kinds=None):
+def ball_drop(heights=HEIGHTS, *, width=0.08, fill=0.068, seed=0, kinds=None, contact=None):
     """Penetration [m] of the ball for each drop height [m]: a list of
     (h, H, d, final speed / impact speed), and the bed (solid fraction,
     surface height, depth, grains)."""
@@ -127,7 +127,7 @@ def ball_drop(heights=HEIGHTS, *, width=0.08, fill=0.068, seed=0, kinds=None):
       <geom name="ball" type="sphere" size="{BALL_R}" mass="{mass}"/></body></worldbody></mujoco>"""
     m = mujoco.MjModel.from_xml_string(xml)
     d = mujoco.MjData(m)
-    cp = GrainCoupling(m, d, ag)
+    cp = GrainCoupling(m, d, ag, **(contact or {}))
     out = []
     gap = 0.003
     for h in heights:
