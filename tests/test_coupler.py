@@ -61,10 +61,12 @@ def test_ball_sinks_settles_and_floor_is_replaced():
     m, d, soil = _ball(preset="dry_sand")
     assert soil.report["floor_disabled"] == ["floor"]
     zs = []
-    # 3.2 s: the dropped ball rings on the soil's elastic stiffness for ~2 s
-    # (within 6 % of its weight at 2 s, 1 % at 3 s) since the columns under it
-    # stay there (confined) instead of sliding out sideways, which damped it
-    for _ in range(8):
+    # 8 s: the dropped ball rings on the soil's elastic stiffness for ~4 s
+    # (within 6 % of its weight at 2 s, 1 % at 3.2 s, 0.01 % from 6 s on): the
+    # columns under it stay there (confined) instead of sliding out
+    # sideways, which damped it, and the anchors' damping is sized for the
+    # soil's masses, not for a 20 kg body on them
+    for _ in range(20):
         soil.step(200)
         zs.append(d.qpos[2])
     # sinks below the rest contact height (0.1 m) and settles

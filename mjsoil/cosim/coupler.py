@@ -29,7 +29,6 @@ is never stepped inside a MuJoCo callback).
 """
 from __future__ import annotations
 
-import fnmatch
 import math
 import time
 
@@ -52,6 +51,8 @@ from ..soil.carpet import Carpet, SoilDivergenceError, SAFETY, carpet_region
 from ..soil import bulldozing as _bulldozing
 # the contact passes' arrays never overlap either: compiled like the carpet's
 # kernel, without run-time overlap checks
+from ._model import check_integrator, point_velocity  # noqa: F401 (re-exported)
+from ._model import custom as _custom, select_geoms as _select_geoms
 from ..soil._carpet_kernel import _PIPELINE
 
 # The step's helpers are forceinline (LLVM inlines them into _soil_step): a
@@ -60,7 +61,6 @@ from ..soil._carpet_kernel import _PIPELINE
 
 _U = np.uint64        # unsigned grid indices: no negative-index wrap-around checks
 
-PRIMITIVES = (G.SPHERE, G.CAPSULE, G.ELLIPSOID, G.CYLINDER, G.BOX)
 #: contact stiffness per area, as a multiple of the soil's elastic k_vert (the
 #: presets' plastic law leaves room for its give: see soil.calibration)
 CONTACT_STIFFNESS_RATIO = _calibration.CONTACT_STIFFNESS_RATIO
@@ -543,20 +543,6 @@ def _deepest(grect, cgeom, uz, owner, out):
                     out[owner[g]] = -uz[j, i]
 
 
-@njit(inline="always")
-def point_velocity(cvel, subtree_com, b, r, px, py, pz):
-    """(linear velocity [m/s] at world point p, angular velocity [rad/s]) of
-    body ``b`` after ``mj_step1``: ``cvel`` is its spatial velocity (angular,
-    linear) about the centre of mass of its tree, ``subtree_com[r]`` (r: the
-    tree's root body)."""
-    wx, wy, wz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
-    rx = px - subtree_com[r, 0]
-    ry = py - subtree_com[r, 1]
-    rz = pz - subtree_com[r, 2]
-    return (cvel[b, 3] + wy * rz - wz * ry, cvel[b, 4] + wz * rx - wx * rz,
-            cvel[b, 5] + wx * ry - wy * rx, wx, wy, wz)
-
-
 @njit(forceinline=True)
 def _geom_state(gids, gbody, rootid, geom_xpos, geom_xmat, cvel, subtree_com,
                 gpos, gmat, gvel, gomg):
@@ -941,20 +927,6 @@ def _run_packed(n, do_step1, do_step2, a):
      user, bull) = _fields(a)
     return _run(n, do_step1, do_step2, step1, step2, mptr, dptr, clock, ts, cs, x, y, rest_top,
                 geo, mjd, work, par, ipar, acc, user, bull)
-
-
-def _custom(model, key):
-    """A ``<custom>`` text or numeric field of the model, or None."""
-    for i in range(model.ntext):
-        if mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_TEXT, i) == key:
-            adr = model.text_adr[i]
-            return bytes(model.text_data[adr:adr + model.text_size[i]]).split(b"\0")[0].decode()
-    for i in range(model.nnumeric):
-        if mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_NUMERIC, i) == key:
-            adr = model.numeric_adr[i]
-            vals = model.numeric_data[adr:adr + model.numeric_size[i]]
-            return float(vals[0]) if len(vals) == 1 else tuple(float(a) for a in vals)
-    return None
 
 
 class Timers:
@@ -1429,14 +1401,6 @@ class SoilCoupling:
         return self.carpet.height(x, y)
 
 
-def check_integrator(model) -> None:
-    """The soil's forces go in between ``mj_step1`` and ``mj_step2``: RK4,
-    which has no such split, is refused."""
-    if model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
-        raise ValueError("model.opt.integrator is RK4, which cannot be split into mj_step1/"
-                         "mj_step2 around the soil forces: use implicitfast, implicit or Euler")
-
-
 def _check_gravity(gvec) -> None:
     """The soil's weight, the normal load of its Mohr-Coulomb yield and the
     carpet's anchors all act along -z, so gravity must point straight down.
@@ -1475,26 +1439,6 @@ def _check_gravity(gvec) -> None:
 
 def p_gravity(model) -> float:
     return float(-model.opt.gravity[2])
-
-
-def _select_geoms(model, rule, group):
-    ids = []
-    for g in range(model.ngeom):
-        if model.geom_type[g] not in PRIMITIVES:
-            continue
-        b = model.geom_bodyid[g]
-        if b == 0 or model.body_weldid[b] == 0:
-            continue                         # static: part of the world
-        if model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0 and rule is None \
-                and group is None:
-            continue                         # visual only: touches nothing
-        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
-        if rule is not None and not fnmatch.fnmatch(name, rule):
-            continue
-        if group is not None and model.geom_group[g] not in np.atleast_1d(group):
-            continue
-        ids.append(g)
-    return ids
 
 
 def attach(model, data, preset=None, terrain=None, *, kind="carpet", grain_radius=None, depth=None,

@@ -16,7 +16,6 @@ stiffness: a too long ``model.opt.timestep`` is a ``ValueError``.
 """
 from __future__ import annotations
 
-import fnmatch
 import math
 
 import mujoco
@@ -29,24 +28,15 @@ from ..grains import Agglomerate
 from ..grains import presets as _gpresets
 from ..soil.carpet import MEMORY_FRACTION, physical_memory
 from ..soil.laws import threshold_collision
+from ._model import PRIMITIVES, check_integrator, point_velocity
+from ._model import custom as _custom, select_geoms as _select_geoms
 
-# ``coupler.attach`` dispatches here, so this module cannot import the coupler
-# (an import circle); the few MuJoCo-side helpers it shares are restated below.
-PRIMITIVES = (G.SPHERE, G.CAPSULE, G.ELLIPSOID, G.CYLINDER, G.BOX)
 
 #: bed settling time [s] before a grain bed is handed to the user
 SETTLE = 0.3
 #: default bed depth [m] and margin [m] around the geoms' footprint
 DEPTH = 0.03
 MARGIN = 0.05
-
-
-def check_integrator(model) -> None:
-    """The grains' forces go in between ``mj_step1`` and ``mj_step2``: RK4,
-    which has no such split, is refused."""
-    if model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
-        raise ValueError("model.opt.integrator is RK4, which cannot be split into mj_step1/"
-                         "mj_step2 around the soil forces: use implicitfast, implicit or Euler")
 
 
 def _check_gravity(gvec) -> float:
@@ -57,54 +47,6 @@ def _check_gravity(gvec) -> float:
         raise ValueError(f"model.opt.gravity = ({gx:.4g}, {gy:.4g}, {gz:.4g}) m/s^2 is invalid "
                          f"for a grain bed: it needs gravity along -z, (0, 0, -g) with g > 0")
     return g
-
-
-def _custom(model, key):
-    """A ``<custom>`` text or numeric field of the model, or None."""
-    for i in range(model.ntext):
-        if mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_TEXT, i) == key:
-            adr = model.text_adr[i]
-            return bytes(model.text_data[adr:adr + model.text_size[i]]).split(b"\0")[0].decode()
-    for i in range(model.nnumeric):
-        if mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_NUMERIC, i) == key:
-            adr = model.numeric_adr[i]
-            vals = model.numeric_data[adr:adr + model.numeric_size[i]]
-            return float(vals[0]) if len(vals) == 1 else tuple(float(a) for a in vals)
-    return None
-
-
-def _select_geoms(model, rule, group):
-    """Collidable primitive geoms of moving bodies, by name pattern and group."""
-    ids = []
-    for g in range(model.ngeom):
-        if int(model.geom_type[g]) not in PRIMITIVES:
-            continue
-        b = model.geom_bodyid[g]
-        if b == 0 or model.body_weldid[b] == 0:
-            continue                         # static: part of the world
-        if model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0 and rule is None \
-                and group is None:
-            continue                         # visual only: touches nothing
-        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
-        if rule is not None and not fnmatch.fnmatch(name, rule):
-            continue
-        if group is not None and model.geom_group[g] not in np.atleast_1d(group):
-            continue
-        ids.append(g)
-    return ids
-
-
-@njit(inline="always")
-def point_velocity(cvel, subtree_com, b, r, px, py, pz):
-    """Linear velocity [m/s] at world point p of body ``b`` after
-    ``mj_step1``: ``cvel`` its spatial velocity (angular, linear) about the
-    centre of mass of its tree, ``subtree_com[r]`` (r: the tree's root)."""
-    wx, wy, wz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
-    rx = px - subtree_com[r, 0]
-    ry = py - subtree_com[r, 1]
-    rz = pz - subtree_com[r, 2]
-    return (cvel[b, 3] + wy * rz - wz * ry, cvel[b, 4] + wz * rx - wx * rz,
-            cvel[b, 5] + wx * ry - wy * rx)
 
 
 @njit(**NO_REFCOUNT)
@@ -179,7 +121,7 @@ def geom_contacts(gtype, gsize, gbody, rootid, geom_xpos, geom_xmat, xipos, cvel
             nz = R[6] * mx + R[7] * my + R[8] * mz
             # the body's surface point nearest the grain, and its velocity
             cx, cy, cz = px - d * nx, py - d * ny, pz - d * nz
-            sx, sy, sz = point_velocity(cvel, subtree_com, b, r, cx, cy, cz)
+            sx, sy, sz, _, _, _ = point_velocity(cvel, subtree_com, b, r, cx, cy, cz)
             ux = vel[i, 0]
             uz = vel[i, dim - 1]
             uy = vel[i, 1] if dim == 3 else sy

@@ -11,7 +11,6 @@ cell size, so that results converge as the grid is refined.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 from dataclasses import dataclass

@@ -12,7 +12,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _validate as v
-from .._numba import njit
 from .carpet import Carpet
 
 #: plate contact stiffness per area, as a multiple of the soil's k_vert

@@ -660,7 +660,6 @@ def info(model: mujoco.MjModel) -> RoverInfo:
     for b in wb:
         j = _spin_joint(model, b)
         joints.append(j)
-        bname = _name(model, mujoco.mjtObj.mjOBJ_BODY, b)
         gs = []
         for sb in _subtree(model, b):
             for g in range(int(model.body_geomadr[sb]), int(model.body_geomadr[sb] + model.body_geomnum[sb])):
