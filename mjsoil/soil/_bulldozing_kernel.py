@@ -35,6 +35,12 @@ A_DISPLACED, A_KEPT, A_ERODED, A_WORK, A_DEBT = 0, 1, 2, 3, 4
 N_BACC = 5
 
 
+#: cells of sleeping soil around an active domain that the repose relaxation
+#: reaches (a berm of h slumps over h / (tan(repose) dx) cells: 18 mm at 28
+#: deg over 1.7 cells of 2 cm)
+RING = 3
+
+
 @njit(forceinline=True)
 def _add(u, E, px, py, hx, hy, nrm, top, j, i, a):
     """Add the vertical height ``a`` [m] of material (``a < 0`` takes it
@@ -209,21 +215,37 @@ def bulldoze_region(cs, rest_top, j0, j1, i0, i1, shadow, cgeom, bs):
                                            + tan_r * math.sqrt(ddx * ddx + ddy * ddy))
                         gwork[g] += w
                         bacc[A_WORK] += w
-    # --- 2. the free surface relaxes to the angle of repose
+    # --- 2. the free surface relaxes to the angle of repose, over the domain
+    # and a ring of RING cells of the sleeping soil around it: a berm at the
+    # domain's border slumps outward too (adding stress-free material to a
+    # sleeping node only shifts its rest level), else it stands as a cliff
     tan_r = bpar[B_TAN]
     lim_x = tan_r * bpar[B_DX]
     lim_y = tan_r * bpar[B_DY]
     has_y = bpar[B_DY] > 0.0
+    ra = RING if has_y else 0
+    ja = max(j0 - ra, 0); jb = min(j1 + ra, ny)
+    ia = max(i0 - RING, 0); ib = min(i1 + RING, nx)
+    for j in range(ja, jb):
+        for i in range(ia, ib):
+            if j0 <= j < j1 and i0 <= i < i1:
+                continue                        # the domain's levels are set above
+            st = 0.0
+            et = 0.0
+            for l in range(nl):
+                st += S[l, j, i]
+                et += E[l, j, i]
+            level[j, i] = rest_top[j, i] - (st + et) / nrm[2, j, i]
     moved = 0.0
     for _ in range(int(bpar[B_ITER])):
-        for j in range(j0, j1):
-            for i in range(i0, i1):
+        for j in range(ja, jb):
+            for i in range(ia, ib):
                 if not _free(ck, floor, top, j, i):
                     continue
-                if i + 1 < i1 and _free(ck, floor, top, j, i + 1):
+                if i + 1 < ib and _free(ck, floor, top, j, i + 1):
                     moved += _relax(cap, floor, u, S, E, px, py, hx, hy, nrm, top, added,
                                     level, shadow, j, i, j, i + 1, lim_x)
-                if has_y and j + 1 < j1 and _free(ck, floor, top, j + 1, i):
+                if has_y and j + 1 < jb and _free(ck, floor, top, j + 1, i):
                     moved += _relax(cap, floor, u, S, E, px, py, hx, hy, nrm, top, added,
                                     level, shadow, j, i, j + 1, i, lim_y)
     bacc[A_ERODED] += moved * area
