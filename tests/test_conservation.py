@@ -71,17 +71,19 @@ def _momentum_run(preset, steps=150, terr=None):
         return mass[0] * d.qvel[0:3] + mass[1] * d.qvel[6:9]
 
     p_soil0, pb = car.momentum(), p_bodies()
-    impulse = np.zeros(3)        # Σ dt (W_soil + F_ext + F_world − F_on_bodies)
+    impulse = np.zeros(3)        # Σ dt (W_soil + F_ext + F_world − (F_on_bodies − F_rock))
     scale = 0.0                  # Σ dt (|W_soil| + |F_ext| + |F_world| + |F_on_bodies|)
     worst_wrench = 0.0           # coupler's wrench vs the bodies' own momentum change
     for _ in range(steps):
         soil.step()
         assert soil.nrect == 1 and tuple(soil.rects[0]) == (0, cm.ny, 0, cm.nx)
         pb_new = p_bodies()
-        f_bodies = (pb_new - pb) / dt - w_bodies      # the soil's force on the bodies [N]
+        f_bodies = (pb_new - pb) / dt - w_bodies      # the ground's force on the bodies [N]
         pb = pb_new
         world = soil.world_force
-        impulse += dt * (w_soil + ext + world - f_bodies)
+        # the soil masses' share of it: less what the rock under a pushed-away
+        # soil put on the bodies directly (its reaction is the world's)
+        impulse += dt * (w_soil + ext + world - (f_bodies - soil.rock_force))
         scale += dt * (np.abs(w_soil) + np.abs(ext) + np.abs(world) + np.abs(f_bodies)).sum()
         wb = soil.wrench_body[:, :3].sum(axis=0)
         worst_wrench = max(worst_wrench, float(np.abs(wb - f_bodies).max())

@@ -72,8 +72,14 @@ ROCK_STIFFNESS = 1.0e8
 TANGENT_STIFFNESS_RATIO = 20.0
 #: the contact's tangential cap is ``mu f_n + c_a A``: the adhesion ``c_a``
 #: [Pa] is this multiple of the soil's cohesion (the soil stuck to a body's
-#: surface shears in the soil, at Mohr–Coulomb's ``c + σ tan φ``)
-CONTACT_ADHESION_RATIO = 1.0
+#: surface would shear in the soil, at Mohr–Coulomb's ``c + σ tan φ``). Off:
+#: the tangential force reaches the bodies explicitly, and a cap that does
+#: not shrink with the normal force let a light box touching cohesive soil
+#: gain energy (the fuzz: 95 J of soil kinetic energy from nowhere on the
+#: rigid preset, c = 46 kPa) and halved a spinning wheel's digging; at 1 it
+#: brings a lightly loaded wheel's torque on cohesive soil (snow) from
+#: -41..-68 % to within 20 % of Wong-Reece's
+CONTACT_ADHESION_RATIO = 0.0
 #: cells of soil integrated around the masses in contact: (fewest, most).
 #: Each side of a geom's active domain grows while the soil on it moves
 #: faster than WAKE_SPEED and shrinks back once it is at rest (see
@@ -270,7 +276,7 @@ def _contact_reaction(grect, gbody, xipos, x, y, rest_top, ux, uy, uz,
 @njit(forceinline=True)
 def _substratum_contact(grect, gtype, gsize, grb, gbody, gpos, gmat, gvel, gomg, xipos, x, y,
                         sub, sub_top, cgeom, uz, floor, area, kn, cn_visc, wrench_body,
-                        wrench_geom):
+                        wrench_geom, rock_force):
     """The rigid substratum holds the geoms where the soil above it has been
     pushed away. Each node of a geom's footprint has a point of rock, at the
     substratum's height ``sub`` [m] under it; where that point lies inside
@@ -280,7 +286,8 @@ def _substratum_contact(grect, gtype, gsize, grb, gbody, gpos, gmat, gvel, gomg,
     the geom's normal with the soil contact's law, ``kn A pen + c A
     v_pen`` [N] (``kn`` [Pa/m], ``c`` [Pa s/m], ``A`` the cell's area; a
     penalty of the signed distance, so conservative but for the damping).
-    Its reaction goes to the fixed world: no soil mass feels it.
+    Its reaction goes to the fixed world: no soil mass feels it
+    (``rock_force`` (3,) is added the total on the bodies [N]).
     ``sub_top`` [m]: the highest substratum, for a cheap test per geom.
     The rock is at least :data:`ROCK_STIFFNESS` stiff: a soft soil's own
     contact (snow: 2.9e6 Pa/m) would not hold a falling body."""
@@ -330,6 +337,7 @@ def _substratum_contact(grect, gtype, gsize, grb, gbody, gpos, gmat, gvel, gomg,
                 wrench_body[b, 3] += tx; wrench_body[b, 4] += ty; wrench_body[b, 5] += tz
                 wrench_geom[g, 0] += fx; wrench_geom[g, 1] += fy; wrench_geom[g, 2] += fz
                 wrench_geom[g, 3] += tx; wrench_geom[g, 4] += ty; wrench_geom[g, 5] += tz
+                rock_force[0] += fx; rock_force[1] += fy; rock_force[2] += fz
 
 
 @njit
@@ -614,6 +622,7 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
     cbox = work[17]
     gdom = work[19]
     sub = work[20]
+    rock_force = work[21]
     floor_top = cs[6][-1]
     dt = par[P_DT]; area = par[P_AREA]; kn = par[P_KN]; cn_visc = par[P_CN]
     kt = par[P_KT]; ct_visc = par[P_CT]; mu = par[P_MU]; adh = par[P_ADH]
@@ -644,6 +653,7 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
     for a in range(3):
         soil_force[a] = 0.0
         world_force[a] = 0.0
+        rock_force[a] = 0.0
     h = dt / substeps
     bad = -1
     nrect = 0
@@ -679,7 +689,7 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
                           cgeom, cn, fc, ft, dbest, wrench_body, wrench_geom, soil_force)
         _substratum_contact(grect, gtype, gsize, grb, gbody, gpos, gmat, gvel, gomg, xipos,
                             x, y, sub, par[P_SUBTOP], cgeom, uz, floor_top, area, kn, cn_visc,
-                            wrench_body, wrench_geom)
+                            wrench_body, wrench_geom, rock_force)
         t4 = _mjc.now(clock, ts)
         t_contact += (t2 - t1) + (t4 - t3)
         t_carpet += t3 - t2
@@ -692,6 +702,7 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
     _scale(wrench_geom, inv)
     for a in range(3):
         soil_force[a] *= inv
+        rock_force[a] *= inv
         world_force[a] *= inv
     for k in range(sb.shape[0]):
         for a in range(6):
@@ -1067,6 +1078,7 @@ class SoilCoupling:
         self._gdom = np.zeros((ng, 16), dtype=np.int64)    # each geom's active domain (_domains)
         #: (ny, nx) the rigid substratum's height [m], which holds the geoms too
         self._sub = np.ascontiguousarray(cm.substratum, dtype=np.float64)
+        self._rock_force = np.zeros(3)   # the substratum's force on the bodies [N]
         self._geo = (self.geom_ids, self.geom_body, np.ascontiguousarray(model.body_rootid,
                      dtype=np.int64), self.gtype, self.gsize, self.grb, self.gpos, self._gpos0,
                      self.gmat, self.gvel, self.gomg, self._soil_bodies)
@@ -1079,7 +1091,7 @@ class SoilCoupling:
                       self.ft, self.bias, self.wrench_body, self.wrench_geom, self.soil_force,
                       carpet.world_force, self._twist, self._last_wrench, self._body_work,
                       self._warn_seen, self._wsum, self._cbox, self._act_work, self._gdom,
-                      self._sub)
+                      self._sub, self._rock_force)
         self._par = np.array([dt, cm.cell_area, self.kn, self.cn_visc, self.kt, self.ct_visc,
                               self.mu, self.zmax_soil, self.work_limit, WAKE_SPEED,
                               self.adhesion, float(self._sub.max())])
@@ -1264,6 +1276,15 @@ class SoilCoupling:
         user's ``carpet.f_ext`` and the bodies' reaction it balances the
         soil's momentum: Δp = dt (W + F_ext + world_force - F_on_bodies)."""
         return self.carpet.world_force.copy()
+
+    @property
+    def rock_force(self) -> np.ndarray:
+        """(3,) force [N] of the rigid substratum on the bodies during the
+        last physics step (mean over its substeps): where the soil under a
+        body was pushed away, the rock holds it (its reaction is the fixed
+        world's, not the soil's). The bodies' soil wrench includes it:
+        ``wrench_body`` = the soil masses' forces + ``rock_force``."""
+        return self._rock_force.copy()
 
     @property
     def nrect(self) -> int:

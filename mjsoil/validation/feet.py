@@ -282,7 +282,10 @@ def run(preset, *, quick=False, progress=None):
     20-100 N (the loads below Terzaghi's bearing capacity), a capsule lying
     and standing, and the quadruped (on the sand presets); sinkage against
     Bekker's cap integral and every foot above the substratum. Returns
-    ``(checks, curves)``."""
+    ``(checks, curves)``; nothing for a preset without Bekker parameters
+    (``pulverulent``: no reference)."""
+    if presets.bekker(preset) is None:
+        return [], []
     p = presets.get(preset)
     say = progress or (lambda msg: None)
     checks, curves = [], []

@@ -308,11 +308,11 @@ def _soil_checks(group, case, preset, o: Run, rig: Rig, rim_speed):
 def run(preset, *, quick=False, progress=None):
     """The wheel suite on ``preset`` (a name with Bekker parameters):
     towed wheel, driven wheel against slip, grousers, multi-pass. Returns
-    ``(checks, curves)`` (see :mod:`mjsoil.validation`)."""
+    ``(checks, curves)`` (see :mod:`mjsoil.validation`); nothing for a
+    preset without Bekker parameters (``pulverulent``: no reference)."""
     bk = presets.bekker(preset)
     if bk is None:
-        raise ValueError(f"preset = {preset!r} is invalid: the wheel suite needs Bekker "
-                         f"parameters (valid: {', '.join(presets.BEKKER)})")
+        return [], []
     say = progress or (lambda msg: None)
     rig = rig_for(preset)
     W, D, b, r, V = rig.load, rig.diameter, rig.width, rig.radius, rig.speed
