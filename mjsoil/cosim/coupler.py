@@ -72,14 +72,15 @@ ROCK_STIFFNESS = 1.0e8
 TANGENT_STIFFNESS_RATIO = 20.0
 #: the contact's tangential cap is ``mu f_n + c_a A``: the adhesion ``c_a``
 #: [Pa] is this multiple of the soil's cohesion (the soil stuck to a body's
-#: surface would shear in the soil, at Mohr–Coulomb's ``c + σ tan φ``). Off:
-#: the tangential force reaches the bodies explicitly, and a cap that does
-#: not shrink with the normal force let a light box touching cohesive soil
-#: gain energy (the fuzz: 95 J of soil kinetic energy from nowhere on the
-#: rigid preset, c = 46 kPa) and halved a spinning wheel's digging; at 1 it
-#: brings a lightly loaded wheel's torque on cohesive soil (snow) from
-#: -41..-68 % to within 20 % of Wong-Reece's
-CONTACT_ADHESION_RATIO = 0.0
+#: surface shears in the soil, at Mohr–Coulomb's ``c + σ tan φ``). Without
+#: it a driven wheel on dry sand lacks the traction to roll (it spins in
+#: place) and a lightly loaded wheel's torque on cohesive soil is 41-68 %
+#: low against Wong–Reece (snow). Known cost: the cap does not shrink with
+#: the normal force, and the explicit tangential force then gives a light
+#: box barely touching stiff cohesive soil energy (the fuzz's strict xfail);
+#: mobilising it with the load instead (min(c_a A, mu f_n)) fixed that case
+#: but let another soil (pulverulent) gain energy and a braked rover skid.
+CONTACT_ADHESION_RATIO = 1.0
 #: cells of soil integrated around the masses in contact: (fewest, most).
 #: Each side of a geom's active domain grows while the soil on it moves
 #: faster than WAKE_SPEED and shrinks back once it is at rest (see

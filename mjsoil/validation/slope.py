@@ -222,7 +222,8 @@ def momentum_residual(p, steps=150):
         f_b = (new - pb) / dt - w_bodies
         pb = new
         wf = soil.world_force
-        imp += dt * (w_soil + ext + wf - f_b)
+        # the bodies' share from the soil masses: less the rock's direct hold
+        imp += dt * (w_soil + ext + wf - (f_b - soil.rock_force))
         scale += dt * float((np.abs(w_soil) + np.abs(ext) + np.abs(wf) + np.abs(f_b)).sum())
     return float(np.abs(car.momentum() - p0 - imp).max()), scale, soil.substeps
 
@@ -235,7 +236,7 @@ def _momentum_checks(name, p):
         sim, case = math.nan, f"two balls, 4 ms step [{str(e)[:60]}...]"
     return [Check("momentum balance", case, name, "residual / impulses [-]", sim, 0.0,
                   MOMENTUM_TOL, rel=False,
-                  reference="dp_soil = dt (W + F_ext + F_world(diag) - F_on_bodies(MuJoCo))")]
+                  reference="dp_soil = dt (W + F_ext + F_world(diag) - (F_on_bodies(MuJoCo) - F_rock))")]
 
 
 def run(preset, *, quick=False, progress=None):
