@@ -23,6 +23,7 @@ import pytest
 
 from mjsoil.cosim.coupler import attach
 from mjsoil.soil import presets, terrain
+from mjsoil.validation import slope
 
 #: two free balls: A starts pressed 3 mm into the soil, sliding sideways and
 #: spinning (tangential contact, stick-slip); B falls onto the soil from 4 cm
@@ -130,31 +131,14 @@ def test_soil_momentum_balance_on_rock_and_substratum():
 
 # --------------------------------------------------------------------------- sliding block
 def _block_on_slope(theta, mu, preset, depth, M=20.0, dt=0.001, T=0.5):
-    """A rigid box (0.2 x 0.2 x 0.04 m, ``M`` kg) on a dry-sand-like slope of
-    ``theta`` deg (``depth`` [m] of soil, 0 = rock at the surface), contact
-    friction ``mu``: settled 0.5 s held by an uphill push of exactly its
-    weight's downhill part, then released. Returns the distance slid
-    downhill in ``T`` s, the sideways drift [m], the soil's largest plastic
-    slip [m], and the coupling."""
-    xml = f"""<mujoco><option timestep="{dt}" integrator="implicitfast"/><worldbody>
-      <body name="b"><freejoint/><geom name="b" type="box" size="0.1 0.1 0.02" mass="{M}"/>
-      </body></worldbody></mujoco>"""
-    m = mujoco.MjModel.from_xml_string(xml)
-    d = mujoco.MjData(m)
-    a = math.radians(theta)
-    nrm = np.array([-math.sin(a), 0.0, math.cos(a)])
-    down = np.array([-math.cos(a), 0.0, -math.sin(a)])
-    d.qpos[:3] = 0.3 * np.array([math.cos(a), 0.0, math.sin(a)]) + 0.02 * nrm
-    d.qpos[3:7] = [math.cos(-a / 2), 0.0, math.sin(-a / 2), 0.0]
-    p = presets.get(preset).replace(contact_friction=mu)
-    soil = attach(m, d, preset=p, terrain=terrain.slope(theta, depth=depth),
-                  extent=(-0.7, 0.5, -0.2, 0.2), cell=0.02)
-    b = m.body("b").id
-    weight = M * -m.opt.gravity[2]
-    d.xfrc_applied[b, :3] = -weight * math.sin(a) * down
-    soil.step(int(0.5 / dt))
-    p0 = d.qpos[:3].copy()
-    d.xfrc_applied[b, :3] = 0.0
+    """The validation suite's block (:func:`mjsoil.validation.slope.block_rig`:
+    a 0.2 x 0.2 x 0.04 m box of ``M`` kg on a ``theta`` deg slope of
+    ``preset``, ``depth`` [m] of soil, 0 = rock at the surface, contact
+    friction ``mu``, settled 0.5 s under an uphill push of its weight's
+    downhill part), released. Returns the distance slid downhill in ``T`` s,
+    the sideways drift [m], the soil's largest plastic slip [m], and the
+    coupling."""
+    m, d, soil, p0, down = slope.block_rig(presets.get(preset), theta, mu, M, dt, depth)
     soil.step(int(round(T / dt)))
     return (float((d.qpos[:3] - p0) @ down), float(d.qpos[1] - p0[1]),
             float(soil.carpet.state.slip.max()), soil)
@@ -201,7 +185,6 @@ def test_validation_slope_suite_quick_on_dry_sand():
     and no slip, flows beyond it, the momentum balance closes to round-off.
     The sliding block is reported, and today misses (ploughing, see the
     xfail above): its check is there and fails."""
-    from mjsoil.validation import slope
     from mjsoil.validation.result import Check, Curve
     checks, curves = slope.run("dry_sand", quick=True, progress=lambda s: None)
     assert checks and all(isinstance(c, Check) for c in checks)

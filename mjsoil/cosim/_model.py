@@ -12,7 +12,8 @@ import numpy as np
 from .. import geometry as G
 from .._numba import njit
 
-__all__ = ["PRIMITIVES", "check_integrator", "custom", "select_geoms", "point_velocity"]
+__all__ = ["PRIMITIVES", "check_integrator", "custom", "select_geoms", "disable_floors",
+           "point_velocity"]
 
 #: the geom types the soil touches
 PRIMITIVES = (G.SPHERE, G.CAPSULE, G.ELLIPSOID, G.CYLINDER, G.BOX)
@@ -61,6 +62,20 @@ def custom(model, key):
             vals = model.numeric_data[adr:adr + model.numeric_size[i]]
             return float(vals[0]) if len(vals) == 1 else tuple(float(a) for a in vals)
     return None
+
+
+def disable_floors(model) -> list[str]:
+    """The soil is the ground: the world's planes and height fields stop
+    colliding (contype = conaffinity = 0). Returns their names."""
+    disabled = []
+    for g in range(model.ngeom):
+        if model.geom_bodyid[g] == 0 and int(model.geom_type[g]) in (
+                int(mujoco.mjtGeom.mjGEOM_PLANE), int(mujoco.mjtGeom.mjGEOM_HFIELD)):
+            if model.geom_contype[g] or model.geom_conaffinity[g]:
+                model.geom_contype[g] = 0
+                model.geom_conaffinity[g] = 0
+                disabled.append(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}")
+    return disabled
 
 
 @njit(inline="always")

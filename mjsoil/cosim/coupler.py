@@ -52,7 +52,7 @@ from ..soil import bulldozing as _bulldozing
 # the contact passes' arrays never overlap either: compiled like the carpet's
 # kernel, without run-time overlap checks
 from ._model import check_integrator, point_velocity  # noqa: F401 (re-exported)
-from ._model import custom as _custom, select_geoms as _select_geoms
+from ._model import custom as _custom, disable_floors, select_geoms as _select_geoms
 from ..soil._carpet_kernel import _PIPELINE
 
 # The step's helpers are forceinline (LLVM inlines them into _soil_step): a
@@ -1578,14 +1578,7 @@ def attach(model, data, preset=None, terrain=None, *, kind="carpet", grain_radiu
                     gravity=-gvec[2], dtype=dtype, extra_per_cell=BYTES_PER_CELL,
                     what="soil grid under the model")
     # the soil is the ground: world planes and height fields stop colliding
-    disabled = []
-    for g in range(model.ngeom):
-        if model.geom_bodyid[g] == 0 and int(model.geom_type[g]) in (
-                int(mujoco.mjtGeom.mjGEOM_PLANE), int(mujoco.mjtGeom.mjGEOM_HFIELD)):
-            if model.geom_contype[g] or model.geom_conaffinity[g]:
-                model.geom_contype[g] = 0
-                model.geom_conaffinity[g] = 0
-                disabled.append(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}")
+    disabled = disable_floors(model)
     report = dict(preset=params.name, terrain=terrain.name, cell=cell, dims=dims,
                   extent=carpet.model.extent, grid=(carpet.model.ny, carpet.model.nx),
                   soil_geoms=len(ids), floor_disabled=disabled)

@@ -29,7 +29,7 @@ from ..grains import presets as _gpresets
 from ..soil.carpet import MEMORY_FRACTION, physical_memory
 from ..soil.laws import threshold_collision
 from ._model import PRIMITIVES, check_integrator, point_velocity
-from ._model import custom as _custom, select_geoms as _select_geoms
+from ._model import custom as _custom, disable_floors, select_geoms as _select_geoms
 
 
 #: bed settling time [s] before a grain bed is handed to the user
@@ -419,14 +419,7 @@ def attach_grains(model, data, *, kind="grains", preset=None, grain_radius=None,
                          seed=seed, floor=-depth, gravity=g_down)
     soil = GrainCoupling(model, data, ag, geoms=ids, stiffness=contact_stiffness)
     ag.settle(SETTLE, dt=min(1e-3, 50 * ag.dt_stable))
-    disabled = []
-    for g in range(model.ngeom):
-        if model.geom_bodyid[g] == 0 and int(model.geom_type[g]) in (
-                int(mujoco.mjtGeom.mjGEOM_PLANE), int(mujoco.mjtGeom.mjGEOM_HFIELD)):
-            if model.geom_contype[g] or model.geom_conaffinity[g]:
-                model.geom_contype[g] = 0
-                model.geom_conaffinity[g] = 0
-                disabled.append(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}")
+    disabled = disable_floors(model)
     top = ag.pos[:, -1] + ag.rad
     soil.report.update(kind="grains", preset=preset, grains=ag.n, dims=dims,
                        extent=tuple(ext.tolist()), depth=depth,

@@ -112,12 +112,14 @@ def _slope_checks(name, p, quick):
     return checks, [curve]
 
 
-def block_slide(p, theta=BLOCK_THETA, mu=BLOCK_MU, mass=BLOCK_MASS, T=BLOCK_TIME,
-                dt=BLOCK_DT, depth=0.3, cell=0.02):
-    """A box (0.2 x 0.2 x 0.04 m, ``mass`` [kg]) on the soil ``p`` of a
-    ``theta`` [deg] slope (``depth`` [m]), contact friction ``mu``: held by an
-    uphill push equal to its weight's downhill part for 0.5 s, released,
-    ``T`` s watched. Returns times [s] and distances slid downhill [m]."""
+def block_rig(p, theta=BLOCK_THETA, mu=BLOCK_MU, mass=BLOCK_MASS, dt=BLOCK_DT, depth=0.3,
+              cell=0.02):
+    """A box (0.2 x 0.2 x 0.04 m, ``mass`` [kg]) on the soil ``p`` (a
+    :class:`SoilParams`) of a ``theta`` [deg] slope (``depth`` [m] of soil,
+    0 = rock at the surface), contact friction ``mu``: held 0.5 s by an
+    uphill push equal to its weight's downhill part, then released. Returns
+    ``(model, data, soil, p0, down)``: the box's position [m] at release and
+    the unit vector down the slope."""
     xml = f"""<mujoco><option timestep="{dt}" integrator="implicitfast"/><worldbody>
       <body name="b"><freejoint/><geom name="b" type="box" size="0.1 0.1 0.02" mass="{mass}"/>
       </body></worldbody></mujoco>"""
@@ -136,6 +138,14 @@ def block_slide(p, theta=BLOCK_THETA, mu=BLOCK_MU, mass=BLOCK_MASS, T=BLOCK_TIME
     soil.step(int(round(0.5 / dt)))
     p0 = d.qpos[:3].copy()
     d.xfrc_applied[b, :3] = 0.0
+    return m, d, soil, p0, down
+
+
+def block_slide(p, theta=BLOCK_THETA, mu=BLOCK_MU, mass=BLOCK_MASS, T=BLOCK_TIME,
+                dt=BLOCK_DT, depth=0.3, cell=0.02):
+    """:func:`block_rig` released and ``T`` s watched. Returns times [s] and
+    distances slid downhill [m]."""
+    m, d, soil, p0, down = block_rig(p, theta, mu, mass, dt, depth, cell)
     ts, ss = [], []
     every = max(1, int(round(0.01 / dt)))
     for k in range(int(round(T / dt)) // every):
