@@ -117,7 +117,7 @@ def _set_log_std(model, by_prefix: dict, names: list[str]) -> dict:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--task", default="traverse", help="traverse | climb (config train/configs/<task>.yaml)")
+    p.add_argument("--task", default="traverse", help="traverse | climb | dune (config train/configs/<task>.yaml)")
     p.add_argument("--algo", default="ppo", choices=C.ALGOS)
     p.add_argument("--config", default=None, help="another YAML config file")
     p.add_argument("--timesteps", type=int, default=None, help="override n_timesteps")
