@@ -308,13 +308,14 @@ class LooseSoilRoverEnv(gym.Env):
 
     def _headroom(self) -> float:
         """Extra height [m] of the visual height field for what randomisation
-        can draw: roughness, and a steeper slope than the task's default (its
-        rise over the bin's length, a quarter of it each way)."""
+        can draw: roughness, and a steeper slope than the task's own terrain
+        (its rise over the bin's length, a quarter of it each way)."""
         room = self.randomize.get("terrain_amplitude", (0.0, 0.0))[1]
         if "slope_angle" in self.randomize:
             length = self.goal_distance + self.task.behind + self.task.ahead
             hi = math.radians(self.randomize["slope_angle"][1])
-            lo = math.radians(min(self.randomize["slope_angle"][0], _tasks.DUNE_ANGLE))
+            base = self.task.terrain(0.0).params["angle_deg"]     # the probe soil's angle
+            lo = math.radians(min(self.randomize["slope_angle"][0], base))
             room = max(room, 0.25 * (math.tan(hi) - math.tan(lo)) * length)
         return room
 

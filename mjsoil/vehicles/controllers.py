@@ -202,12 +202,15 @@ class SlipControl(Controller):
         self.kp = _v.nonnegative("kp", kp, "N m s/rad")
         self._vel = np.zeros(6)
 
+    def _check(self, b):
+        # the driven wheels' indices in the rover's wheel list, once per model
+        self._driven = [k for k, a in enumerate(b.info.drive_actuator_ids) if a >= 0]
+
     def _speeds(self, model, data, b):
         """(v, ω r) of each driven wheel [m/s]."""
         inf = b.info
         v = np.empty(len(b.act))
-        driven = [k for k, a in enumerate(inf.drive_actuator_ids) if a >= 0]
-        for n, k in enumerate(driven):
+        for n, k in enumerate(self._driven):
             a = data.xaxis[inf.wheel_joint_ids[k]]
             f = np.cross(a, (0.0, 0.0, 1.0))
             nf = np.linalg.norm(f)
