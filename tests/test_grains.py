@@ -157,6 +157,33 @@ def test_laws_are_the_papers_profiles():
 
 
 @pytest.mark.parametrize("dims", [2, 3])
+@pytest.mark.parametrize("preset", ["agglomerate_2b", "agglomerate_3"])
+def test_one_law_kernel_equals_general_kernel_bitwise(preset, dims):
+    """The vectorised one-law kernel (blocks of 64 pairs, branches as selects)
+    gives the general kernel's forces to the bit, on a cloud with pairs at
+    all distances (inside the hard core, in the wells, out of reach) and a
+    pair count that is not a multiple of the block; and the NumPy reference's
+    to round-off."""
+    ag, pos, vel = _jumbled(preset, dims, n_side=9)
+    assert len(ag.kinds) == 1 and ag.kt[0] == 0.0
+    ag.rebuild_pairs(pos)
+    n_p = ag._npairs
+    assert n_p % K.BLOCK != 0
+    d = np.linalg.norm(pos[ag._pairs[:n_p, 1]] - pos[ag._pairs[:n_p, 0]], axis=1)
+    assert (d < ag.prof_d[0, 1]).any() and (d >= ag.reach).any()
+    general = np.zeros_like(pos)
+    K.pair_forces(pos, vel, ag.typ, ag._pairs, n_p, ag.ptab, ag.law, ag.prof_d, ag.prof_f,
+                  ag.kcol, ag.zn, ag.mu, ag.gt, ag.kt, np.zeros((len(ag._pairs), dims)), 1e-4,
+                  general, np.zeros(3), np.zeros(3), np.zeros(3))
+    one = np.zeros_like(pos)
+    K.pair_forces_one_law(pos, vel, ag._pairs, n_p, ag.law, ag.prof_d, ag.prof_f, ag.kcol,
+                          ag.zn, ag.mu, ag.gt, np.zeros(K.BLOCK_SCRATCH), one)
+    assert np.array_equal(one, general)
+    ref = _pair_forces_ref(ag, pos, vel, {}, 1e-4)
+    np.testing.assert_allclose(one, ref, rtol=1e-10, atol=1e-12 * np.abs(ref).max())
+
+
+@pytest.mark.parametrize("dims", [2, 3])
 def test_cell_list_equals_brute_force(dims):
     n = 400
     pos = RNG.uniform(-0.01, 0.11, (n, dims))     # some grains outside the box

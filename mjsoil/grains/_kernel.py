@@ -130,41 +130,128 @@ def carry_history(old_pairs, old_n, old_hist, n, new_pairs, new_n, new_hist):
 
 
 @njit(inline="always")
-def _pair(q, dist, ddot, law, prof_d, prof_f, kcol, zn):
-    """Normal force [N] of pair law ``q`` at distance ``dist`` [m] and
-    opening speed ``ddot`` [m/s]; > 0 pushes the pair apart."""
-    if law[q] == 0:
-        return threshold_collision(kcol[q], zn[q], prof_d[q, prof_d.shape[1] - 1], dist, ddot)
-    return piecewise_linear(prof_d[q], prof_f[q], dist) - zn[q] * ddot
+def _profile(dist, force, d):
+    """:func:`mjsoil.soil.laws.piecewise_linear` with the same arithmetic but
+    the segment found by counting the breakpoints below ``d`` (compare-and-add,
+    no branch to mispredict when a grain sits at a breakpoint such as the rest
+    distance). ``d`` is below the breaking threshold ``dist[-1]``."""
+    m = dist.shape[0]
+    if d <= dist[0]:
+        slope = (force[1] - force[0]) / (dist[1] - dist[0])
+        return force[0] + slope * (d - dist[0])
+    s = 0
+    for k in range(1, m - 1):
+        s += 1 if d >= dist[k] else 0
+    t = (d - dist[s]) / (dist[s + 1] - dist[s])
+    return force[s] + t * (force[s + 1] - force[s])
 
 
 @njit(inline="always")
-def _stick(kt, gt, mu, f, h, dim, vt, nv, xi, out):
-    """Elasto-plastic tangential spring: the stretch ``xi`` [m], turned into
-    the current tangent plane (normal ``nv``), grows by ``vt h`` (``vt`` the
-    tangential sliding speed [m/s]); ``out = kt xi + gt vt`` [N], and where
-    it exceeds Coulomb's cap ``mu f`` it slips: ``out`` is scaled to the cap
-    and ``xi`` set back to match it. Out of compression (``f <= 0``) the
-    contact lets go: ``xi = 0``."""
+def _stick(kt, gt, mu, f, h, vx, vy, vz, nx, ny, nz, hist, p, dim):
+    """Elasto-plastic tangential spring: the stretch ``xi = hist[p]`` [m],
+    turned into the current tangent plane (normal ``n``), grows by ``vt h``
+    (``vt`` the tangential sliding speed [m/s]); the force is ``kt xi + gt vt``
+    [N], and where it exceeds Coulomb's cap ``mu f`` it slips: the force is
+    scaled to the cap and ``xi`` set back to match it. Out of compression
+    (``f <= 0``) the contact lets go: ``xi = 0``. Returns the force; in 2D
+    (``dim == 2``) the y components are zero and ``hist`` holds (x, z)."""
+    z_ = dim - 1
     if f <= 0.0:
-        for a in range(dim):
-            xi[a] = 0.0
-            out[a] = 0.0
-        return
-    xn = 0.0
-    for a in range(dim):
-        xn += xi[a] * nv[a]
-    ft2 = 0.0
-    for a in range(dim):
-        xi[a] += h * vt[a] - xn * nv[a]
-        out[a] = kt * xi[a] + gt * vt[a]
-        ft2 += out[a] * out[a]
+        hist[p, 0] = 0.0
+        hist[p, z_] = 0.0
+        if dim == 3:
+            hist[p, 1] = 0.0
+        return 0.0, 0.0, 0.0
+    xx = hist[p, 0]
+    xy = hist[p, 1] if dim == 3 else 0.0
+    xz = hist[p, z_]
+    xn = xx * nx + xy * ny + xz * nz
+    xx += h * vx - xn * nx
+    xy += h * vy - xn * ny
+    xz += h * vz - xn * nz
+    ox = kt * xx + gt * vx
+    oy = kt * xy + gt * vy
+    oz = kt * xz + gt * vz
+    ft2 = ox * ox + oy * oy + oz * oz
     cap = mu * f
     if ft2 > cap * cap:
         s = cap / math.sqrt(ft2)
-        for a in range(dim):
-            out[a] *= s
-            xi[a] = (out[a] - gt * vt[a]) / kt
+        ox *= s
+        oy *= s
+        oz *= s
+        xx = (ox - gt * vx) / kt
+        xy = (oy - gt * vy) / kt
+        xz = (oz - gt * vz) / kt
+    hist[p, 0] = xx
+    hist[p, z_] = xz
+    if dim == 3:
+        hist[p, 1] = xy
+    return ox, oy, oz
+
+
+@njit(inline="always")
+def _pair_loop(pos, vel, typ, pairs, npairs, ptab, law, prof_d, prof_f, kcol, zn,
+               mu, gt, kt, hist, h, force):
+    """The body of :func:`pair_forces`, inlined into :func:`advance`. Each
+    pair's vectors are held in three scalars (y = 0 in 2D, which adds exact
+    zeros and leaves the 2D arithmetic as it was), so nothing goes through
+    memory but the grains' arrays."""
+    dim = pos.shape[1]
+    z_ = dim - 1
+    last = prof_d.shape[1] - 1
+    for p in range(npairs):
+        i = pairs[p, 0]
+        j = pairs[p, 1]
+        q = ptab[typ[i], typ[j]]
+        nx = pos[j, 0] - pos[i, 0]
+        ny = pos[j, 1] - pos[i, 1] if dim == 3 else 0.0
+        nz = pos[j, z_] - pos[i, z_]
+        d2 = nx * nx + ny * ny + nz * nz
+        reach = prof_d[q, last]
+        if d2 >= reach * reach or d2 == 0.0:
+            hist[p, 0] = 0.0
+            hist[p, z_] = 0.0
+            if dim == 3:
+                hist[p, 1] = 0.0
+            continue
+        dist = math.sqrt(d2)
+        nx /= dist
+        ny /= dist
+        nz /= dist
+        vx = vel[j, 0] - vel[i, 0]
+        vy = vel[j, 1] - vel[i, 1] if dim == 3 else 0.0
+        vz = vel[j, z_] - vel[i, z_]
+        ddot = vx * nx + vy * ny + vz * nz
+        if law[q] == 0:
+            f = threshold_collision(kcol[q], zn[q], reach, dist, ddot)
+        else:
+            f = _profile(prof_d[q], prof_f[q], dist) - zn[q] * ddot
+        # tangential: sliding of j relative to i drags i along and j back
+        vx -= ddot * nx
+        vy -= ddot * ny
+        vz -= ddot * nz
+        if kt[q] > 0.0:
+            tx, ty, tz = _stick(kt[q], gt[q], mu[q], f, h, vx, vy, vz, nx, ny, nz, hist, p, dim)
+        else:
+            # viscous, capped at Coulomb's mu f (zero out of compression); written
+            # with min/max rather than branches, the same numbers
+            vt2 = vx * vx + vy * vy + vz * vz
+            vt = math.sqrt(vt2)
+            ft = min(gt[q] * vt, mu[q] * max(f, 0.0))
+            r = ft / vt if vt2 > 0.0 else 0.0
+            tx = r * vx
+            ty = r * vy
+            tz = r * vz
+        fx = -f * nx + tx      # force on i
+        fz = -f * nz + tz
+        force[i, 0] += fx
+        force[j, 0] -= fx
+        if dim == 3:
+            fy = -f * ny + ty
+            force[i, 1] += fy
+            force[j, 1] -= fy
+        force[i, z_] += fz
+        force[j, z_] -= fz
 
 
 @njit(**NO_REFCOUNT)
@@ -174,51 +261,142 @@ def pair_forces(pos, vel, typ, pairs, npairs, ptab, law, prof_d, prof_f, kcol, z
     ``force`` (n, dim) [N]; each pair's two forces are exactly opposite.
     ``hist`` (>= npairs, dim) [m]: the tangential stretch of each pair, advanced
     by a step of ``h`` [s] where ``kt > 0``. ``dv``, ``nv``, ``tv`` (3,) are
-    scratch."""
-    dim = pos.shape[1]
-    last = prof_d.shape[1] - 1
-    for p in range(npairs):
-        i = pairs[p, 0]
-        j = pairs[p, 1]
-        q = ptab[typ[i], typ[j]]
-        d2 = 0.0
-        for a in range(dim):
-            nv[a] = pos[j, a] - pos[i, a]
-            d2 += nv[a] * nv[a]
-        reach = prof_d[q, last]
-        if d2 >= reach * reach or d2 == 0.0:
-            for a in range(dim):
-                hist[p, a] = 0.0
-            continue
-        dist = math.sqrt(d2)
-        ddot = 0.0
-        for a in range(dim):
-            nv[a] /= dist
-            dv[a] = vel[j, a] - vel[i, a]
-            ddot += dv[a] * nv[a]
-        f = _pair(q, dist, ddot, law, prof_d, prof_f, kcol, zn)
-        # tangential: sliding of j relative to i drags i along and j back
-        vt2 = 0.0
-        for a in range(dim):
-            dv[a] -= ddot * nv[a]
-            vt2 += dv[a] * dv[a]
-        if kt[q] > 0.0:
-            _stick(kt[q], gt[q], mu[q], f, h, dim, dv, nv, hist[p], tv)
+    unused (kept for the callers)."""
+    _pair_loop(pos, vel, typ, pairs, npairs, ptab, law, prof_d, prof_f, kcol, zn,
+               mu, gt, kt, hist, h, force)
+
+
+#: pairs per block of :func:`pair_forces_one_law` (its scratch is ``BLOCK_SCRATCH`` floats)
+BLOCK = 64
+BLOCK_SCRATCH = 9 * BLOCK
+
+
+@njit(inline="always")
+def _one_law_block(buf, collision, reach, kcol, zn, mu, gt, d0, d1, d2, d3, d4, d5,
+                   f0, f1, f2, f3, f4, f5, f6):
+    """The forces of one block of :data:`BLOCK` pairs under one law, from the
+    separations ``buf[0:3 B]`` [m] and relative velocities ``buf[3 B:6 B]``
+    [m/s] (x, y, z rows) into ``buf[6 B:9 B]`` [N] (the force on the first
+    grain). The law's constants are scalars and every branch of
+    :func:`_pair_loop` is a select here (the profile's segment picked by
+    comparisons with the breakpoints ``d0``..``d5``, ``reach`` the last), so
+    LLVM vectorises the loop; the arithmetic is :func:`_pair_loop`'s,
+    operation for operation, hence the same bits. A pair out of reach gets
+    exactly zero."""
+    slope0 = (f1 - f0) / (d1 - d0)
+    for k in range(BLOCK):
+        nx = buf[k]
+        ny = buf[BLOCK + k]
+        nz = buf[2 * BLOCK + k]
+        vx = buf[3 * BLOCK + k]
+        vy = buf[4 * BLOCK + k]
+        vz = buf[5 * BLOCK + k]
+        d2_ = nx * nx + ny * ny + nz * nz
+        live = d2_ < reach * reach and d2_ != 0.0
+        dist = math.sqrt(d2_)
+        nx /= dist
+        ny /= dist
+        nz /= dist
+        ddot = vx * nx + vy * ny + vz * nz
+        if collision:
+            f = kcol * (reach - dist) - zn * ddot
+            f = f if f > 0.0 else 0.0
         else:
-            ft_over_vt = 0.0
-            if f > 0.0 and vt2 > 0.0 and gt[q] > 0.0:
-                vt = math.sqrt(vt2)
-                ft = gt[q] * vt
-                cap = mu[q] * f
-                if ft > cap:
-                    ft = cap
-                ft_over_vt = ft / vt
-            for a in range(dim):
-                tv[a] = ft_over_vt * dv[a]
-        for a in range(dim):
-            fa = -f * nv[a] + tv[a]      # force on i
-            force[i, a] += fa
-            force[j, a] -= fa
+            a_d = d0
+            b_d = d1
+            a_f = f0
+            b_f = f1
+            c = dist >= d1
+            a_d = d1 if c else a_d
+            b_d = d2 if c else b_d
+            a_f = f1 if c else a_f
+            b_f = f2 if c else b_f
+            c = dist >= d2
+            a_d = d2 if c else a_d
+            b_d = d3 if c else b_d
+            a_f = f2 if c else a_f
+            b_f = f3 if c else b_f
+            c = dist >= d3
+            a_d = d3 if c else a_d
+            b_d = d4 if c else b_d
+            a_f = f3 if c else a_f
+            b_f = f4 if c else b_f
+            c = dist >= d4
+            a_d = d4 if c else a_d
+            b_d = d5 if c else b_d
+            a_f = f4 if c else a_f
+            b_f = f5 if c else b_f
+            c = dist >= d5
+            a_d = d5 if c else a_d
+            b_d = reach if c else b_d
+            a_f = f5 if c else a_f
+            b_f = f6 if c else b_f
+            t = (dist - a_d) / (b_d - a_d)
+            inner = a_f + t * (b_f - a_f)
+            core = f0 + slope0 * (dist - d0)          # the hard core, below d0
+            f = (core if dist <= d0 else inner) - zn * ddot
+        vx -= ddot * nx
+        vy -= ddot * ny
+        vz -= ddot * nz
+        vt2 = vx * vx + vy * vy + vz * vz
+        vt = math.sqrt(vt2)
+        ft = min(gt * vt, mu * max(f, 0.0))
+        r = ft / vt if vt2 > 0.0 else 0.0
+        fx = -f * nx + r * vx
+        fy = -f * ny + r * vy
+        fz = -f * nz + r * vz
+        buf[6 * BLOCK + k] = fx if live else 0.0
+        buf[7 * BLOCK + k] = fy if live else 0.0
+        buf[8 * BLOCK + k] = fz if live else 0.0
+
+
+@njit(**NO_REFCOUNT)
+def pair_forces_one_law(pos, vel, pairs, npairs, law, prof_d, prof_f, kcol, zn, mu, gt,
+                        buf, force):
+    """:func:`pair_forces` where every pair follows law 0 of the tables (one
+    grain kind) and the tangential law is history-free (``kt[0] = 0``): the
+    same forces to the bit, in blocks of :data:`BLOCK` pairs gathered into
+    ``buf`` (``BLOCK_SCRATCH`` floats), computed by the vectorised
+    :func:`_one_law_block` and scattered back in the pairs' order (so each
+    grain sums its forces in the same order as :func:`pair_forces`). The
+    profile must have 7 breakpoints (:data:`mjsoil.grains.params.N_BREAKPOINTS`)."""
+    dim = pos.shape[1]
+    z_ = dim - 1
+    d0, d1, d2, d3 = prof_d[0, 0], prof_d[0, 1], prof_d[0, 2], prof_d[0, 3]
+    d4, d5, reach = prof_d[0, 4], prof_d[0, 5], prof_d[0, 6]
+    f0, f1, f2, f3 = prof_f[0, 0], prof_f[0, 1], prof_f[0, 2], prof_f[0, 3]
+    f4, f5, f6 = prof_f[0, 4], prof_f[0, 5], prof_f[0, 6]
+    collision = law[0] == 0
+    for s in range(0, npairs, BLOCK):
+        nb = min(BLOCK, npairs - s)
+        for k in range(BLOCK):
+            if k < nb:
+                i = pairs[s + k, 0]
+                j = pairs[s + k, 1]
+                buf[k] = pos[j, 0] - pos[i, 0]
+                buf[BLOCK + k] = pos[j, 1] - pos[i, 1] if dim == 3 else 0.0
+                buf[2 * BLOCK + k] = pos[j, z_] - pos[i, z_]
+                buf[3 * BLOCK + k] = vel[j, 0] - vel[i, 0]
+                buf[4 * BLOCK + k] = vel[j, 1] - vel[i, 1] if dim == 3 else 0.0
+                buf[5 * BLOCK + k] = vel[j, z_] - vel[i, z_]
+            else:                             # padding: a pair out of reach
+                for r in range(6):
+                    buf[r * BLOCK + k] = 0.0
+        _one_law_block(buf, collision, reach, kcol[0], zn[0], mu[0], gt[0],
+                       d0, d1, d2, d3, d4, d5, f0, f1, f2, f3, f4, f5, f6)
+        for k in range(nb):
+            i = pairs[s + k, 0]
+            j = pairs[s + k, 1]
+            fx = buf[6 * BLOCK + k]
+            fz = buf[8 * BLOCK + k]
+            force[i, 0] += fx
+            force[j, 0] -= fx
+            if dim == 3:
+                fy = buf[7 * BLOCK + k]
+                force[i, 1] += fy
+                force[j, 1] -= fy
+            force[i, z_] += fz
+            force[j, z_] -= fz
 
 
 @njit(**NO_REFCOUNT)
@@ -234,6 +412,14 @@ def wall_forces(pos, vel, rad, typ, lo, hi, kw, zw, muw, gtw, ktw, whist, h, for
     n, dim = pos.shape
     for i in range(n):
         t = typ[i]
+        if ktw[t] == 0.0:
+            # most grains touch no wall: one test for all of them (without the
+            # tangential spring there is no stretch to reset either)
+            far = pos[i, dim - 1] - lo[dim - 1] >= rad[i]
+            for a in range(dim - 1):
+                far = far and pos[i, a] - lo[a] >= rad[i] and hi[a] - pos[i, a] >= rad[i]
+            if far:
+                continue
         for a in range(dim):
             for side in range(2):
                 if side == 1 and a == dim - 1:
@@ -248,25 +434,37 @@ def wall_forces(pos, vel, rad, typ, lo, hi, kw, zw, muw, gtw, ktw, whist, h, for
                     sgn = -1.0
                 w = 2 * a + side
                 if gap >= rad[i]:
-                    for b in range(dim):
-                        whist[i, w, b] = 0.0
+                    if ktw[t] > 0.0:          # (without the spring the stretch stays 0)
+                        for b in range(dim):
+                            whist[i, w, b] = 0.0
                     continue
                 f = threshold_collision(kw[t], zw[t], rad[i], gap, gdot)
                 if f <= 0.0:
-                    for b in range(dim):
-                        whist[i, w, b] = 0.0
+                    if ktw[t] > 0.0:
+                        for b in range(dim):
+                            whist[i, w, b] = 0.0
                     continue
                 force[i, a] += sgn * f
                 reaction[a] -= sgn * f
                 if ktw[t] > 0.0:
                     # the wall is still: the sliding is the grain's own velocity, against it
-                    for b in range(dim):
-                        dv[b] = 0.0 if b == a else -vel[i, b]
-                        nv[b] = sgn if b == a else 0.0
-                    _stick(ktw[t], gtw[t], muw[t], f, h, dim, dv, nv, whist[i, w], tv)
-                    for b in range(dim):
-                        force[i, b] += tv[b]
-                        reaction[b] -= tv[b]
+                    # (components x, y, z; y = 0 in 2D, axis a the wall's normal)
+                    ax = 0 if a == 0 else (2 if a == dim - 1 else 1)
+                    vx = 0.0 if ax == 0 else -vel[i, 0]
+                    vy = 0.0 if (ax == 1 or dim == 2) else -vel[i, 1]
+                    vz = 0.0 if ax == 2 else -vel[i, dim - 1]
+                    nx = sgn if ax == 0 else 0.0
+                    ny = sgn if ax == 1 else 0.0
+                    nz = sgn if ax == 2 else 0.0
+                    tx, ty, tz = _stick(ktw[t], gtw[t], muw[t], f, h, vx, vy, vz, nx, ny, nz,
+                                        whist[i], w, dim)
+                    force[i, 0] += tx
+                    reaction[0] -= tx
+                    if dim == 3:
+                        force[i, 1] += ty
+                        reaction[1] -= ty
+                    force[i, dim - 1] += tz
+                    reaction[dim - 1] -= tz
                     continue
                 vt2 = 0.0
                 for b in range(dim):
@@ -287,7 +485,7 @@ def wall_forces(pos, vel, rad, typ, lo, hi, kw, zw, muw, gtw, ktw, whist, h, for
 @njit(**NO_REFCOUNT)
 def advance(h, nsub, pos, vel, rad, inv_mass, typ, gravity, f_ext, pairs, npairs,
             ptab, law, prof_d, prof_f, kcol, zn, mu, gt, kt, hist, lo, hi, kw, zw, muw, gtw,
-            ktw, whist, ref_pos, half_skin, v_max, force, reaction, done, dv, nv, tv):
+            ktw, whist, ref_pos, half_skin, v_max, force, reaction, done, buf):
     """Up to ``nsub`` symplectic-Euler steps of ``h`` [s]: forces at the
     current positions (pairs, walls, ``f_ext`` [N], gravity ``gravity``
     [m/s^2] on the last axis), then ``v += h F/m`` and ``x += h v``.
@@ -297,21 +495,29 @@ def advance(h, nsub, pos, vel, rad, inv_mass, typ, gravity, f_ext, pairs, npairs
     since the list is exact only that far; returns the index of a grain faster
     than ``v_max`` [m/s] or non-finite (diverged), else :data:`OK`.
     ``done[0]`` counts the steps taken; ``reaction`` sums the walls'
-    reaction over them [N s / h]; ``force`` (n, dim), ``dv``, ``nv``, ``tv``
-    (3,) are scratch.
+    reaction over them [N s / h]; ``force`` (n, dim) and ``buf``
+    (:data:`BLOCK_SCRATCH`,) are scratch. One grain kind with the history-free
+    tangential law (the agglomerates 2b and 3) takes the vectorised
+    :func:`pair_forces_one_law`, any other :func:`pair_forces`: the same
+    forces to the bit.
     """
     n, dim = pos.shape
     hs2 = half_skin * half_skin
     v2max = v_max * v_max
+    one_law = ptab.size == 1 and kt[0] == 0.0 and prof_d.shape[1] == 7
     for s in range(nsub):
         for i in range(n):
             for a in range(dim):
                 force[i, a] = f_ext[i, a]
             force[i, dim - 1] -= gravity / inv_mass[i]
-        pair_forces(pos, vel, typ, pairs, npairs, ptab, law, prof_d, prof_f, kcol, zn,
-                    mu, gt, kt, hist, h, force, dv, nv, tv)
+        if one_law:
+            pair_forces_one_law(pos, vel, pairs, npairs, law, prof_d, prof_f, kcol, zn, mu,
+                                gt, buf, force)
+        else:
+            pair_forces(pos, vel, typ, pairs, npairs, ptab, law, prof_d, prof_f, kcol, zn,
+                        mu, gt, kt, hist, h, force, buf, buf, buf)
         wall_forces(pos, vel, rad, typ, lo, hi, kw, zw, muw, gtw, ktw, whist, h, force,
-                    reaction, dv, nv, tv)
+                    reaction, buf, buf, buf)
         moved = False
         for i in range(n):
             v2 = 0.0

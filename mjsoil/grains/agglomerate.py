@@ -130,9 +130,7 @@ class Agglomerate:
         self.wall_force = np.zeros(dim)
         self._force = np.zeros_like(self.pos)
         self._ref = self.pos.copy()
-        self._dv = np.zeros(3)
-        self._nv = np.zeros(3)
-        self._tv = np.zeros(3)
+        self._buf = np.zeros(K.BLOCK_SCRATCH)
         self._pristine = None
         self.rebuild()
         self._pristine = self.snapshot()
@@ -274,7 +272,7 @@ class Agglomerate:
                             self.kcol, self.zn, self.mu, self.gt, self.kt, self._hist,
                             self.lo, self.hi, self.kw, self.zw, self.muw, self.gtw, self.ktw,
                             self._whist, self._ref, 0.5 * self.skin, V_DIVERGED,
-                            self._force, reaction, done, self._dv, self._nv, self._tv)
+                            self._force, reaction, done, self._buf)
             if bad >= 0:
                 self._diverged(bad, h)
             if bad == K.REBUILD:
