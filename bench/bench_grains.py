@@ -1,11 +1,23 @@
 """Agglomerate step cost per grain, beside the memory floor (not a test).
 
 For a settled bed of the one-minimum agglomerate (preset ``agglomerate_2b``)
-in 2D and 3D at a few thousand grains, and the cohesionless ``sand``: time per
-grain per substep of :meth:`Agglomerate.step` (neighbour-list rebuilds
-included), the pairs per grain, the time to copy the state arrays (positions
-and velocities) once — the memory floor, a step must at least read and write
-them — and their ratio, all measured in the same run, best of several.
+in 3D at over 30 000 grains (issue #13's target: at most 60 ns per
+grain-step on one core; LAMMPS' GRANULAR package, Hooke with history, 33 600
+grains, ran at 89 ns on this machine), in 2D, and of the cohesionless
+``sand``: time per grain per substep of :meth:`Agglomerate.step`
+(neighbour-list rebuilds included), the pairs per grain, the time to copy the
+state arrays (positions and velocities) once — the memory floor, a step must
+at least read and write them — and their ratio, all measured in the same run,
+best of several. Times are the CPU time of this thread
+(``time.thread_time``), so that other processes on a shared machine do not
+count; on a busy machine they still slow it (caches), so compare figures of
+one run.
+
+For the 3D agglomerate the parts are timed alone in the same run: the pair
+forces through the general kernel (:func:`~mjsoil.grains._kernel.pair_forces`)
+and through the vectorised one-law kernel that the step uses for it
+(:func:`~mjsoil.grains._kernel.pair_forces_one_law`, the same bits), the
+walls, and one neighbour-list rebuild.
 
 Then the cost of a coupled physics step (``mjsoil.attach(kind="grains")``,
 a cylinder wheel rolling on a 3D sand bed): the whole
@@ -27,26 +39,37 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 from mjsoil.grains import Agglomerate  # noqa: E402
+from mjsoil.grains import _kernel as K  # noqa: E402
 from mjsoil.grains.presets import get  # noqa: E402
 
 
 def _best(f, reps):
     best = math.inf
     for _ in range(reps):
-        t = time.perf_counter()
+        t = time.thread_time()
         f()
-        best = min(best, time.perf_counter() - t)
+        best = min(best, time.thread_time() - t)
     return best
 
 
-def bench(preset, dims, width, depth, reps, dt):
+def bench(preset, dims, width, depth, reps, dt, parts=False):
     kinds, fr = get(preset)
     ext = (0.0, width) if dims == 2 else (0.0, width, 0.0, width)
     ag = Agglomerate.bed(kinds, fractions=fr, dims=dims, extent=ext, depth=depth, seed=0)
     ag.settle(0.1)
     sub = int(math.ceil(dt / (0.9 * ag.dt_stable)))
     ag.step(dt)                                   # compiled and warm
+    rebuilds = [0]
+    rebuild = ag.rebuild
+
+    def counted():
+        rebuilds[0] += 1
+        rebuild()
+    ag.rebuild = counted
     t_step = _best(lambda: ag.step(dt), reps) / sub
+    steps = (reps + 1) * sub
+    ag.step(dt)
+    del ag.rebuild
     pos, vel = ag.pos, ag.vel
     p2, v2 = pos.copy(), vel.copy()
 
@@ -58,7 +81,30 @@ def bench(preset, dims, width, depth, reps, dt):
     ns_copy = t_copy / ag.n * 1e9
     print(f"{preset:15s} {dims}D {ag.n:6d} grains  {ag._npairs / ag.n:4.2f} pairs/grain  "
           f"h = {ag.dt_stable * 0.9:.3g} s  step {ns:7.1f} ns/grain  copy {ns_copy:6.2f} ns/grain  "
-          f"ratio {ns / ns_copy:6.0f}")
+          f"ratio {ns / ns_copy:6.0f}  ({rebuilds[0]} rebuilds in {steps} steps)")
+    if not parts:
+        return ns
+    f, s3, n = np.zeros_like(ag.pos), np.zeros(3), 10
+    hist = np.zeros_like(ag._hist)
+    a = (ag.pos, ag.vel)
+    t_gen = _best(lambda: [K.pair_forces(*a, ag.typ, ag._pairs, ag._npairs, ag.ptab, ag.law,
+                                         ag.prof_d, ag.prof_f, ag.kcol, ag.zn, ag.mu, ag.gt,
+                                         ag.kt, hist, 1e-5, f, s3, s3, s3)
+                           for _ in range(n)], reps) / n
+    t_one = _best(lambda: [K.pair_forces_one_law(*a, ag._pairs, ag._npairs, ag.law, ag.prof_d,
+                                                 ag.prof_f, ag.kcol, ag.zn, ag.mu, ag.gt,
+                                                 ag._buf, f) for _ in range(n)], reps) / n
+    t_wall = _best(lambda: [K.wall_forces(*a, ag.rad, ag.typ, ag.lo, ag.hi, ag.kw, ag.zw,
+                                          ag.muw, ag.gtw, ag.ktw, ag._whist, 1e-5, f,
+                                          np.zeros(dims), s3, s3, s3) for _ in range(n)],
+                   reps) / n
+    t_reb = _best(ag.rebuild, reps)
+    g = 1e9 / ag.n
+    print(f"  parts alone: pair forces {t_gen * g:6.1f} ns/grain (general kernel), "
+          f"{t_one * g:6.1f} (one-law kernel, used by the step); walls {t_wall * g:5.1f}; "
+          f"integration and the rest {ns - (t_one + t_wall) * g:5.1f}; "
+          f"one rebuild {t_reb * g:5.0f} ns/grain")
+    return ns
 
 
 WHEEL = """<mujoco><option timestep="{dt}" gravity="0 0 -9.81"/>
@@ -107,10 +153,14 @@ def main():
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
     reps = 3 if a.quick else 5
-    print("serial numba, one core; step = one symplectic-Euler substep incl. rebuilds")
+    print("serial numba, one core; step = one symplectic-Euler substep incl. rebuilds; "
+          "CPU time of this thread, best of several")
+    ns = bench("agglomerate_2b", 3, 0.24, 0.03, reps, 2e-3, parts=True)
+    print(f"  target (issue #13): <= 60 ns/grain-step at >= 30 000 grains in 3D "
+          f"(LAMMPS GRANULAR: 89 ns on this machine): {'met' if ns <= 60 else 'not met'}")
+    bench("sand", 3, 0.12 if a.quick else 0.24, 0.03, reps, 2e-3)
     bench("agglomerate_2b", 2, 0.3, 0.05, reps, 5e-3)
     bench("sand", 2, 0.3, 0.05, reps, 5e-3)
-    bench("agglomerate_2b", 3, 0.06 if a.quick else 0.08, 0.03, reps, 5e-3)
     bench_coupled(0.07 if a.quick else 0.12, reps)
 
 

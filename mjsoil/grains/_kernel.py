@@ -359,6 +359,8 @@ def pair_forces_one_law(pos, vel, pairs, npairs, law, prof_d, prof_f, kcol, zn, 
     ``buf`` (``BLOCK_SCRATCH`` floats), computed by the vectorised
     :func:`_one_law_block` and scattered back in the pairs' order (so each
     grain sums its forces in the same order as :func:`pair_forces`). The
+    pairs must be grouped by their first grain in increasing order, second
+    grain above the first (as :func:`cell_pairs` lists them). The
     profile must have 7 breakpoints (:data:`mjsoil.grains.params.N_BREAKPOINTS`)."""
     dim = pos.shape[1]
     z_ = dim - 1
@@ -367,18 +369,39 @@ def pair_forces_one_law(pos, vel, pairs, npairs, law, prof_d, prof_f, kcol, zn, 
     f0, f1, f2, f3 = prof_f[0, 0], prof_f[0, 1], prof_f[0, 2], prof_f[0, 3]
     f4, f5, f6 = prof_f[0, 4], prof_f[0, 5], prof_f[0, 6]
     collision = law[0] == 0
+    if npairs == 0:
+        return
+    # the pairs come grouped by their first grain i, in increasing order, each
+    # with j > i (:func:`cell_pairs`): grain i's position and velocity are read
+    # once per group and its force summed in registers, written back when the
+    # group ends (grain i gets no force as a second grain meanwhile, so the sum
+    # runs in the same order as in :func:`pair_forces`)
+    gi = -1
+    px = py = pz = ux = uy = uz = 0.0
+    ci = pairs[0, 0]
+    ax = force[ci, 0]
+    ay = force[ci, 1] if dim == 3 else 0.0
+    az = force[ci, z_]
     for s in range(0, npairs, BLOCK):
         nb = min(BLOCK, npairs - s)
         for k in range(BLOCK):
             if k < nb:
                 i = pairs[s + k, 0]
                 j = pairs[s + k, 1]
-                buf[k] = pos[j, 0] - pos[i, 0]
-                buf[BLOCK + k] = pos[j, 1] - pos[i, 1] if dim == 3 else 0.0
-                buf[2 * BLOCK + k] = pos[j, z_] - pos[i, z_]
-                buf[3 * BLOCK + k] = vel[j, 0] - vel[i, 0]
-                buf[4 * BLOCK + k] = vel[j, 1] - vel[i, 1] if dim == 3 else 0.0
-                buf[5 * BLOCK + k] = vel[j, z_] - vel[i, z_]
+                if i != gi:
+                    gi = i
+                    px = pos[i, 0]
+                    py = pos[i, 1] if dim == 3 else 0.0
+                    pz = pos[i, z_]
+                    ux = vel[i, 0]
+                    uy = vel[i, 1] if dim == 3 else 0.0
+                    uz = vel[i, z_]
+                buf[k] = pos[j, 0] - px
+                buf[BLOCK + k] = pos[j, 1] - py if dim == 3 else 0.0
+                buf[2 * BLOCK + k] = pos[j, z_] - pz
+                buf[3 * BLOCK + k] = vel[j, 0] - ux
+                buf[4 * BLOCK + k] = vel[j, 1] - uy if dim == 3 else 0.0
+                buf[5 * BLOCK + k] = vel[j, z_] - uz
             else:                             # padding: a pair out of reach
                 for r in range(6):
                     buf[r * BLOCK + k] = 0.0
@@ -387,16 +410,29 @@ def pair_forces_one_law(pos, vel, pairs, npairs, law, prof_d, prof_f, kcol, zn, 
         for k in range(nb):
             i = pairs[s + k, 0]
             j = pairs[s + k, 1]
+            if i != ci:
+                force[ci, 0] = ax
+                if dim == 3:
+                    force[ci, 1] = ay
+                force[ci, z_] = az
+                ci = i
+                ax = force[i, 0]
+                ay = force[i, 1] if dim == 3 else 0.0
+                az = force[i, z_]
             fx = buf[6 * BLOCK + k]
             fz = buf[8 * BLOCK + k]
-            force[i, 0] += fx
+            ax += fx
             force[j, 0] -= fx
             if dim == 3:
                 fy = buf[7 * BLOCK + k]
-                force[i, 1] += fy
+                ay += fy
                 force[j, 1] -= fy
-            force[i, z_] += fz
+            az += fz
             force[j, z_] -= fz
+    force[ci, 0] = ax
+    if dim == 3:
+        force[ci, 1] = ay
+    force[ci, z_] = az
 
 
 @njit(**NO_REFCOUNT)
@@ -505,11 +541,11 @@ def advance(h, nsub, pos, vel, rad, inv_mass, typ, gravity, f_ext, pairs, npairs
     hs2 = half_skin * half_skin
     v2max = v_max * v_max
     one_law = ptab.size == 1 and kt[0] == 0.0 and prof_d.shape[1] == 7
+    for i in range(n):
+        for a in range(dim):
+            force[i, a] = f_ext[i, a]
+        force[i, dim - 1] -= gravity / inv_mass[i]
     for s in range(nsub):
-        for i in range(n):
-            for a in range(dim):
-                force[i, a] = f_ext[i, a]
-            force[i, dim - 1] -= gravity / inv_mass[i]
         if one_law:
             pair_forces_one_law(pos, vel, pairs, npairs, law, prof_d, prof_f, kcol, zn, mu,
                                 gt, buf, force)
@@ -528,6 +564,8 @@ def advance(h, nsub, pos, vel, rad, inv_mass, typ, gravity, f_ext, pairs, npairs
                 v2 += vel[i, a] * vel[i, a]
                 dx = pos[i, a] - ref_pos[i, a]
                 m2 += dx * dx
+                force[i, a] = f_ext[i, a]     # the next substep's, in the same pass
+            force[i, dim - 1] -= gravity / inv_mass[i]
             if not v2 <= v2max:           # also catches nan
                 done[0] += s + 1
                 return i
