@@ -158,12 +158,13 @@ def test_laws_are_the_papers_profiles():
 
 @pytest.mark.parametrize("dims", [2, 3])
 @pytest.mark.parametrize("preset", ["agglomerate_2b", "agglomerate_3"])
-def test_one_law_kernel_equals_general_kernel_bitwise(preset, dims):
-    """The vectorised one-law kernel (blocks of 64 pairs, branches as selects)
-    gives the general kernel's forces to the bit, on a cloud with pairs at
-    all distances (inside the hard core, in the wells, out of reach) and a
-    pair count that is not a multiple of the block; and the NumPy reference's
-    to round-off."""
+def test_one_law_kernel_equals_general_kernel(preset, dims):
+    """The vectorised one-law kernel (blocks of 64 pairs, branches as selects,
+    1/dist and the profile's slopes instead of three and one divisions) gives
+    the general kernel's forces to round-off, on a cloud with pairs at all
+    distances (in the hard core, in the wells, out of reach: exactly zero
+    there) and a pair count that is not a multiple of the block; and the NumPy
+    reference's."""
     ag, pos, vel = _jumbled(preset, dims, n_side=9)
     assert len(ag.kinds) == 1 and ag.kt[0] == 0.0
     ag.rebuild_pairs(pos)
@@ -178,7 +179,11 @@ def test_one_law_kernel_equals_general_kernel_bitwise(preset, dims):
     one = np.zeros_like(pos)
     K.pair_forces_one_law(pos, vel, ag._pairs, n_p, ag.law, ag.prof_d, ag.prof_f, ag.kcol,
                           ag.zn, ag.mu, ag.gt, np.zeros(K.BLOCK_SCRATCH), one)
-    assert np.array_equal(one, general)
+    scale = np.abs(general).max()
+    np.testing.assert_allclose(one, general, rtol=1e-13, atol=1e-14 * scale)
+    # a grain whose every pair is out of reach gets exactly nothing
+    lonely = np.setdiff1d(np.arange(len(pos)), ag._pairs[:n_p][d < ag.reach].ravel())
+    assert np.all(one[lonely] == 0.0)
     ref = _pair_forces_ref(ag, pos, vel, {}, 1e-4)
     np.testing.assert_allclose(one, ref, rtol=1e-10, atol=1e-12 * np.abs(ref).max())
 

@@ -273,17 +273,19 @@ BLOCK_SCRATCH = 9 * BLOCK
 
 @njit(inline="always")
 def _one_law_block(buf, collision, reach, kcol, zn, mu, gt, d0, d1, d2, d3, d4, d5,
-                   f0, f1, f2, f3, f4, f5, f6):
+                   f0, f1, f2, f3, f4, f5, s0, s1, s2, s3, s4, s5):
     """The forces of one block of :data:`BLOCK` pairs under one law, from the
     separations ``buf[0:3 B]`` [m] and relative velocities ``buf[3 B:6 B]``
     [m/s] (x, y, z rows) into ``buf[6 B:9 B]`` [N] (the force on the first
-    grain). The law's constants are scalars and every branch of
+    grain). The law's constants are scalars: breakpoints ``d0``..``d5`` [m]
+    (``reach`` the last), forces ``f0``..``f5`` [N] there, ``s0``..``s5``
+    [N/m] the slope of the segment that starts there. Every branch of
     :func:`_pair_loop` is a select here (the profile's segment picked by
-    comparisons with the breakpoints ``d0``..``d5``, ``reach`` the last), so
-    LLVM vectorises the loop; the arithmetic is :func:`_pair_loop`'s,
-    operation for operation, hence the same bits. A pair out of reach gets
-    exactly zero."""
-    slope0 = (f1 - f0) / (d1 - d0)
+    comparisons with the breakpoints), so LLVM vectorises the loop; and the
+    divider, the bottleneck, does two operations a pair instead of five: the
+    unit vector is the separation times ``1/dist`` and the profile a slope
+    times a distance. Same law as :func:`_pair_loop` to round-off (a few
+    ulp). A pair out of reach gets exactly zero."""
     for k in range(BLOCK):
         nx = buf[k]
         ny = buf[BLOCK + k]
@@ -294,47 +296,38 @@ def _one_law_block(buf, collision, reach, kcol, zn, mu, gt, d0, d1, d2, d3, d4, 
         d2_ = nx * nx + ny * ny + nz * nz
         live = d2_ < reach * reach and d2_ != 0.0
         dist = math.sqrt(d2_)
-        nx /= dist
-        ny /= dist
-        nz /= dist
+        inv = 1.0 / dist
+        nx *= inv
+        ny *= inv
+        nz *= inv
         ddot = vx * nx + vy * ny + vz * nz
         if collision:
             f = kcol * (reach - dist) - zn * ddot
             f = f if f > 0.0 else 0.0
         else:
-            a_d = d0
-            b_d = d1
-            a_f = f0
-            b_f = f1
+            # the segment [a_d, next breakpoint) holding dist; below d0 the
+            # first segment's slope goes on (the hard core)
             c = dist >= d1
-            a_d = d1 if c else a_d
-            b_d = d2 if c else b_d
-            a_f = f1 if c else a_f
-            b_f = f2 if c else b_f
+            a_d = d1 if c else d0
+            a_f = f1 if c else f0
+            a_s = s1 if c else s0
             c = dist >= d2
             a_d = d2 if c else a_d
-            b_d = d3 if c else b_d
             a_f = f2 if c else a_f
-            b_f = f3 if c else b_f
+            a_s = s2 if c else a_s
             c = dist >= d3
             a_d = d3 if c else a_d
-            b_d = d4 if c else b_d
             a_f = f3 if c else a_f
-            b_f = f4 if c else b_f
+            a_s = s3 if c else a_s
             c = dist >= d4
             a_d = d4 if c else a_d
-            b_d = d5 if c else b_d
             a_f = f4 if c else a_f
-            b_f = f5 if c else b_f
+            a_s = s4 if c else a_s
             c = dist >= d5
             a_d = d5 if c else a_d
-            b_d = reach if c else b_d
             a_f = f5 if c else a_f
-            b_f = f6 if c else b_f
-            t = (dist - a_d) / (b_d - a_d)
-            inner = a_f + t * (b_f - a_f)
-            core = f0 + slope0 * (dist - d0)          # the hard core, below d0
-            f = (core if dist <= d0 else inner) - zn * ddot
+            a_s = s5 if c else a_s
+            f = a_f + a_s * (dist - a_d) - zn * ddot
         vx -= ddot * nx
         vy -= ddot * ny
         vz -= ddot * nz
@@ -350,12 +343,19 @@ def _one_law_block(buf, collision, reach, kcol, zn, mu, gt, d0, d1, d2, d3, d4, 
         buf[8 * BLOCK + k] = fz if live else 0.0
 
 
+@njit(inline="always")
+def _slope(prof_d, prof_f, s):
+    """Slope [N/m] of segment ``s`` of law 0's profile (0 where it has no length)."""
+    w = prof_d[0, s + 1] - prof_d[0, s]
+    return (prof_f[0, s + 1] - prof_f[0, s]) / w if w > 0.0 else 0.0
+
+
 @njit(**NO_REFCOUNT)
 def pair_forces_one_law(pos, vel, pairs, npairs, law, prof_d, prof_f, kcol, zn, mu, gt,
                         buf, force):
     """:func:`pair_forces` where every pair follows law 0 of the tables (one
     grain kind) and the tangential law is history-free (``kt[0] = 0``): the
-    same forces to the bit, in blocks of :data:`BLOCK` pairs gathered into
+    same forces to round-off, in blocks of :data:`BLOCK` pairs gathered into
     ``buf`` (``BLOCK_SCRATCH`` floats), computed by the vectorised
     :func:`_one_law_block` and scattered back in the pairs' order (so each
     grain sums its forces in the same order as :func:`pair_forces`). The
@@ -367,7 +367,9 @@ def pair_forces_one_law(pos, vel, pairs, npairs, law, prof_d, prof_f, kcol, zn, 
     d0, d1, d2, d3 = prof_d[0, 0], prof_d[0, 1], prof_d[0, 2], prof_d[0, 3]
     d4, d5, reach = prof_d[0, 4], prof_d[0, 5], prof_d[0, 6]
     f0, f1, f2, f3 = prof_f[0, 0], prof_f[0, 1], prof_f[0, 2], prof_f[0, 3]
-    f4, f5, f6 = prof_f[0, 4], prof_f[0, 5], prof_f[0, 6]
+    f4, f5 = prof_f[0, 4], prof_f[0, 5]
+    s0, s1, s2 = _slope(prof_d, prof_f, 0), _slope(prof_d, prof_f, 1), _slope(prof_d, prof_f, 2)
+    s3, s4, s5 = _slope(prof_d, prof_f, 3), _slope(prof_d, prof_f, 4), _slope(prof_d, prof_f, 5)
     collision = law[0] == 0
     if npairs == 0:
         return
@@ -406,7 +408,7 @@ def pair_forces_one_law(pos, vel, pairs, npairs, law, prof_d, prof_f, kcol, zn, 
                 for r in range(6):
                     buf[r * BLOCK + k] = 0.0
         _one_law_block(buf, collision, reach, kcol[0], zn[0], mu[0], gt[0],
-                       d0, d1, d2, d3, d4, d5, f0, f1, f2, f3, f4, f5, f6)
+                       d0, d1, d2, d3, d4, d5, f0, f1, f2, f3, f4, f5, s0, s1, s2, s3, s4, s5)
         for k in range(nb):
             i = pairs[s + k, 0]
             j = pairs[s + k, 1]
@@ -451,10 +453,10 @@ def wall_forces(pos, vel, rad, typ, lo, hi, kw, zw, muw, gtw, ktw, whist, h, for
         if ktw[t] == 0.0:
             # most grains touch no wall: one test for all of them (without the
             # tangential spring there is no stretch to reset either)
-            far = pos[i, dim - 1] - lo[dim - 1] >= rad[i]
+            gap = pos[i, dim - 1] - lo[dim - 1]
             for a in range(dim - 1):
-                far = far and pos[i, a] - lo[a] >= rad[i] and hi[a] - pos[i, a] >= rad[i]
-            if far:
+                gap = min(gap, pos[i, a] - lo[a], hi[a] - pos[i, a])
+            if gap >= rad[i]:
                 continue
         for a in range(dim):
             for side in range(2):
@@ -535,7 +537,7 @@ def advance(h, nsub, pos, vel, rad, inv_mass, typ, gravity, f_ext, pairs, npairs
     (:data:`BLOCK_SCRATCH`,) are scratch. One grain kind with the history-free
     tangential law (the agglomerates 2b and 3) takes the vectorised
     :func:`pair_forces_one_law`, any other :func:`pair_forces`: the same
-    forces to the bit.
+    forces to round-off.
     """
     n, dim = pos.shape
     hs2 = half_skin * half_skin

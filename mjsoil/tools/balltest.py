@@ -1,9 +1,10 @@
 """The ball experiment of the paper's §4.2: a MuJoCo ball loaded on each
 agglomerate, its penetration and its recovery when the load is removed.
 
-A 2D bed (grains in the x–z plane) of each preset is settled once; for each
-load the ball (a MuJoCo sphere on x/z slides and a y hinge, MuJoCo gravity
-off) starts resting on the surface and is pushed down by a force, the
+A bed of each preset is settled once, 2D (grains in the x–z plane, the ball
+a MuJoCo sphere on x/z slides and a y hinge) or 3D (a square bed, the ball
+on a free joint); MuJoCo gravity is off. For each load the ball starts
+resting on the surface and is pushed down by a force, the
 "weight", that ramps up quasi-statically, holds, ramps back to zero and stays
 off (a dead load dropped on a plastic medium would go about twice as deep).
 Measured:
@@ -19,6 +20,9 @@ Measured:
 Regimes: *sinking* if the ball went in deeper than its own diameter (it goes
 through; the run stops there), else *elastic* if the recovery is at least :data:`ELASTIC_RECOVERY`,
 else *plastic* (a permanent dent).
+
+The report goes into ``agglomerates.md`` between the markers of its own
+block (:func:`update_doc`): the hand-written text around it stays.
 """
 from __future__ import annotations
 
@@ -36,9 +40,14 @@ PAPER = {"agglomerate_2b": ("low", "average"), "agglomerate_2c": ("high", "low")
          "agglomerate_3": ("average", "high")}
 #: recovery above which a load is called elastic
 ELASTIC_RECOVERY = 0.8
-#: ball radius [m], bed width and depth [m]
+#: ball radius [m], bed width and depth [m] (2D)
 BALL_RADIUS = 0.012
 WIDTH, DEPTH = 0.16, 0.05
+#: the 3D bed: a square WIDTH3 on a side [m], DEPTH3 deep [m] (2.5 ball
+#: diameters across, 1.5 deep: the walls are felt at the deepest loads)
+WIDTH3, DEPTH3 = 0.06, 0.035
+#: default loads [N]: 2D (on a one-grain slab) and 3D (a ball on a bed)
+LOADS = {2: (0.01, 2.0, 13), 3: (0.3, 30.0, 5)}
 #: settling time of a fresh bed [s] (the mixed bed of Fig. 2c rearranges for ~0.6 s)
 SETTLE = 0.8
 #: phases [s]: load ramp, hold, unload ramp, rest
@@ -47,51 +56,72 @@ PHASES = (0.25, 0.15, 0.1, 0.15)
 _MJCF = """
 <mujoco>
   <option timestep="{dt}" gravity="0 0 0" integrator="implicitfast"/>
+  <visual><global offwidth="{w}" offheight="{h}"/></visual>
   <worldbody>
-    <body name="ball" pos="{x} 0 {z}">
-      <joint name="bx" type="slide" axis="1 0 0"/>
-      <joint name="bz" type="slide" axis="0 0 1"/>
-      <joint name="by" type="hinge" axis="0 1 0"/>
-      <geom name="ball" type="sphere" size="{r}" mass="{m}" contype="0" conaffinity="0"/>
+    <light pos="0 -0.3 0.5" dir="0 0.5 -1"/>
+    <body name="ball" pos="{x} {y} {z}">
+      {joints}
+      <geom name="ball" type="sphere" size="{r}" mass="{m}" contype="0" conaffinity="0"
+            rgba="0.75 0.2 0.15 1"/>
     </body>
   </worldbody>
 </mujoco>
 """
+_JOINTS = {2: """<joint name="bx" type="slide" axis="1 0 0"/>
+      <joint name="bz" type="slide" axis="0 0 1"/>
+      <joint name="by" type="hinge" axis="0 1 0"/>""", 3: """<freejoint name="ball"/>"""}
 
 
-def settled_bed(preset: str, seed: int = 0) -> Agglomerate:
+def settled_bed(preset: str, seed: int = 0, dims: int = 2) -> Agglomerate:
     kinds, fr = _get(preset)
-    ag = Agglomerate.bed(kinds, fractions=fr, dims=2, extent=(0.0, WIDTH), depth=DEPTH, seed=seed)
+    ext = (0.0, WIDTH) if dims == 2 else (0.0, WIDTH3, 0.0, WIDTH3)
+    ag = Agglomerate.bed(kinds, fractions=fr, dims=dims, extent=ext,
+                         depth=DEPTH if dims == 2 else DEPTH3, seed=seed)
     ag.settle(SETTLE)
     return ag
 
 
-def ball_rest_height(ag: Agglomerate, x: float) -> float:
-    """Height [m] at which the bottom of the ball, put down at ``x`` [m],
-    would rest on the bed: the highest grain surface under the ball's
-    circle, ``max h(x') - R + sqrt(R^2 - (x' - x)^2)``."""
-    xs = x + BALL_RADIUS * np.linspace(-0.95, 0.95, 39)
-    lift = BALL_RADIUS - np.sqrt(BALL_RADIUS ** 2 - (xs - x) ** 2)
-    return float((ag.height(xs) - lift).max())
+def _centre(ag: Agglomerate):
+    """The middle of the bed's top: ``(x, y)`` [m] (y = 0 in 2D)."""
+    return 0.5 * (ag.lo[0] + ag.hi[0]), (0.5 * (ag.lo[1] + ag.hi[1]) if ag.dims == 3 else 0.0)
 
 
-def _ball_model(ag: Agglomerate, x: float, z: float):
+def ball_rest_height(ag: Agglomerate, x: float, y: float = 0.0) -> float:
+    """Height [m] at which the bottom of the ball, put down at ``x`` (and
+    ``y`` in 3D) [m], would rest on the bed: the highest grain surface under
+    the ball, ``max h(x') - R + sqrt(R^2 - |x' - x|^2)`` over its circle
+    (2D) or disc (3D)."""
+    u = BALL_RADIUS * np.linspace(-0.95, 0.95, 39)
+    if ag.dims == 2:
+        lift = BALL_RADIUS - np.sqrt(BALL_RADIUS ** 2 - u ** 2)
+        return float((ag.height(x + u) - lift).max())
+    ux, uy = (a.ravel() for a in np.meshgrid(u, u))
+    keep = ux ** 2 + uy ** 2 < (0.95 * BALL_RADIUS) ** 2
+    ux, uy = ux[keep], uy[keep]
+    lift = BALL_RADIUS - np.sqrt(BALL_RADIUS ** 2 - ux ** 2 - uy ** 2)
+    return float((ag.height(x + ux, y + uy) - lift).max())
+
+
+def _ball_model(ag: Agglomerate, x: float, y: float, z: float, size=(480, 360)):
     import mujoco
     dt = 0.9 * ag.stable_dt(extra_stiffness=ag.kinds[0].stiffness)
     # a ball of the grains' material (in 2D: the slab's inertia doesn't matter quasi-statically)
     mass = ag.kinds[0].density * 4.0 / 3.0 * np.pi * BALL_RADIUS ** 3
-    model = mujoco.MjModel.from_xml_string(_MJCF.format(dt=f"{dt:.6g}", x=x, z=z, r=BALL_RADIUS,
-                                                        m=mass))
+    model = mujoco.MjModel.from_xml_string(_MJCF.format(
+        dt=f"{dt:.6g}", x=x, y=y, z=z, r=BALL_RADIUS, m=mass, joints=_JOINTS[ag.dims],
+        w=size[0], h=size[1]))
     return model, mujoco.MjData(model)
 
 
-def load_test(ag: Agglomerate, load: float, *, record: bool = False) -> dict:
+def load_test(ag: Agglomerate, load: float, *, record: bool = False, frames=None) -> dict:
     """One loading cycle of the ball under ``load`` [N] on the settled bed
-    ``ag`` (restored to its settled state first)."""
+    ``ag`` (restored to its settled state first). ``frames``: a callable
+    ``frames(model, data, ag, t)`` called at every step (a video's
+    recorder, :class:`mjsoil.tools.balltest_video.Recorder`)."""
     ag.reset()
-    x0 = 0.5 * WIDTH
-    surface = ball_rest_height(ag, x0)
-    model, data = _ball_model(ag, x0, surface + BALL_RADIUS)
+    x0, y0 = _centre(ag)
+    surface = ball_rest_height(ag, x0, y0)
+    model, data = _ball_model(ag, x0, y0, surface + BALL_RADIUS)
     cp = GrainCoupling(model, data, ag)
     body = model.body("ball").id
     dt = model.opt.timestep
@@ -113,6 +143,8 @@ def load_test(ag: Agglomerate, load: float, *, record: bool = False) -> dict:
             w = 0.0
         data.xfrc_applied[body, 2] = -w
         cp.step(1)
+        if frames is not None:
+            frames(model, data, ag, t + dt)
         pen = surface - (data.xpos[body, 2] - BALL_RADIUS)
         if record and k % every == 0:
             trace_t.append(round(t, 6)); trace_f.append(round(w, 6)); trace_p.append(round(pen, 7))
@@ -124,7 +156,8 @@ def load_test(ag: Agglomerate, load: float, *, record: bool = False) -> dict:
     if sinking:                 # never unloaded: no dent, no recovery to speak of
         pen_load, residual, recovery = pen, float("nan"), float("nan")
     else:
-        residual = surface - ball_rest_height(ag, float(data.xpos[body, 0]))
+        residual = surface - ball_rest_height(ag, float(data.xpos[body, 0]),
+                                              float(data.xpos[body, 1]))
         recovery = 1.0 - residual / pen_load if pen_load > 0 else 1.0
     regime = "sinking" if sinking else ("elastic" if recovery >= ELASTIC_RECOVERY else "plastic")
     out = dict(load=load, penetration=float(pen_load), residual=float(residual),
@@ -134,12 +167,14 @@ def load_test(ag: Agglomerate, load: float, *, record: bool = False) -> dict:
     return out
 
 
-def run(loads=None, presets=tuple(AGGLOMERATES), seed: int = 0, progress=None) -> dict:
-    """The experiment on each preset for each load [N]."""
-    loads = np.geomspace(0.01, 2.0, 13) if loads is None else np.asarray(loads, float)
+def run(loads=None, presets=tuple(AGGLOMERATES), seed: int = 0, progress=None,
+        dims: int = 2) -> dict:
+    """The experiment on each preset for each load [N] (default
+    :data:`LOADS`), on a ``dims``-D bed."""
+    loads = np.geomspace(*LOADS[dims]) if loads is None else np.asarray(loads, float)
     res = {}
     for p in presets:
-        ag = settled_bed(p, seed)
+        ag = settled_bed(p, seed, dims)
         rows = []
         for f in loads:
             rows.append(load_test(ag, float(f), record=True))
@@ -188,7 +223,7 @@ def summarize(res: dict) -> dict:
     return out
 
 
-def plot(res: dict, folder) -> list:
+def plot(res: dict, folder, dims: int = 2) -> list:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -207,12 +242,14 @@ def plot(res: dict, folder) -> list:
             ax.plot(q["load"], 1e3 * q["penetration"], marks[q["regime"]], color=line.get_color())
     ax.axhline(2e3 * BALL_RADIUS, color="k", lw=0.5)
     ax.set_xscale("log")
-    ax.set_xlabel("load on the ball [N] (2D bed, one grain-diameter slab)")
+    ax.set_xlabel("load on the ball [N] (2D bed, one grain-diameter slab)" if dims == 2
+                  else "load on the ball [N] (3D bed)")
     ax.set_ylabel("penetration (—), dent (···) [mm]")
     ax.set_title("ball test: o elastic, s plastic, x sinking")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    f1 = folder / "balltest_penetration.png"
+    pre = "balltest" if dims == 2 else "balltest3d"
+    f1 = folder / f"{pre}_penetration.png"
     fig.savefig(f1, dpi=120)
     plt.close(fig)
     fig, axs = plt.subplots(1, len(res), figsize=(4 * len(res), 3.6), sharey=True, squeeze=False)
@@ -229,20 +266,31 @@ def plot(res: dict, folder) -> list:
     fig.suptitle("the ball's penetration through loading and unloading (once weightless "
                  "it may be thrown out of its dent)")
     fig.tight_layout()
-    f2 = folder / "balltest_unloading.png"
+    f2 = folder / f"{pre}_unloading.png"
     fig.savefig(f2, dpi=120)
     plt.close(fig)
     return [f1, f2]
 
 
-def markdown(res: dict, summary: dict) -> str:
+def markdown(res: dict, summary: dict, dims: int = 2) -> str:
+    """The report of a run on ``dims``-D beds: a ``##`` section (its own
+    block of ``agglomerates.md``, :func:`update_doc`)."""
     words = ["low", "average", "high"]
-    L = ["# Particle agglomerates: the ball test (paper §4.2)", "",
-         "Generated by `mjsoil balltest --out docs` (module `mjsoil.tools.balltest`); every "
-         "number below is measured in that run.", "",
-         f"Setup: a 2D bed (grains in the x–z plane, a slab one grain diameter thick) "
-         f"{WIDTH * 100:.0f} cm wide, filled {DEPTH * 100:.0f} cm deep and settled "
-         f"{SETTLE} s; a MuJoCo sphere of radius {BALL_RADIUS * 1e3:.0f} mm coupled through "
+    pre = "balltest" if dims == 2 else "balltest3d"
+    if dims == 2:
+        setup = (f"a 2D bed (grains in the x–z plane, a slab one grain diameter thick) "
+                 f"{WIDTH * 100:.0f} cm wide, filled {DEPTH * 100:.0f} cm deep")
+        ball = "on x/z slides and a y hinge"
+    else:
+        setup = (f"a 3D bed {WIDTH3 * 100:.0f} cm × {WIDTH3 * 100:.0f} cm, filled "
+                 f"{DEPTH3 * 100:.1f} cm deep (floor and side walls rigid)")
+        ball = "on a free joint"
+    L = [f"## The ball test on {dims}D beds", "",
+         f"Generated by `mjsoil balltest --dims {dims} --out docs` (module "
+         f"`mjsoil.tools.balltest`); every number in this section is measured in that run.", "",
+         f"Setup: {setup} and settled "
+         f"{SETTLE} s; a MuJoCo sphere of radius {BALL_RADIUS * 1e3:.0f} mm {ball}, coupled "
+         f"through "
          f"`mjsoil.cosim.grain_coupler.GrainCoupling` (mj_step1 → grain contact forces → "
          f"`xfrc_applied` → mj_step2 → grains). The load (the ball's weight; MuJoCo gravity "
          f"off) ramps up over {PHASES[0]} s, holds {PHASES[1]} s, ramps down over {PHASES[2]} s "
@@ -256,7 +304,7 @@ def markdown(res: dict, summary: dict) -> str:
          "S = 0.1 d and S′ = 0.25 d) mixed half and half, joined by the weaker law, "
          "`agglomerate_3` the two-minimum profile.", ""]
     for p, r in res.items():
-        L += [f"## {p} — {AGGLOMERATES[p]}, {r['n_grains']} grains", "",
+        L += [f"### {p} — {AGGLOMERATES[p]}, {r['n_grains']} grains ({dims}D)", "",
               "| load [N] | penetration [mm] | dent after unloading [mm] | recovery | regime |",
               "|---:|---:|---:|---:|---|"]
         for q in r["rows"]:
@@ -266,7 +314,7 @@ def markdown(res: dict, summary: dict) -> str:
                      f"{q['regime']} |")
         L.append("")
     ref = next(iter(summary.values()))["ref_load"]
-    L += ["## The paper's table, measured", "",
+    L += [f"### The paper's table, measured ({dims}D)", "",
           f"Penetrability: the smallest load that sinks the ball, and the penetration at "
           f"{ref:.3g} N (the largest load that sinks none). Plasticity: dent/penetration "
           f"at the heaviest load each bed carries without sinking, and its mean over all "
@@ -288,7 +336,11 @@ def markdown(res: dict, summary: dict) -> str:
     L.append("The measured ordering " + ("matches" if agree else "does **not** fully match")
              + " the paper's table.")
     L.append("")
-    L += ["### Reading", "",
+    if dims == 3:
+        L += ["![penetration vs load]({0}_penetration.png)".format(pre), "",
+              "![loading and unloading]({0}_unloading.png)".format(pre), ""]
+        return "\n".join(L)
+    L += ["#### Reading", "",
           "- Penetrability is read as the load that sinks the ball, ties broken by the "
           "penetration at the reference load.",
           "- The paper defines plasticity as the agglomerate's \"capacity to go back to "
@@ -308,6 +360,53 @@ def markdown(res: dict, summary: dict) -> str:
     L += ["![penetration vs load](balltest_penetration.png)", "",
           "![loading and unloading](balltest_unloading.png)", ""]
     return "\n".join(L)
+
+
+def _markers(block: str):
+    return (f"<!-- begin {block}: generated by mjsoil balltest, edit outside the markers -->",
+            f"<!-- end {block} -->")
+
+
+#: the title a new ``agglomerates.md`` starts with
+TITLE = "# Particle agglomerates (paper §4)"
+
+
+def update_doc(path, block: str, text: str) -> None:
+    """Write ``text`` into the file ``path`` between the markers of ``block``
+    (e.g. ``"balltest 2D"``): replaces what was between them, appends the
+    marked block at the end if the file has none, creates the file (with
+    :data:`TITLE`) if missing. Nothing outside the markers changes."""
+    import pathlib
+    path = pathlib.Path(path)
+    begin, end = _markers(block)
+    new = f"{begin}\n{text.rstrip()}\n{end}"
+    old = path.read_text() if path.exists() else f"{TITLE}\n"
+    a, b = old.find(begin), old.find(end)
+    if a >= 0 and b > a:
+        out = old[:a] + new + old[b + len(end):]
+    elif a >= 0 or b >= 0:
+        raise ValueError(f"{path}: the markers of {block!r} are broken (one without the "
+                         f"other, or in the wrong order); fix them by hand")
+    else:
+        out = old.rstrip("\n") + "\n\n" + new + "\n"
+    path.write_text(out)
+
+
+def write_outputs(res: dict, folder, dims: int = 2) -> list:
+    """The JSON, the plots and the report block of a run into ``folder``;
+    returns the files written."""
+    import json
+    import pathlib
+    folder = pathlib.Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    pre = "balltest" if dims == 2 else "balltest3d"
+    summary = summarize(res)
+    js = folder / f"{pre}.json"
+    js.write_text(json.dumps(jsonable(dict(dims=dims, results=res, summary=summary)), indent=1))
+    files = [js, *plot(res, folder, dims)]
+    md = folder / "agglomerates.md"
+    update_doc(md, f"balltest {dims}D", markdown(res, summary, dims))
+    return [*files, md]
 
 
 def jsonable(obj):

@@ -23,8 +23,10 @@ Commands:
 ``balltest``
     the ball experiment on the particle agglomerates (paper §4.2,
     :mod:`mjsoil.tools.balltest`): a MuJoCo ball of increasing load on each
-    agglomerate; writes ``balltest.json``, ``balltest_penetration.png``,
-    ``balltest_unloading.png`` and ``agglomerates.md``.
+    agglomerate, on 2D or (``--dims 3``) 3D beds; writes ``balltest.json``,
+    ``balltest_penetration.png``, ``balltest_unloading.png`` (``balltest3d_*``
+    in 3D) and its own marked block of ``agglomerates.md`` (the text around
+    the block is kept); ``--video``: an mp4 and a still of each regime.
 
 ``validate``
     the validation battery (:mod:`mjsoil.validation`): each suite run per
@@ -299,21 +301,20 @@ def _cmd_balltest(args) -> int:
         print(f"{p}: load {row['load']:.3g} N  penetration {row['penetration'] * 1e3:.2f} mm  "
               f"dent {row['residual'] * 1e3:.2f} mm  recovery {row['recovery']:.2f}  "
               f"{row['regime']}", flush=True)
+    out = pathlib.Path(args.out)
     try:
+        if args.video:
+            from . import balltest_video
+            _wrote(balltest_video.regime_videos(out, seed=args.seed))
+            return 0
         res = balltest.run(loads=None if loads is None else np.array(loads),
-                           presets=presets, seed=args.seed, progress=progress)
+                           presets=presets, seed=args.seed, progress=progress, dims=args.dims)
+        _wrote(balltest.write_outputs(res, out, args.dims))
     except SoilDivergenceError as e:
         print(f"mjsoil balltest: simulation failed: {e}", file=sys.stderr)
         return 1
-    out = pathlib.Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    summary = balltest.summarize(res)
-    js = out / "balltest.json"
-    js.write_text(json.dumps(balltest.jsonable(dict(results=res, summary=summary)), indent=1))
-    files = [js, *balltest.plot(res, out)]
-    md = out / "agglomerates.md"
-    md.write_text(balltest.markdown(res, summary))
-    _wrote([*files, md])
+    except ValueError as e:
+        return _err("mjsoil balltest", str(e))
     return 0
 
 
@@ -429,7 +430,8 @@ def build_parser() -> argparse.ArgumentParser:
                         description="A MuJoCo ball of increasing load on each agglomerate: "
                                     "penetration, dent after unloading, regime; writes "
                                     "balltest.json, balltest_penetration.png, "
-                                    "balltest_unloading.png and agglomerates.md into --out.")
+                                    "balltest_unloading.png (balltest3d_* with --dims 3) and "
+                                    "its block of agglomerates.md into --out.")
     bt.add_argument("--out", default="out/balltest", metavar="FOLDER",
                     help="output folder, created if missing (default out/balltest)")
     bt.add_argument("--loads", type=float, nargs="+", default=None, metavar="N",
@@ -438,6 +440,12 @@ def build_parser() -> argparse.ArgumentParser:
                                                      "agglomerate_3"], metavar="NAME",
                     help="agglomerates to test (default all three)")
     bt.add_argument("--seed", type=int, default=0, help="seed of the beds' grain mix")
+    bt.add_argument("--dims", type=int, choices=(2, 3), default=2,
+                    help="2D beds (a slab, default) or 3D beds; each writes its own block of "
+                         "agglomerates.md (the text outside the blocks is kept)")
+    bt.add_argument("--video", action="store_true",
+                    help="instead: one short mp4 of each regime (elastic, plastic, sinking) "
+                         "and a still PNG of each, into --out")
     bt.set_defaults(func=_cmd_balltest)
 
     st = sub.add_parser("study", help="a sweep over designs, controls, soils and obstacles, "
