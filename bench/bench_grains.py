@@ -96,12 +96,14 @@ def bench(preset, dims, width, depth, reps, dt, parts=False):
                                                  ag._buf, f) for _ in range(n)], reps) / n
     t_wall = _best(lambda: [K.wall_forces(*a, ag.rad, ag.typ, ag.lo, ag.hi, ag.kw, ag.zw,
                                           ag.muw, ag.gtw, ag.ktw, ag._whist, 1e-5, f,
-                                          np.zeros(dims), s3, s3, s3) for _ in range(n)],
+                                          np.zeros(dims), ag._wall_idx, ag._n_wall)
+                            for _ in range(n)],
                    reps) / n
     t_reb = _best(ag.rebuild, reps)
     g = 1e9 / ag.n
     print(f"  parts alone: pair forces {t_gen * g:6.1f} ns/grain (general kernel), "
-          f"{t_one * g:6.1f} (one-law kernel, used by the step); walls {t_wall * g:5.1f}; "
+          f"{t_one * g:6.1f} (one-law kernel, used by the step); walls {t_wall * g:5.1f} "
+          f"({ag._n_wall} grains near one); "
           f"integration and the rest {ns - (t_one + t_wall) * g:5.1f}; "
           f"one rebuild {t_reb * g:5.0f} ns/grain")
     return ns

@@ -217,7 +217,7 @@ def test_wall_forces_reference():
     f = np.zeros_like(pos)
     react = np.zeros(2)
     K.wall_forces(pos, vel, ag.rad, ag.typ, ag.lo, ag.hi, ag.kw, ag.zw, ag.muw, ag.gtw, ag.ktw,
-                  ag._whist, 1e-4, f, react, np.zeros(3), np.zeros(3), np.zeros(3))
+                  ag._whist, 1e-4, f, react, np.arange(len(pos)), len(pos))
     # grain 0 on the left wall: normal along +x, friction against its z sliding
     fn0 = max(0.0, g.stiffness * (g.radius - pos[0, 0]) - g.damping * vel[0, 0])
     ft0 = min(g.tangential_damping * abs(vel[0, 1]), g.friction * fn0)

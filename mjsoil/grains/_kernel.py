@@ -439,16 +439,20 @@ def pair_forces_one_law(pos, vel, pairs, npairs, law, prof_d, prof_f, kcol, zn, 
 
 @njit(**NO_REFCOUNT)
 def wall_forces(pos, vel, rad, typ, lo, hi, kw, zw, muw, gtw, ktw, whist, h, force,
-                reaction, dv, nv, tv):
+                reaction, idx, nidx):
     """Add the forces of the rigid floor (``z = lo[-1]``) and side walls
     (``lo[a]``, ``hi[a]`` for the horizontal axes) on each grain: the
     thresholded collision at the grain's radius, with the grain kind's
     stiffness ``kw`` [N/m], viscosity ``zw`` [N s/m] and friction ``muw``,
     ``gtw``, ``ktw`` (the pairs' tangential law, ``whist`` (n, 2 dim, dim)
     [m] the stretch against wall ``2 axis + side``). The walls' reaction is
-    added to ``reaction`` (dim,) [N]."""
-    n, dim = pos.shape
-    for i in range(n):
+    added to ``reaction`` (dim,) [N]. Only the grains ``idx[:nidx]`` (in
+    increasing order) are visited: the others must touch no wall (and have
+    no stretch against one); :meth:`Agglomerate.rebuild` lists the grains
+    near a wall, the only ones that can touch one before the next rebuild."""
+    dim = pos.shape[1]
+    for m in range(nidx):
+        i = idx[m]
         t = typ[i]
         if ktw[t] == 0.0:
             # most grains touch no wall: one test for all of them (without the
@@ -523,7 +527,8 @@ def wall_forces(pos, vel, rad, typ, lo, hi, kw, zw, muw, gtw, ktw, whist, h, for
 @njit(**NO_REFCOUNT)
 def advance(h, nsub, pos, vel, rad, inv_mass, typ, gravity, f_ext, pairs, npairs,
             ptab, law, prof_d, prof_f, kcol, zn, mu, gt, kt, hist, lo, hi, kw, zw, muw, gtw,
-            ktw, whist, ref_pos, half_skin, v_max, force, reaction, done, buf):
+            ktw, whist, wall_idx, n_wall, ref_pos, half_skin, v_max, force, reaction, done,
+            buf):
     """Up to ``nsub`` symplectic-Euler steps of ``h`` [s]: forces at the
     current positions (pairs, walls, ``f_ext`` [N], gravity ``gravity``
     [m/s^2] on the last axis), then ``v += h F/m`` and ``x += h v``.
@@ -534,7 +539,8 @@ def advance(h, nsub, pos, vel, rad, inv_mass, typ, gravity, f_ext, pairs, npairs
     than ``v_max`` [m/s] or non-finite (diverged), else :data:`OK`.
     ``done[0]`` counts the steps taken; ``reaction`` sums the walls'
     reaction over them [N s / h]; ``force`` (n, dim) and ``buf``
-    (:data:`BLOCK_SCRATCH`,) are scratch. One grain kind with the history-free
+    (:data:`BLOCK_SCRATCH`,) are scratch; the walls act on the grains
+    ``wall_idx[:n_wall]`` (:func:`wall_forces`). One grain kind with the history-free
     tangential law (the agglomerates 2b and 3) takes the vectorised
     :func:`pair_forces_one_law`, any other :func:`pair_forces`: the same
     forces to round-off.
@@ -555,7 +561,7 @@ def advance(h, nsub, pos, vel, rad, inv_mass, typ, gravity, f_ext, pairs, npairs
             pair_forces(pos, vel, typ, pairs, npairs, ptab, law, prof_d, prof_f, kcol, zn,
                         mu, gt, kt, hist, h, force, buf, buf, buf)
         wall_forces(pos, vel, rad, typ, lo, hi, kw, zw, muw, gtw, ktw, whist, h, force,
-                    reaction, buf, buf, buf)
+                    reaction, wall_idx, n_wall)
         moved = False
         for i in range(n):
             v2 = 0.0

@@ -120,6 +120,9 @@ class Agglomerate:
         #: tangential stretch of each listed pair [m], and of each grain against each wall
         self._hist = np.zeros((self._pairs.shape[0], dim))
         self._whist = np.zeros((n, 2 * dim, dim))
+        #: the grains near a wall at the last rebuild (the walls' loop visits only them)
+        self._wall_idx = np.arange(n, dtype=np.int64)
+        self._n_wall = n
         self._check_overlap(pos)
         self.pos = pos.copy()
         self.vel = vel.copy()
@@ -240,6 +243,19 @@ class Agglomerate:
         self._hist = np.zeros((self._pairs.shape[0], self.dims))
         K.carry_history(old, old_n, old_h, self.n, self._pairs, self._npairs, self._hist)
         self._ref[:] = self.pos
+        # A grain moves at most half a skin before the next rebuild, so one
+        # farther than its radius plus that (and a margin for round-off) from
+        # every wall touches none till then: the walls' loop skips it, and its
+        # stretch against the walls is zero (the contact let go).
+        p, lo, hi = self.pos, self.lo, self.hi
+        gap = p[:, -1] - lo[-1]
+        for a in range(self.dims - 1):
+            gap = np.minimum(gap, np.minimum(p[:, a] - lo[a], hi[a] - p[:, a]))
+        far = gap >= self.rad + 0.51 * self.skin
+        near = np.flatnonzero(~far)
+        self._wall_idx[:len(near)] = near
+        self._n_wall = len(near)
+        self._whist[far] = 0.0
 
     @property
     def pairs(self) -> np.ndarray:
@@ -271,7 +287,8 @@ class Agglomerate:
                             self._npairs, self.ptab, self.law, self.prof_d, self.prof_f,
                             self.kcol, self.zn, self.mu, self.gt, self.kt, self._hist,
                             self.lo, self.hi, self.kw, self.zw, self.muw, self.gtw, self.ktw,
-                            self._whist, self._ref, 0.5 * self.skin, V_DIVERGED,
+                            self._whist, self._wall_idx, self._n_wall, self._ref,
+                            0.5 * self.skin, V_DIVERGED,
                             self._force, reaction, done, self._buf)
             if bad >= 0:
                 self._diverged(bad, h)
