@@ -435,7 +435,8 @@ def build_parser() -> argparse.ArgumentParser:
     bt.add_argument("--out", default="out/balltest", metavar="FOLDER",
                     help="output folder, created if missing (default out/balltest)")
     bt.add_argument("--loads", type=float, nargs="+", default=None, metavar="N",
-                    help="loads on the ball [N] (default 9 from 0.005 to 3)")
+                    help="loads on the ball [N] (default 13 from 0.01 to 2 in 2D, 5 from "
+                         "0.3 to 30 in 3D, log-spaced)")
     bt.add_argument("--presets", nargs="+", default=["agglomerate_2b", "agglomerate_2c",
                                                      "agglomerate_3"], metavar="NAME",
                     help="agglomerates to test (default all three)")
