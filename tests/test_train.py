@@ -90,3 +90,43 @@ def test_behaviour_clone_fits_the_baseline(tmp_path):
     assert fit["samples"] > 5 and fit["baseline"] == "constant_drive"
     assert fit["mse_after"] < 1e-2 * fit["mse_before"]
     assert (out / "model.zip").is_file() and (out / "vecnormalize.pkl").is_file()
+
+
+def test_evaluation_on_local_ray_matches_the_serial_run(tmp_path):
+    """train/evaluate.py --workers 1: the episodes of a saved policy and of a
+    scripted baseline run as Ray tasks (the study tool's Ray setup) and give
+    the serial run's numbers bit for bit, in seed order; the metrics table
+    row is written with the summary."""
+    pytest.importorskip("ray")
+    cfg = tmp_path / "small.yaml"
+    cfg.write_text(SMALL_PPO.replace("n_envs: 2", "n_envs: 1").replace("n_timesteps: 256",
+                                                                        "n_timesteps: 64"))
+    out = tmp_path / "run"
+    _script("train").main(["--task", "traverse", "--algo", "ppo", "--config", str(cfg),
+                           "--n-envs", "1", "--out", str(out), "--no-progress",
+                           "--no-tensorboard", "--checkpoint-freq", "0"])
+    ev = _script("evaluate")
+    kw = {"max_episode_steps": 10}
+    pol = dict(model=str(out / "model.zip"), algo="ppo", deterministic=True,
+               env_kwargs=dict(kw, task="traverse", goal_distance=0.6))
+    base = dict(baseline="constant_drive", task="traverse",
+                env_kwargs=dict(kw, task="traverse", goal_distance=0.6))
+    specs = [dict(pol, seed=7), dict(base, seed=7), dict(pol, seed=8)]
+    serial = ev.run_episodes(specs)
+    on_ray = ev.run_episodes(specs, workers=1, progress=False)
+    assert [e["seed"] for e in on_ray] == [7, 7, 8]
+    for a, b in zip(serial, on_ray):
+        for k in ("episode_return", "distance_m", "energy_J", "slip_mean", "sinkage_max_m",
+                  "length"):
+            assert a[k] == b[k], k
+    # the baseline drives (full throttle), the barely trained policy does not
+    # do the same: the two are distinct episodes, not one result copied
+    assert on_ray[1]["distance_m"] > 0.05 and on_ray[1]["energy_J"] > 0
+    assert on_ray[0]["energy_J"] != on_ray[1]["energy_J"]
+    m = ev.main(["--baseline", "constant_drive", "--task", "traverse", "--episodes", "2",
+                 "--seed", "7", "--out", str(tmp_path / "b"), "--no-video",
+                 "--env-kwargs", json.dumps(dict(kw, goal_distance=0.6))])
+    assert m["episodes"][0]["episode_return"] == on_ray[1]["episode_return"]
+    assert m["table_row"].startswith("| `constant_drive` (scripted) | ")
+    with pytest.raises(ValueError, match="constant_drive"):
+        ev.main(["--baseline", "moonwalk", "--task", "traverse", "--episodes", "1"])

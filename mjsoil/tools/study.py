@@ -74,7 +74,7 @@ import numpy as np  # noqa: E402
 from .. import _validate as v  # noqa: E402
 from ..vehicles import design as _design  # noqa: E402
 
-__all__ = ["Study", "load", "expand", "run_one", "run_study", "METRICS", "SETTINGS"]
+__all__ = ["Study", "load", "expand", "run_one", "run_study", "init_ray", "METRICS", "SETTINGS"]
 
 #: settings a study may give (besides a controller's own arguments)
 SCENE = ("rover", "drive", "soil", "depth", "obstacle", "step_height", "step_x", "step_ramp",
@@ -312,6 +312,32 @@ def _fmt(x):
     return x
 
 
+def init_ray(address: str | None = None, workers: int | None = None, python_path=()):
+    """Start (or join) Ray the way studies do: a local Ray with ``workers``
+    CPUs (None: all cores) or the cluster at ``address`` (``auto``,
+    ``ray://HEAD:10001``); the workers get this process's NUMBA_CACHE_DIR,
+    MUJOCO_GL and PYTHONPATH (with ``python_path`` folders put first, for
+    modules outside the package such as ``train/``). Returns the ``ray``
+    module. Whoever starts a local Ray shuts it down (``ray.shutdown()``)."""
+    try:
+        import ray
+    except ImportError:
+        raise ValueError("mjsoil study runs on Ray: pip install 'mjsoil[study]' "
+                         "(or pip install ray)") from None
+    if workers is not None:
+        v.positive_int("workers", workers)
+    env = {k: os.environ[k] for k in ("NUMBA_CACHE_DIR", "MUJOCO_GL", "PYTHONPATH")
+           if k in os.environ}
+    paths = [str(pathlib.Path(q).resolve()) for q in python_path]
+    if paths:
+        env["PYTHONPATH"] = os.pathsep.join(paths + ([env["PYTHONPATH"]] if "PYTHONPATH" in env
+                                                      else []))
+    kw = dict(address=address) if address else dict(num_cpus=workers)
+    ray.init(ignore_reinit_error=True, include_dashboard=False, log_to_driver=False,
+             runtime_env={"env_vars": env}, **kw)
+    return ray
+
+
 def run_study(study, out, *, address: str | None = None, workers: int | None = None,
               progress: bool = True) -> list[dict]:
     """Run ``study`` (a :class:`Study`, a file or a dict) on Ray, appending
@@ -327,16 +353,7 @@ def run_study(study, out, *, address: str | None = None, workers: int | None = N
     done = _read_done(path, columns)
     runs = [s for s in expand(study) if s["key"] not in done]
     if runs:
-        try:
-            import ray
-        except ImportError:
-            raise ValueError("mjsoil study runs on Ray: pip install 'mjsoil[study]' "
-                             "(or pip install ray)") from None
-        env = {k: os.environ[k] for k in ("NUMBA_CACHE_DIR", "MUJOCO_GL", "PYTHONPATH")
-               if k in os.environ}
-        kw = dict(address=address) if address else dict(num_cpus=workers)
-        ray.init(ignore_reinit_error=True, include_dashboard=False, log_to_driver=False,
-                 runtime_env={"env_vars": env}, **kw)
+        ray = init_ray(address, workers)
         task = ray.remote(num_cpus=1)(run_one)
         pending = [task.remote(s) for s in runs]
         bar = None
