@@ -371,3 +371,41 @@ def test_near_rigid_soil_needs_the_smaller_step_it_is_told():
     for _ in range(20):
         obs, r, term, trunc, info = e.step(np.ones(e.action_space.shape))
     assert e.data.qpos[0] - x0 > 0.3 and info["sinkage_max"] < 0.003
+
+
+def test_climb_soft_edge_is_deep_loose_sand_on_firm_ground():
+    """task climb_soft: the carpet's loose layer (rest surface - substratum)
+    is SOFT_FIRM_DEPTH thick away from the step's edge and SOFT_EDGE_DEPTH in
+    the band around it; driven at full throttle (WheelsOnly) the front wheels
+    reach the edge and sink past the firm layer's thickness there, while no
+    wheel on the firm ground sinks below its bed."""
+    from mjsoil.envs import tasks as T
+    from mjsoil.vehicles import controllers as ctl
+    from mjsoil.vehicles.rovers import info as rover_info
+    env = gym.make(ID, task="climb_soft")
+    u = env.unwrapped
+    assert u.task.name == "climb_soft" and u.task.rover == "marsokhod"
+    cm = u.physics.soil.carpet.model
+    j = cm.ny // 2
+    depth = cm.rest_z[0, j] - cm.substratum[j]
+    lo, hi = u.physics.base_terrain.params["band"]
+    firm = (cm.x < lo - T.SOFT_BLEND) | (cm.x > hi + T.SOFT_BLEND)
+    core = (cm.x > lo + T.SOFT_BLEND) & (cm.x < hi - T.SOFT_BLEND)
+    np.testing.assert_allclose(depth[firm], T.SOFT_FIRM_DEPTH, atol=1e-9)
+    np.testing.assert_allclose(depth[core], T.SOFT_EDGE_DEPTH, atol=1e-9)
+    inf = rover_info(u.model)
+    u.set_scripted_controller(ctl.WheelsOnly(throttle=1.0))
+    _, info = env.reset(seed=3)
+    zero = np.zeros(env.action_space.shape, np.float32)
+    deepest_front, firm_sink = 0.0, []
+    for _ in range(80):
+        _, _, term, trunc, info = env.step(zero)
+        xs = np.array([u.data.xpos[b][0] for b in inf.wheel_body_ids])
+        front = int(np.argmax(xs))
+        deepest_front = max(deepest_front, float(info["wheel_sinkage"][front]))
+        on_firm = xs + inf.wheel_radius < lo - T.SOFT_BLEND
+        firm_sink += list(info["wheel_sinkage"][on_firm])
+        assert not (term or trunc)
+    assert deepest_front > 1.25 * T.SOFT_FIRM_DEPTH
+    assert firm_sink and max(firm_sink) <= T.SOFT_FIRM_DEPTH + 1e-6
+    env.close()

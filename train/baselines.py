@@ -10,6 +10,7 @@ task       baselines (:mod:`mjsoil.vehicles.controllers`)
 traverse   ``constant_drive`` (throttle 1), ``constant_drive_half`` (0.5)
 climb      ``peristaltic`` (inch-worm gait, front lift 0.5, wheel assist 0.3),
            ``peristaltic_pure`` (the gait alone), ``wheels_only`` (throttle 1)
+climb_soft the same three as climb
 dune       ``full_throttle`` (constant 1: the best constant throttle of the
            study ``studies/rover4_slope.toml``), ``half_throttle`` (0.5),
            ``slip_control`` (traction control, :class:`SlipControl` defaults)
@@ -41,6 +42,11 @@ def baselines(task: str) -> dict:
             "constant_drive_half": lambda: ctl.ConstantDrive(throttle=0.5),
         },
         "climb": {
+            "peristaltic": lambda: ctl.PeristalticGait(lift=0.5, assist=0.3),
+            "peristaltic_pure": lambda: ctl.PeristalticGait(),
+            "wheels_only": lambda: ctl.WheelsOnly(throttle=1.0),
+        },
+        "climb_soft": {
             "peristaltic": lambda: ctl.PeristalticGait(lift=0.5, assist=0.3),
             "peristaltic_pure": lambda: ctl.PeristalticGait(),
             "wheels_only": lambda: ctl.WheelsOnly(throttle=1.0),

@@ -157,7 +157,7 @@ class LooseSoilRoverEnv(gym.Env):
         default: the task's soil.
     terrain : a :class:`mjsoil.soil.terrain.Terrain`, a name or ``"name:value"``
         (:func:`mjsoil.soil.terrain.get`); default: the task's terrain.
-    task : ``"traverse"``, ``"climb"`` or ``"dune"`` (:mod:`mjsoil.envs.tasks`).
+    task : ``"traverse"``, ``"climb"``, ``"climb_soft"`` or ``"dune"`` (:mod:`mjsoil.envs.tasks`).
     control_rate : actions per simulated second [Hz] (default 20);
         ``frame_skip = 1 / (control_rate * timestep)`` must be a whole number.
     frame_skip : physics steps per action; give this *or* control_rate.

@@ -9,12 +9,25 @@ traverse    rover4      dry_sand  flat, 0.3 m of loose soil              +4.0 m 
 climb       marsokhod   dry_sand  a soil step 0.12 m high, C1 ramp       +2.0 m in x
                                   0.10 m wide, centred 1.0 m ahead       (rear axle
                                                                          on top)
+climb_soft  marsokhod   dry_sand  the climb's step on firm ground (0.04  as climb
+                                  m of loose sand on the substratum),
+                                  its edge a band of deep loose sand
+                                  (0.3 m) from 0.2 m before to 0.3 m
+                                  past the ramp's middle (C1 blends)
 dune        rover4      dry_sand  flat run-up, then a slope of loose     +4.0 m in x
                                   sand rising along +x from 0.8 m        (~1.2 m up
                                   ahead (C1 fillet 0.3 m); the angle     the slope)
                                   drawn in 18-25 deg at each reset,
                                   the soil's strength randomised too
 =========== =========== ========= ====================================== ===========
+
+``climb_soft`` is the climb with a soft edge. The carpet has one soil preset
+(one set of strength parameters for every mass), so the edge is made soft by
+what the terrain can vary from place to place: the depth of loose soil above
+the rigid substratum. Away from the edge that layer is thin (4 cm: a wheel
+compacts it onto the hard bed and rolls as on firm ground); at the edge it is
+deep (0.3 m, the plain climb's depth everywhere), so the wheels that reach the
+edge sink and compact fresh soil just where they must climb.
 
 ``dune`` is the slip-sinkage trap of planetary rovers: at full throttle on
 dry sand rover4's wheels spin, dig in and stall on slopes past ~18 deg (the
@@ -62,6 +75,38 @@ def _flat(x_start: float) -> _terrain.Terrain:
 
 def _climb_step(x_start: float) -> _terrain.Terrain:
     return _terrain.step(x0=x_start + 1.0, rise=0.12, width=0.10, depth=0.3)
+
+
+#: climb_soft: the loose-sand depth [m] of the firm ground, of the soft band
+#: at the step's edge, the band's extent [m] behind and past the edge (the
+#: middle of the step's ramp) and the width [m] of its C1 transitions
+SOFT_FIRM_DEPTH, SOFT_EDGE_DEPTH = 0.04, 0.3
+SOFT_BAND_BEHIND, SOFT_BAND_PAST, SOFT_BLEND = 0.2, 0.3, 0.05
+
+
+def _smoothstep(t):
+    t = np.clip(t, 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def _climb_soft(x_start: float) -> _terrain.Terrain:
+    """The climb's step (same surface), on firm ground except at its edge:
+    SOFT_FIRM_DEPTH m of loose sand over the rigid substratum everywhere (a
+    thin layer on a hard bed: the wheels sink at most that much), and
+    SOFT_EDGE_DEPTH m of it in a band around the edge, from SOFT_BAND_BEHIND m
+    before the ramp's middle to SOFT_BAND_PAST m past it (a drift of loose
+    sand banked against a ledge), blended over SOFT_BLEND m (C1)."""
+    x0 = x_start + 1.0
+    base = _terrain.step(x0=x0, rise=0.12, width=0.10, depth=SOFT_FIRM_DEPTH)
+    lo, hi, w = x0 - SOFT_BAND_BEHIND, x0 + SOFT_BAND_PAST, SOFT_BLEND
+
+    def depth(x, y):
+        band = _smoothstep((x - lo) / w + 0.5) * _smoothstep((hi - x) / w + 0.5)
+        return SOFT_FIRM_DEPTH + (SOFT_EDGE_DEPTH - SOFT_FIRM_DEPTH) * band + 0.0 * y
+
+    return _terrain.Terrain("climb_soft", base.height_fn, depth,
+                            dict(base.params, firm_depth=SOFT_FIRM_DEPTH,
+                                 edge_depth=SOFT_EDGE_DEPTH, band=(lo, hi), blend=w))
 
 
 #: the dune: slope angle [deg] without randomisation, the slope's foot ahead of
@@ -114,6 +159,14 @@ TASKS: Mapping[str, TaskSpec] = MappingProxyType({
         description="get over a 12 cm soil step 1 m ahead; success when the root body is "
                     "1 m past the step (all six wheels on top for marsokhod)",
         rover="marsokhod", soil="dry_sand", terrain=_climb_step, goal_distance=2.0,
+        reward_weights=MappingProxyType(dict(progress=1.0, energy=2e-4, slip=0.05, tilt=1.0,
+                                             success=10.0))),
+    "climb_soft": TaskSpec(
+        name="climb_soft",
+        description="get over the climb's 12 cm step on firm ground (4 cm of loose sand on a "
+                    "hard bed) whose edge is a band of deep loose sand (0.3 m, from 0.2 m "
+                    "before to 0.3 m past the edge); success as in climb",
+        rover="marsokhod", soil="dry_sand", terrain=_climb_soft, goal_distance=2.0,
         reward_weights=MappingProxyType(dict(progress=1.0, energy=2e-4, slip=0.05, tilt=1.0,
                                              success=10.0))),
     "dune": TaskSpec(
