@@ -24,10 +24,11 @@ dune        rover4      dry_sand  flat run-up, then a slope of loose     +4.0 m 
 ``climb_soft`` is the climb with a soft edge. The carpet has one soil preset
 (one set of strength parameters for every mass), so the edge is made soft by
 what the terrain can vary from place to place: the depth of loose soil above
-the rigid substratum. Away from the edge that layer is thin (4 cm: a wheel
-compacts it onto the hard bed and rolls as on firm ground); at the edge it is
-deep (0.3 m, the plain climb's depth everywhere), so the wheels that reach the
-edge sink and compact fresh soil just where they must climb.
+the rigid substratum. Away from the edge that layer is thin (4 cm over a
+hard bed: a rolling wheel sinks 13-21 mm into it, as into deep soil, but a
+wheel that spins in place digs through it to the bed); at the edge it is deep
+(0.3 m, the plain climb's depth everywhere), so the front wheels that reach
+the edge sink into a drift of loose sand (66 mm) just where they must climb.
 
 ``dune`` is the slip-sinkage trap of planetary rovers: at full throttle on
 dry sand rover4's wheels spin, dig in and stall on slopes past ~18 deg (the
@@ -92,7 +93,7 @@ def _smoothstep(t):
 def _climb_soft(x_start: float) -> _terrain.Terrain:
     """The climb's step (same surface), on firm ground except at its edge:
     SOFT_FIRM_DEPTH m of loose sand over the rigid substratum everywhere (a
-    thin layer on a hard bed: the wheels sink at most that much), and
+    thin layer on a hard bed: no wheel sinks deeper than that), and
     SOFT_EDGE_DEPTH m of it in a band around the edge, from SOFT_BAND_BEHIND m
     before the ramp's middle to SOFT_BAND_PAST m past it (a drift of loose
     sand banked against a ledge), blended over SOFT_BLEND m (C1)."""
