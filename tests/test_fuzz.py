@@ -37,6 +37,18 @@ exceeded it by 34 %, reported in issue #12), so 2 % is margin, not a fit.
 An unstable integration gains energy geometrically and leaves such a
 margin in a few steps.
 
+What it found and what was fixed (issue #12 item 6):
+
+- a light body on stiff soil gained energy from the contact's explicit
+  tangential force (a 0.32 kg spinning ball thrown onto the rigid preset:
+  6.8 J -> 10.6 J; a 6.7 cm box, 203 J -> 212 J): the friction reversed the
+  body's slip every step. The tangential law is now bounded by the body's
+  own response (cosim.coupler._contact_prepare, tangent_mobility): it
+  drives the slip toward sticking, never past it;
+- a tumbling body's geoms were rotated once per physics step, so their
+  surface jumped into the soil at each step's start; they now turn through
+  the soil's substeps.
+
 CI runs a fixed, derandomised sample (1000 carpet, 400 coupled examples,
 ~30 s warm on 2 cores); set MJSOIL_FUZZ_EXAMPLES for a long random local
 run (e.g. MJSOIL_FUZZ_EXAMPLES=5000), MJSOIL_FUZZ_LOG=file to log every
@@ -176,9 +188,18 @@ def test_fuzz_carpet_alone(data):
                                 f"E0 {e0:.4g} + W {work:.4g} + X {_exchange(carpet):.4g} J")
         event("ran")
     except (SoilDivergenceError, ValueError) as err:
-        assert str(err)
+        _clear(err)
         assert _finite_soil(carpet), "the error came after the state went non-finite"
         event(f"stopped: {type(err).__name__}")
+
+
+def _clear(err):
+    """A clear error: a SoilDivergenceError says when and where (a mass's
+    place or a body's name), a ValueError names the parameter and its value."""
+    msg = str(err)
+    assert msg
+    if isinstance(err, SoilDivergenceError):
+        assert "t = " in msg and ("x = " in msg or "most to" in msg or "dof" in msg), msg
 
 
 # -- coupled to a body ------------------------------------------------------
@@ -197,15 +218,6 @@ BODY = """
 """
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "the small feet now stand (the soil's confinement of a pressed column) and the soil-side "
-    "runaway of these runs is gone, but the contact's tangential cap mu f_n + c_a A (the soil's "
-    "adhesion, cosim.coupler.CONTACT_ADHESION_RATIO) does not shrink with the normal force: a "
-    "light 6.7 cm box barely touching stiff cohesive soil (the rigid preset, c 46 kPa) gets "
-    "energy from the explicit tangential force (found 212 J from 203 J, 95 J of it soil "
-    "kinetic energy); with the adhesion off this sample passes but a driven wheel on dry sand "
-    "cannot roll, and a load-mobilised adhesion let pulverulent soil gain 33 J from 21 J. "
-    "Remove this mark when the tangential contact is integrated implicitly"))
 @_settings(400)
 @given(data=st.data())
 def test_fuzz_body_dropped_or_thrown(data):
@@ -277,7 +289,7 @@ def test_fuzz_body_dropped_or_thrown(data):
                             f"the coupler did not stop at the next step")
         event("ran")
     except (SoilDivergenceError, ValueError) as err:
-        assert str(err)
+        _clear(err)
         assert np.isfinite(d.qpos).all() and _finite_soil(carpet), \
             "the error came after the state went non-finite"
         event(f"stopped: {type(err).__name__}")

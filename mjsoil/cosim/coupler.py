@@ -104,7 +104,8 @@ BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 @njit(forceinline=True, **_PIPELINE)
 def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                      rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, adh, h,
-                     dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox):
+                     dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox, gmob, gbody,
+                     bcnt):
     """Contacts of the surface masses with the geoms, each geom tested only
     on the masses of its own footprint ``grect`` (and, inside it, only where
     the mass lies within the geom's bounding sphere); the deepest geom wins a
@@ -119,8 +120,26 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
     ``dbest`` marks progress: 0 = not yet tested, < 0 = penetration of the
     deepest geom so far, 1 = decided (footprints may overlap). ``cbox``
     (G, 4) receives each geom's contact bounding box (rows j0:j1, columns
-    i0:i1; empty if it touches nothing)."""
+    i0:i1; empty if it touches nothing).
+
+    The body's side is implicit (backward Euler): ``gmob`` (G,) is
+    ``A (dt c_t + dt^2 k_t) / M_eff`` per soil mass in contact (see
+    :func:`tangent_mobility`), ``bcnt`` (nbody, 2) the masses each body
+    touched at the last substep and so far at this one; the trial force is
+    divided by ``D = max(1, gmob N)`` (derivation in the loop)."""
     ng = gtype.shape[0]
+    # the masses each body touches: last substep's count (or, at a first
+    # touch, its footprint's cells: the most it can touch), this one's from 0
+    for g in range(ng):
+        bcnt[gbody[g], 0] = 0.0
+    for g in range(ng):
+        b = gbody[g]
+        if bcnt[b, 1] > 0.0:
+            bcnt[b, 0] = bcnt[b, 1]
+        else:
+            bcnt[b, 0] += max(grect[g, 1] - grect[g, 0], 0) * max(grect[g, 3] - grect[g, 2], 0)
+    for g in range(ng):
+        bcnt[gbody[g], 1] = 0.0
     for g in range(ng):
         cbox[g, 0] = 1 << 60; cbox[g, 1] = 0; cbox[g, 2] = 1 << 60; cbox[g, 3] = 0
         for j in range(_U(grect[g, 0]), _U(grect[g, 1])):
@@ -206,16 +225,40 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 tx = st[0, j, i] + h * qx; ty = st[1, j, i] + h * qy; tz = st[2, j, i] + h * qz
                 tn = tx * b0 + ty * b1 + tz * b2
                 tx -= tn * b0; ty -= tn * b1; tz -= tn * b2
-                fx = -(kt * tx + ct_visc * qx) * area
-                fy = -(kt * ty + ct_visc * qy) * area
-                fz = -(kt * tz + ct_visc * qz) * area
+                # The body's side. The body takes these forces over its whole
+                # MuJoCo step dt, explicitly: a spring K and damper C (the N
+                # masses it touches, K = N k_t A, C = N c_t A) on a body of
+                # effective mass M at the contact (mobility 1/M) then
+                # reverses the slip past dt (C + dt K) / M = 1 (the friction
+                # pushes the body past sticking, every step: the energy gain
+                # the fuzz found, a light spinning ball on stiff soil). The
+                # trial force F = -(K (x0 + dt V0) + C V0) is divided by D =
+                # max(1, dt (C + dt K) / M): the body's velocity after the
+                # step, V1 = V0 + dt F / (M D), is then V0 (1 - dt (C + dt K)
+                # / (M D)) - dt K x0 / (M D): from a slack spring (x0 = 0) it
+                # is driven toward sticking, at most to a stop, never past it
+                # (its power F V on the slip is <= 0 over the step), and the
+                # spring's own energy comes back at a stiffness K / D <= M /
+                # dt^2 the body resolves (omega dt <= 1). Below that bound
+                # (heavy bodies, soft soil: D = 1) the law is the explicit
+                # one, unchanged; above it the stick is softer (K / D: a held
+                # body creeps ~ g dt^2 more, 40 um at 2 ms) and sliding
+                # friction stays mu f_n + adhesion.
+                dimp = gmob[g] * bcnt[gbody[g], 0]
+                dimp = dimp if dimp > 1.0 else 1.0
+                kd = kt * area / dimp
+                fx = -(kt * tx + ct_visc * qx) * area / dimp
+                fy = -(kt * ty + ct_visc * qy) * area / dimp
+                fz = -(kt * tz + ct_visc * qz) * area / dimp
                 fmag = math.sqrt(fx * fx + fy * fy + fz * fz)
                 fmax = mu * fn_prev + adh
                 if fmag > fmax:
-                    # slip: the spring stays on its yield surface
+                    # slip: the spring (stiffness k_t A / D) stays on its yield
+                    # surface; Coulomb's slip dissipates f . q = -fmax |q_slip|
                     sc = fmax / fmag
                     fx *= sc; fy *= sc; fz *= sc
-                    tx = -fx / (kt * area); ty = -fy / (kt * area); tz = -fz / (kt * area)
+                    tx = -fx / kd; ty = -fy / kd; tz = -fz / kd
+                bcnt[gbody[g], 1] += 1.0
                 st[0, j, i] = tx; st[1, j, i] = ty; st[2, j, i] = tz
                 ft[0, j, i] = fx; ft[1, j, i] = fy; ft[2, j, i] = fz
                 fext[0, j, i] = fx; fext[1, j, i] = fy; fext[2, j, i] = fz + bias[j, i]
@@ -624,6 +667,7 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
     gdom = work[19]
     sub = work[20]
     rock_force = work[21]
+    gmob = work[22]; bcnt = work[23]; gmat0 = work[24]
     floor_top = cs[6][-1]
     dt = par[P_DT]; area = par[P_AREA]; kn = par[P_KN]; cn_visc = par[P_CN]
     kt = par[P_KT]; ct_visc = par[P_CT]; mu = par[P_MU]; adh = par[P_ADH]
@@ -662,14 +706,24 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
     t_carpet = 0.0
     t1 = _mjc.now(clock, ts)
     t_contact += t1 - t0
+    for g in range(gmat.shape[0]):
+        for a in range(9):
+            gmat0[g, a] = gmat[g, a]
     for k in range(substeps):
-        # the bodies move on during the MuJoCo step: translate their geoms
+        # the bodies move on during the MuJoCo step: translate and rotate
+        # their geoms. Rotated only once per step, a spinning or tumbling
+        # body's surface would jump into the soil by |w| dt r at each step's
+        # start, and the implicit contact would throw the masses it finds
+        # inside out at penetration / h (the soil's energy from nowhere the
+        # fuzz found: a tumbling box's corner on stiff soil, masses at 40 m/s)
         for g in range(gpos.shape[0]):
             for a in range(3):
                 gpos[g, a] = gpos0[g, a] + gvel[g, a] * (k * h)
+            _rotate(gmat0, gomg, g, k * h, gmat)
         _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                          rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, adh,
-                         h, dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox)
+                         h, dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox,
+                         gmob, gbody, bcnt)
         nrect = _domains(cbox, gdom, vel, ipar[I_MARGIN], ipar[I_MMAX], par[P_WAKE], ny, nx,
                          rects)
         if ipar[I_BIAS]:
@@ -698,6 +752,9 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
         if bad >= 0:
             break
     ipar[I_NRECT] = nrect
+    for g in range(gmat.shape[0]):
+        for a in range(9):
+            gmat[g, a] = gmat0[g, a]          # the step's start pose (refinement, queries)
     inv = 1.0 / substeps
     _scale(wrench_body, inv)
     _scale(wrench_geom, inv)
@@ -712,6 +769,34 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
     acc[A_CONTACT] += t_contact
     acc[A_CARPET] += t_carpet
     return bad
+
+
+@njit(forceinline=True)
+def _rotate(mat0, omg, g, t, mat):
+    """``mat[g]`` = the rotation by ``omg[g] t`` (Rodrigues) of ``mat0[g]``
+    (row-major 3 x 3, world from local): the geom's orientation ``t``
+    seconds into the step at its angular velocity ``omg`` [rad/s]."""
+    wx = omg[g, 0]; wy = omg[g, 1]; wz = omg[g, 2]
+    w = math.sqrt(wx * wx + wy * wy + wz * wz)
+    th = w * t
+    if th < 1e-12:
+        for a in range(9):
+            mat[g, a] = mat0[g, a]
+        return
+    kx = wx / w; ky = wy / w; kz = wz / w
+    sn = math.sin(th); cs = 1.0 - math.cos(th)
+    # Q = I + sin(th) K + (1 - cos(th)) K^2, K the cross-product matrix of k
+    q00 = 1.0 - cs * (ky * ky + kz * kz); q01 = -sn * kz + cs * kx * ky
+    q02 = sn * ky + cs * kx * kz
+    q10 = sn * kz + cs * kx * ky; q11 = 1.0 - cs * (kx * kx + kz * kz)
+    q12 = -sn * kx + cs * ky * kz
+    q20 = -sn * ky + cs * kx * kz; q21 = sn * kx + cs * ky * kz
+    q22 = 1.0 - cs * (kx * kx + ky * ky)
+    for c in range(3):
+        r0 = mat0[g, c]; r1 = mat0[g, 3 + c]; r2 = mat0[g, 6 + c]
+        mat[g, c] = q00 * r0 + q01 * r1 + q02 * r2
+        mat[g, 3 + c] = q10 * r0 + q11 * r1 + q12 * r2
+        mat[g, 6 + c] = q20 * r0 + q21 * r1 + q22 * r2
 
 
 @njit(forceinline=True)
@@ -983,6 +1068,45 @@ def _margins(margin_cells):
     return m, m
 
 
+def tangent_mobility(model, data, geom_ids, grb) -> np.ndarray:
+    """(G,) [1/kg] the most inverse effective mass ``t^T J M^-1 J^T t`` a
+    tangential contact force can meet on each geom: over the points where
+    the soil can touch it (its centre and the six ends of its bounding
+    sphere's axes, radius ``grb`` [m]) and the three world directions ``t``,
+    with ``J`` the point's translational Jacobian and ``M`` the joint-space
+    inertia (armature included) at the current pose, plus ``dt`` times the
+    joints' damping where MuJoCo's integrator takes it implicitly. 0 for a geom that
+    cannot move. The largest mobility is the lightest response: the implicit
+    tangential law is then, if anything, softer than it needs to be."""
+    d = mujoco.MjData(model)
+    d.qpos[:] = data.qpos
+    d.qvel[:] = 0.0
+    mujoco.mj_forward(model, d)
+    nv = model.nv
+    out = np.zeros(len(geom_ids))
+    if nv == 0:
+        return out
+    jacp = np.zeros((3, nv)); jacr = np.zeros((3, nv))
+    # MuJoCo integrates the joints' damping implicitly (Euler, implicit,
+    # implicitfast): a step answers a force through M + dt B, B the damping
+    full = np.zeros((nv, nv))
+    mujoco.mj_fullM(model, d, full)
+    if model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4:
+        full[np.diag_indices(nv)] += model.opt.timestep * model.dof_damping
+    minv = np.linalg.inv(full)
+    for k, g in enumerate(geom_ids):
+        b = int(model.geom_bodyid[g])
+        c = d.geom_xpos[g]
+        best = 0.0
+        for off in ([0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1],
+                    [0, 0, -1]):
+            mujoco.mj_jac(model, d, jacp, jacr, c + grb[k] * np.array(off, float), b)
+            minv_j = jacp @ minv                          # rows: (M^-1 J^T t)^T
+            best = max(best, float(np.max((jacp * minv_j).sum(axis=1))))
+        out[k] = best
+    return out
+
+
 def _bounding_radius(gtype, size):
     """Radius [m] of the sphere about the geom's centre that holds it."""
     r, h, c = size
@@ -1027,6 +1151,13 @@ class SoilCoupling:
         self.kt = TANGENT_STIFFNESS_RATIO * p.k_horiz
         self.ct_visc = 2.0 * 0.5 * math.sqrt(self.kt * p.areal_density)
         self.mu = p.contact_friction
+        #: (G,) [1] per soil mass in contact: A (dt c_t + dt^2 k_t) / M_eff, the
+        #: implicit tangential law's share of the body's response (see
+        #: _contact_prepare and tangent_mobility)
+        dt = model.opt.timestep
+        self.gmob = (tangent_mobility(model, data, self.geom_ids, self.grb)
+                     * carpet.model.cell_area * (dt * self.ct_visc + dt ** 2 * self.kt))
+        self._bcnt = np.zeros((model.nbody, 2))
         #: [N] the contact's adhesion per soil mass (see CONTACT_ADHESION_RATIO)
         self.adhesion = CONTACT_ADHESION_RATIO * p.cohesion * carpet.model.cell_area
         cm = carpet.model
@@ -1092,7 +1223,8 @@ class SoilCoupling:
                       self.ft, self.bias, self.wrench_body, self.wrench_geom, self.soil_force,
                       carpet.world_force, self._twist, self._last_wrench, self._body_work,
                       self._warn_seen, self._wsum, self._cbox, self._act_work, self._gdom,
-                      self._sub, self._rock_force)
+                      self._sub, self._rock_force, self.gmob, self._bcnt,
+                      np.zeros((ng, 9)))
         self._par = np.array([dt, cm.cell_area, self.kn, self.cn_visc, self.kt, self.ct_visc,
                               self.mu, self.zmax_soil, self.work_limit, WAKE_SPEED,
                               self.adhesion, float(self._sub.max())])
@@ -1115,6 +1247,7 @@ class SoilCoupling:
         self._entry = None
         self._check_every = max(1, int(round(ENERGY_CHECK_PERIOD / dt)))
         self._unchecked = 0
+        self._work_at_check = 0.0      # soil_work at the last soil-side check [J]
         self._soil_e0 = carpet.mechanical_energy()
         self._hint = (f"the soil forces reach the bodies explicitly, once per physics step: "
                       f"lower model.opt.timestep (now {dt} s) or the contact stiffness "
@@ -1148,8 +1281,14 @@ class SoilCoupling:
             for _ in range(n):
                 self._python_step()
         self._unchecked += n
-        if self._unchecked >= self._check_every:
+        # also as soon as the bodies have given the soil more than the
+        # allowance since the last check (an impact, a plough): that is when
+        # energy can appear in the soil, and a check then is one pass over
+        # the soil per work_limit of energy handed over, not per step
+        if (self._unchecked >= self._check_every
+                or self._work_at_check - float(self._acc[A_WORK]) > self.work_limit):
             self._unchecked = 0
+            self._work_at_check = float(self._acc[A_WORK])
             self.check_soil_energy()
 
     def check_soil_energy(self) -> None:
@@ -1321,6 +1460,7 @@ class SoilCoupling:
         self.cgeom[:] = -1
         self.st[:] = 0.0
         self.ft[:] = 0.0
+        self._bcnt[:] = 0.0
         self.grect[:] = 0
         self._gdom[:] = 0
         self._ipar[I_NRECT] = 0
@@ -1331,6 +1471,7 @@ class SoilCoupling:
         self._wsum[:] = 0.0
         self._act_work[:] = 0.0
         self._unchecked = 0
+        self._work_at_check = 0.0
         self._soil_e0 = self.carpet.mechanical_energy()
         self._sync_warnings()
         if self.refinement is not None:
