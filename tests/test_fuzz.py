@@ -47,7 +47,14 @@ What it found and what was fixed (issue #12 item 6):
   drives the slip toward sticking, never past it;
 - a tumbling body's geoms were rotated once per physics step, so their
   surface jumped into the soil at each step's start; they now turn through
-  the soil's substeps.
+  the soil's substeps;
+- a 12 kg box thrown at 5.3 m/s onto the rigid preset (its friction angle
+  drawn down to 1.5 deg) gave the soil 9-31 J more kinetic energy than the
+  box did work on it (masses ahead of its face at 40-60 m/s: the explicit
+  normal contact on a body past its explicit stability bound, dt^2 K / M ~
+  17-50), and the soil-side energy check ran only every 2 s of simulated
+  time: it now also runs once the bodies have handed the soil more than
+  ``work_limit`` since the last check, and stops this case at the next step.
 
 CI runs a fixed, derandomised sample (1000 carpet, 400 coupled examples,
 ~30 s warm on 2 cores); set MJSOIL_FUZZ_EXAMPLES for a long random local

@@ -75,11 +75,10 @@ TANGENT_STIFFNESS_RATIO = 20.0
 #: surface shears in the soil, at Mohr–Coulomb's ``c + σ tan φ``). Without
 #: it a driven wheel on dry sand lacks the traction to roll (it spins in
 #: place) and a lightly loaded wheel's torque on cohesive soil is 41-68 %
-#: low against Wong–Reece (snow). Known cost: the cap does not shrink with
-#: the normal force, and the explicit tangential force then gives a light
-#: box barely touching stiff cohesive soil energy (the fuzz's strict xfail);
-#: mobilising it with the load instead (min(c_a A, mu f_n)) fixed that case
-#: but let another soil (pulverulent) gain energy and a braked rover skid.
+#: low against Wong–Reece (snow). The cap does not shrink with the normal
+#: force; that a light body barely touching stiff cohesive soil cannot gain
+#: energy from it is the tangential law's bound on the body's response
+#: (_contact_prepare: the force never more than stops the slip in a step).
 CONTACT_ADHESION_RATIO = 1.0
 #: cells of soil integrated around the masses in contact: (fewest, most).
 #: Each side of a geom's active domain grows while the soil on it moves
