@@ -1467,7 +1467,7 @@ def attach(model, data, preset=None, terrain=None, *, kind="carpet", grain_radiu
            cell=None, extent=None, dims=None,
            width=None, geoms=None, group=None, layers=1, contact_stiffness=None,
            margin_cells=None, dtype=np.float64, refinement=None,
-           bulldozing=None) -> SoilCoupling:
+           bulldozing=None, accuracy=None) -> SoilCoupling:
     """Lay a soil under a MuJoCo model and couple them.
 
     Settings may come from the MJCF (``<custom>`` fields ``mjsoil/preset``,
@@ -1515,6 +1515,14 @@ def attach(model, data, preset=None, terrain=None, *, kind="carpet", grain_radiu
     ``xfrc_applied`` holds the user's value again, unchanged (the soil's
     wrench is in ``soil.wrench_body``).
 
+    ``accuracy``: None, or the relative error (0 < a <= 1) the scene may
+    have: cell, margin and soil substeps are picked from the measured
+    speed-against-error table for the scene's bodies (:mod:`mjsoil.cosim.accuracy`,
+    scaled by the smallest wheel radius); a ``cell`` or ``margin_cells``
+    given too is kept (the user's), the physics step is checked, never
+    changed (a ValueError names the step needed); the choice, its expected
+    error and what was kept are in ``soil.report["accuracy"]``.
+
     ``kind="grains"`` lays a bed of grains instead (``grain_radius`` [m],
     ``depth`` [m], ``extent``, ``dims``, ``geoms``, ``group``, a grain
     ``preset``): :func:`mjsoil.cosim.grain_coupler.attach_grains`.
@@ -1531,6 +1539,7 @@ def attach(model, data, preset=None, terrain=None, *, kind="carpet", grain_radiu
     params = _presets.get(preset)
     terrain = terrain if terrain is not None else (_custom(model, "mjsoil/terrain") or "flat")
     terrain = _terrain.get(terrain)
+    user_cell = cell
     cell = cell if cell is not None else (_custom(model, "mjsoil/cell") or 0.02)
     dims = dims if dims is not None else int(_custom(model, "mjsoil/dims") or 3)
     width = width if width is not None else (_custom(model, "mjsoil/width") or None)
@@ -1549,6 +1558,14 @@ def attach(model, data, preset=None, terrain=None, *, kind="carpet", grain_radiu
         raise ValueError(f"no geom of the model can touch the soil (rule geoms={geoms!r}, "
                          f"group={group!r}): the soil touches primitive geoms (sphere, capsule, "
                          f"cylinder, box, ellipsoid) of moving bodies")
+    choice = None
+    if accuracy is not None:                          # issue #12: settings for an accuracy
+        from . import accuracy as _accuracy
+        # the user's cell (argument or MJCF) and margin are kept
+        choice = _accuracy.choose(accuracy, model, ids, margin_cells=margin_cells,
+                                  cell=user_cell if user_cell is not None
+                                  else _custom(model, "mjsoil/cell"))
+        cell, margin_cells = choice["cell"], choice["margin_cells"]
     mujoco.mj_forward(model, data)
     gx = data.geom_xpos[ids]
     if extent is None:
@@ -1606,4 +1623,8 @@ def attach(model, data, preset=None, terrain=None, *, kind="carpet", grain_radiu
                         bulldozing=bulldozing_params)
     report["substeps"] = soil.substeps
     report["bulldozing"] = soil.bulldozing is not None
+    if choice is not None:
+        if choice["substeps_factor"] > 1:
+            _accuracy.set_substeps(soil, soil.substeps * choice["substeps_factor"])
+        report["accuracy"] = dict(choice, substeps=soil.substeps)
     return soil

@@ -25,6 +25,11 @@ Commands:
     :mod:`mjsoil.tools.balltest`): a MuJoCo ball of increasing load on each
     agglomerate; writes ``balltest.json``, ``balltest_penetration.png``,
     ``balltest_unloading.png`` and ``agglomerates.md``.
+``tradeoff``
+    speed against error (:mod:`mjsoil.tools.tradeoff`): four scenes swept
+    over cell, physics step, substeps, margin, dtype and refinement; writes
+    ``speed_vs_error.md``, ``tradeoff_*.png``, ``tradeoff_runs.json`` and the
+    accuracy table that ``attach(accuracy=)`` reads.
 
 ``validate``
     the validation battery (:mod:`mjsoil.validation`): each suite run per
@@ -338,6 +343,20 @@ def _cmd_study(args) -> int:
     return 0
 
 
+def _cmd_tradeoff(args) -> int:
+    from . import tradeoff
+    scenes = tuple(x.strip() for x in args.scenes.split(",")) if args.scenes else tradeoff.SCENES
+    if args.workers < 1:
+        return _err("mjsoil tradeoff", f"--workers = {args.workers} is invalid: at least 1")
+    try:
+        paths = tradeoff.main(out=args.out, scenes=scenes, quick=args.quick,
+                              workers=args.workers)
+    except ValueError as e:
+        return _err("mjsoil tradeoff", str(e))
+    _wrote(paths)
+    return 0
+
+
 # -------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     from .. import __version__
@@ -455,6 +474,22 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--workers", type=int, default=None,
                     help="CPUs of the local Ray (default: all cores)")
     st.set_defaults(func=_cmd_study)
+
+    tr = sub.add_parser("tradeoff", help="speed against error: sweep cell, step, substeps, "
+                                         "margin, dtype, refinement on four scenes",
+                        description="Run the scenes of mjsoil.tools.tradeoff over the settings "
+                                    "sweep; write speed_vs_error.md, Pareto PNGs and "
+                                    "tradeoff_runs.json into --out, and the accuracy table "
+                                    "attach(accuracy=) reads (a --quick run writes it into "
+                                    "--out only).")
+    tr.add_argument("--quick", action="store_true", help="short runs, coarse cells only")
+    tr.add_argument("--scenes", default=None, metavar="A,B",
+                    help="comma-separated scenes (default wheel,rover,climb,paper)")
+    tr.add_argument("--workers", type=int, default=1,
+                    help="Ray workers (default 1: serial, in this process)")
+    tr.add_argument("--out", default="docs", metavar="FOLDER",
+                    help="output folder, created if missing (default docs)")
+    tr.set_defaults(func=_cmd_tradeoff)
 
     va = sub.add_parser("validate", help="the validation battery against terramechanics; "
                                          "write validation.md and plots",

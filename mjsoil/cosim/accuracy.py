@@ -1,0 +1,228 @@
+"""Settings for an asked accuracy, from the measured speed-against-error
+table (issue #12 item 2): ``attach(..., accuracy=0.05)``.
+
+The table (``accuracy_table.json`` beside this module) is written by
+``mjsoil tradeoff`` (:mod:`mjsoil.tools.tradeoff`) from real runs of its
+scenes (a driven wheel at 20 % slip, rover4, the marsokhod climb, the paper's
+scene). It is dimensionless so that it carries to other bodies:
+
+- the cell enters as ``cell / L``, with ``L`` the radius of the smallest
+  round soil geom (the wheel radius; boxes count with their larger
+  horizontal half-size): the contact patch of a wheel grows with its radius,
+  and the soil resolves the patch with ``L / cell`` masses;
+- the physics step as ``dt / sqrt(L / g)`` (the wheel's own pendulum time);
+- soil substeps as a multiple of the stability bound's count (never fewer);
+- the active-domain margin in cells.
+
+Each entry's error is the largest relative error over the scene's metrics
+(sinkage, slip, drawbar pull per load, distance, time to cross, rut
+profiles) against the scene's converged reference (its finest cell). The
+expected error of a choice is the sum of the cell's error and the measured
+own effects of step, substeps and margin (a conservative bound: the errors
+may cancel, they are not allowed to).
+"""
+from __future__ import annotations
+
+import json
+import math
+import pathlib
+
+import numpy as np
+
+#: the measured table, written by ``mjsoil tradeoff``
+TABLE_PATH = pathlib.Path(__file__).with_name("accuracy_table.json")
+#: share of the asked accuracy each of step, substeps and margin may spend
+SHARE = 0.2
+#: MuJoCo geom types
+_SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER, _BOX = 2, 3, 4, 5, 6
+
+_cache: dict = {}
+
+
+def load_table(path=None) -> dict:
+    """The accuracy table (a dict, see :mod:`mjsoil.tools.tradeoff`)."""
+    p = pathlib.Path(path) if path is not None else TABLE_PATH
+    key = str(p)
+    if key not in _cache:
+        if not p.is_file():
+            raise ValueError(f"accuracy= needs the measured table {p}, which is missing: "
+                             f"run `python -m mjsoil tradeoff --out docs` to measure it")
+        _cache[key] = json.loads(p.read_text())
+    return _cache[key]
+
+
+def length_scale(model, geom_ids) -> float:
+    """[m] the scene's body length ``L``: the radius of the smallest round soil
+    geom (sphere, capsule, cylinder, ellipsoid: its first size); without one,
+    the smallest box's larger horizontal half-size."""
+    ids = np.asarray(geom_ids, dtype=int)
+    t = model.geom_type[ids]
+    s = model.geom_size[ids]
+    round_ = np.isin(t, (_SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER))
+    if round_.any():
+        return float(s[round_, 0].min())
+    box = t == _BOX
+    if box.any():
+        return float(np.max(s[box, :2], axis=1).min())
+    return float(model.geom_rbound[ids].min())
+
+
+def _monotone(x, e):
+    """Points sorted by x with the error made non-decreasing in x (a coarser
+    setting is never credited with less error than a finer one measured)."""
+    o = np.argsort(x)
+    x, e = np.asarray(x, float)[o], np.asarray(e, float)[o]
+    return x, np.maximum.accumulate(e)
+
+
+def _interp_loglog(x, xs, es):
+    """Error at x between measured points (log-log linear); None outside."""
+    if x < xs[0] * (1 - 1e-9) or x > xs[-1] * (1 + 1e-9):
+        return None
+    if len(xs) == 1:
+        return float(es[0])
+    lx = np.log(xs)
+    le = np.log(np.maximum(es, 1e-12))
+    return float(np.exp(np.interp(math.log(x), lx, le)))
+
+
+def cell_error(table, x) -> float | None:
+    """Envelope over the scenes of the error at ``x = cell / L``; None when
+    ``x`` is coarser than every scene measured (or finer than all: 0)."""
+    worst, inside = 0.0, False
+    for sc in table["cell"].values():
+        xs, es = _monotone([p["x"] for p in sc], [p["error"] for p in sc])
+        if x <= xs[0]:
+            inside = True        # finer than this scene's finest: its floor
+            worst = max(worst, float(es[0]))
+            continue
+        e = _interp_loglog(x, xs, es)
+        if e is not None:
+            inside = True
+            worst = max(worst, e)
+    return worst if inside else None
+
+
+def _factor_pick(rows, budget, default):
+    """The cheapest (first listed: rows go from cheap to dear) value whose
+    measured own effect fits the budget, and that effect; the default when
+    none does (its effect reported)."""
+    for r in rows:
+        if r["effect"] <= budget:
+            return r["value"], float(r["effect"])
+    d = [r for r in rows if r["value"] == default]
+    return default, float(d[0]["effect"]) if d else float("nan")
+
+
+def floor(table) -> float:
+    """The finest error the table can promise: the converged references'
+    own uncertainty (their difference to the next finer-than-default cell)."""
+    return float(table["floor"])
+
+
+def choose(accuracy, model, geom_ids, *, cell=None, margin_cells=None, table=None) -> dict:
+    """The settings for ``accuracy`` (relative error, 0 < a <= 1) on this
+    model's soil geoms. ``cell``/``margin_cells``: the user's own (kept,
+    never overridden). Returns a dict: ``cell`` [m], ``margin_cells``,
+    ``substeps_factor`` (a multiple of the stability bound's count),
+    ``expected_error``, ``length_scale`` [m], ``kept`` (the user's settings
+    kept), ``terms`` (the error budget). A ValueError when the accuracy
+    cannot be met: out of range, below the table's floor, or the model's
+    physics step too coarse (the message names the step needed)."""
+    tab = table if table is not None else load_table()
+    lo = floor(tab)
+    try:
+        a = float(accuracy)
+    except (TypeError, ValueError):
+        raise ValueError(f"accuracy = {accuracy!r} is invalid: it must be a number in "
+                         f"[{lo:.3g}, 1] (relative error)") from None
+    if not (math.isfinite(a) and lo <= a <= 1.0):
+        raise ValueError(f"accuracy = {accuracy!r} is invalid: valid range [{lo:.3g}, 1] "
+                         f"(relative error; {lo:.3g} is the measured uncertainty of the "
+                         f"converged references in {TABLE_PATH.name})")
+    L = length_scale(model, geom_ids)
+    g = float(np.linalg.norm(model.opt.gravity)) or 9.81
+    t_ref = math.sqrt(L / g)
+    budget = SHARE * a
+    kept = []
+    # the physics step belongs to the user's model: check it, never change it
+    tau = float(model.opt.timestep) / t_ref
+    steps = sorted(tab["dt"], key=lambda r: r["value"])
+    # the coarsest step below which every scene measured stays in budget
+    tau_max = None
+    for r in steps:
+        if r["effect"] > budget:
+            break
+        tau_max = r["value"]
+    if tau_max is None:
+        raise ValueError(f"model.opt.timestep = {model.opt.timestep:g} s: accuracy = {a:g} "
+                         f"needs a physics step finer than every step measured (below "
+                         f"{steps[0]['value'] * t_ref:.3g} s for this scene's L = {L:.3g} m)")
+    if tau > tau_max * (1 + 1e-9):
+        raise ValueError(f"model.opt.timestep = {model.opt.timestep:g} s is too coarse for "
+                         f"accuracy = {a:g}: it needs a step of at most "
+                         f"{tau_max * t_ref:.3g} s (dt / sqrt(L/g) <= {tau_max:.3g}, "
+                         f"L = {L:.3g} m); set model.opt.timestep")
+    # the step's own error: the worst measured at steps up to the first
+    # measured one at or above the model's
+    above = [r["value"] for r in steps if r["value"] >= tau * (1 - 1e-9)]
+    top = above[0] if above else tau
+    e_dt = max([r["effect"] for r in steps if r["value"] <= top * (1 + 1e-9)] or [0.0])
+    sub, e_sub = _factor_pick(sorted(tab["substeps"], key=lambda r: r["value"]), budget, 1)
+    if margin_cells is not None:
+        margin, kept = margin_cells, kept + ["margin_cells"]
+        rows = [r for r in tab["margin"]
+                if list(np.atleast_1d(r["value"])) == list(np.atleast_1d(margin))]
+        e_m = float(rows[0]["effect"]) if rows else float("nan")
+    else:
+        margin, e_m = _factor_pick(tab["margin"], budget, tab["margin_default"])
+    e_m_num = e_m if math.isfinite(e_m) else 0.0
+    left = a - e_dt - e_sub - e_m_num
+    if cell is not None:
+        kept.append("cell")
+        x = float(cell) / L
+        e_c = cell_error(tab, x)
+        chosen = float(cell)
+    else:
+        xs = sorted({p["x"] for sc in tab["cell"].values() for p in sc})
+        best = None
+        # scan finely between the measured points (log spaced) for the
+        # coarsest cell whose envelope error fits what is left
+        grid = np.exp(np.linspace(math.log(xs[0]), math.log(xs[-1]), 200))
+        for x in grid:
+            e = cell_error(tab, x)
+            if e is not None and e <= left:
+                best = (x, e)
+        if best is None:
+            raise ValueError(f"accuracy = {a:g} cannot be met with the measured settings "
+                             f"(the finest cell's error {cell_error(tab, xs[0]):.3g} plus "
+                             f"step/substeps/margin {a - left:.3g}): valid range "
+                             f"[{lo:.3g}, 1]")
+        x, e_c = best
+        c = x * L
+        # round down to two significant digits (a finer cell, never coarser)
+        p = 10.0 ** (math.floor(math.log10(c)) - 1)
+        chosen = math.floor(c / p + 1e-9) * p
+        e_c = cell_error(tab, chosen / L)
+    if isinstance(margin, list):
+        margin = tuple(margin)
+    total = None if e_c is None else float(e_c + e_dt + e_sub + e_m_num)
+    return dict(asked=a, cell=float(chosen), margin_cells=margin, substeps_factor=int(sub),
+                expected_error=total, length_scale=L, kept=kept,
+                terms=dict(cell=e_c, step=float(e_dt), substeps=float(e_sub),
+                           margin=None if not math.isfinite(e_m) else float(e_m)),
+                note=("the user's settings are kept: " + ", ".join(kept)) if kept else "",
+                table=TABLE_PATH.name)
+
+
+def set_substeps(soil, n: int) -> None:
+    """Run ``soil`` (a SoilCoupling) with ``n`` soil substeps per physics
+    step; never fewer than its stability bound picked."""
+    n = int(n)
+    if n < soil.substeps:
+        raise ValueError(f"substeps = {n} is invalid: the stability bound needs at least "
+                         f"{soil.substeps} (valid range [{soil.substeps}, inf))")
+    soil.substeps = n
+    soil.h = soil._dt / n
+    soil._ipar[0] = n
+    soil.report["substeps"] = n
