@@ -114,6 +114,28 @@ def _factor_pick(rows, budget, default):
     return default, float(d[0]["effect"]) if d else float("nan")
 
 
+def _tau_max(steps, budget):
+    """The coarsest dimensionless step below which every scene measured
+    stays within ``budget`` (None: not even the finest)."""
+    tau_max = None
+    for r in sorted(steps, key=lambda r: r["value"]):
+        if r["effect"] > budget:
+            break
+        tau_max = r["value"]
+    return tau_max
+
+
+def max_step(accuracy, model, geom_ids, table=None) -> float | None:
+    """[s] the coarsest physics step the table allows for ``accuracy`` on
+    this model's soil geoms (None: none measured is fine enough). For a
+    caller that owns its model (the env) and may set ``model.opt.timestep``."""
+    tab = table if table is not None else load_table()
+    L = length_scale(model, geom_ids)
+    g = float(np.linalg.norm(model.opt.gravity)) or 9.81
+    t = _tau_max(tab["dt"], SHARE * float(accuracy))
+    return None if t is None else t * math.sqrt(L / g)
+
+
 def floor(table) -> float:
     """The finest error the table can promise: the converged references'
     own uncertainty (their difference to the next finer-than-default cell)."""
@@ -148,12 +170,7 @@ def choose(accuracy, model, geom_ids, *, cell=None, margin_cells=None, table=Non
     # the physics step belongs to the user's model: check it, never change it
     tau = float(model.opt.timestep) / t_ref
     steps = sorted(tab["dt"], key=lambda r: r["value"])
-    # the coarsest step below which every scene measured stays in budget
-    tau_max = None
-    for r in steps:
-        if r["effect"] > budget:
-            break
-        tau_max = r["value"]
+    tau_max = _tau_max(steps, budget)
     if tau_max is None:
         raise ValueError(f"model.opt.timestep = {model.opt.timestep:g} s: accuracy = {a:g} "
                          f"needs a physics step finer than every step measured (below "

@@ -101,13 +101,17 @@ class RoverPhysics:
     ``task.behind`` m behind the start, ``task.ahead`` m past the goal
     (``goal_distance`` [m] ahead in +x) and ``task.half_width`` m either side.
     ``timestep`` [s] (None: :data:`ENV_TIMESTEP` for a bundled rover, the
-    MJCF's own otherwise); ``terrain`` None: the task's; ``refinement``: the
+    MJCF's own otherwise); ``cell`` [m] (None: 0.025, or the accuracy's);
+    ``accuracy``: ``attach(accuracy=)`` (the step is refined to a whole
+    fraction of the control period when neither ``timestep`` nor
+    ``frame_skip`` was given); ``terrain`` None: the task's; ``refinement``: the
     coupler's ``refinement=`` dict or None; ``headroom`` [m]: extra height of
     the visual height field for randomised roughness; ``width, height``: the
     offscreen frame [px]."""
 
     def __init__(self, rover, *, grousers, tires, timestep, control_rate, frame_skip, params,
-                 terrain, task, goal_distance, cell, refinement, headroom, width, height):
+                 terrain, task, goal_distance, cell, refinement, headroom, width, height,
+                 accuracy=None):
         from ..tools import render as _render
 
         # ---- the rover alone: layout, actuators, the soil it needs ---------
@@ -138,8 +142,27 @@ class RoverPhysics:
         self.params = params
         self.base_terrain = task.terrain(x0) if terrain is None else _terrain.get(terrain)
         self._refinement = refinement
+        self.accuracy = accuracy
+        self._user_cell = cell
+        if cell is None and accuracy is None:
+            cell = self.cell = 0.025
+        if accuracy is not None and timestep is None and frame_skip is None:
+            # the env owns its model: a step too coarse for the accuracy is
+            # refined to a whole fraction of the control period
+            from ..cosim import accuracy as _acc
+            from ..cosim._model import custom, select_geoms
+            need = _acc.max_step(accuracy, model0, select_geoms(
+                model0, custom(model0, "mjsoil/geoms"), None))
+            if need is not None and dt > need:
+                period = dt * self.frame_skip
+                k = math.ceil(period / need - 1e-9)
+                dt = period / k
+                model0.opt.timestep = dt
+                self.frame_skip = k
         probe = attach(model0, data0, preset=params, terrain=self.base_terrain,
-                       extent=self.extent, cell=cell, dims=self.dims)
+                       extent=self.extent, cell=cell, dims=self.dims, accuracy=accuracy)
+        if accuracy is not None:
+            self.cell = float(probe.report["accuracy"]["cell"])
         cm0 = probe.carpet.model
         self._width2d = float(cm0.dy) if self.dims == 2 else None
         layout = _render.layout_for(cm0)
@@ -208,8 +231,12 @@ class RoverPhysics:
         each wheel's geoms follow: treads of deformable tyres are bodies of
         their own, under the wheel)."""
         kw = {} if self._refinement is None else dict(refinement=dict(self._refinement))
+        # with an accuracy the coupler chooses again (the same choice: the
+        # same bodies), so that the user's own cell is what it keeps
+        acc = dict(cell=self.cell) if self.accuracy is None else dict(
+            accuracy=self.accuracy, cell=self._user_cell)
         s = self.soil = attach(self.model, self.data, preset=params, terrain=terrain,
-                               extent=self.extent, cell=self.cell, dims=self.dims,
+                               extent=self.extent, dims=self.dims, **acc,
                                width=self._width2d, **kw)
         m, inf = self.model, self.info
         owner = np.full(len(s.geom_ids), -1, np.intp)

@@ -167,7 +167,12 @@ class LooseSoilRoverEnv(gym.Env):
         benchmarks; a user's MJCF keeps its own. At 2.5 ms traverse gives
         the same distance to 0.2 % and the same sinkage to 1 % as at 2 ms,
         for 18 % less time per env step (docs/rl.md).
-    cell : soil grid spacing [m], 0.01 .. 0.05 (default 0.025).
+    cell : soil grid spacing [m], 0.01 .. 0.05 (default 0.025, or the accuracy's).
+    accuracy : None, or the relative error (0 < a <= 1) asked of the soil:
+        cell, margin and substeps from the measured table
+        (``attach(accuracy=)``, :mod:`mjsoil.cosim.accuracy`); without an
+        explicit ``timestep``/``frame_skip`` the physics step is refined to
+        what the accuracy needs. The choice: ``env.physics.soil.report["accuracy"]``.
     refinement : add the paper's refinement surface (§6) between the carpet
         and the rover, passed through to :func:`mjsoil.cosim.coupler.attach`
         (``refinement=``): it is coupled both ways (its pushes join the
@@ -202,7 +207,8 @@ class LooseSoilRoverEnv(gym.Env):
                  terrain: str | _terrain.Terrain | None = None,
                  task: str = "traverse", *,
                  control_rate: float | None = None, frame_skip: int | None = None,
-                 timestep: float | None = None, cell: float = 0.025,
+                 timestep: float | None = None, cell: float | None = None,
+                 accuracy: float | None = None,
                  refinement: bool = False, refinement_factor: int = 2,
                  refinement_rate: float = 100.0,
                  randomize: Mapping[str, Sequence[float]] | None = None,
@@ -217,7 +223,7 @@ class LooseSoilRoverEnv(gym.Env):
                  camera: str | None = "track"):
         self._kwargs = dict(rover=rover, soil=soil, terrain=terrain, task=task,
                             control_rate=control_rate, frame_skip=frame_skip,
-                            timestep=timestep, cell=cell,
+                            timestep=timestep, cell=cell, accuracy=accuracy,
                             refinement=refinement, refinement_factor=refinement_factor,
                             refinement_rate=refinement_rate,
                             randomize=randomize, height_scan=height_scan,
@@ -250,7 +256,7 @@ class LooseSoilRoverEnv(gym.Env):
             raise ValueError(f"unknown rover {str(rover)!r}; valid: {', '.join(_rovers.names())} "
                              f"(or the path to an MJCF file)")
         self.params = _soil(self.task.soil if soil is None else soil)
-        self.cell = v.in_range("cell", cell, 0.01, 0.05, "m")
+        self.cell = None if cell is None else v.in_range("cell", cell, 0.01, 0.05, "m")
         self.flip_angle_deg = v.in_range("flip_angle_deg", flip_angle_deg, 1.0, 180.0, "deg")
         self.settle_time = v.in_range("settle_time", settle_time, 0.0, 10.0, "s")
         self.reset_noise_scale = v.in_range("reset_noise_scale", reset_noise_scale, 0.0, 0.5, "m")
@@ -283,9 +289,11 @@ class LooseSoilRoverEnv(gym.Env):
             rover, grousers=grousers, tires=tires, timestep=timestep, control_rate=control_rate,
             frame_skip=frame_skip, params=self.params, terrain=terrain, task=self.task,
             goal_distance=self.goal_distance, cell=self.cell, refinement=refine,
+            accuracy=accuracy,
             headroom=self._headroom(),
             width=self.width, height=self.height)
         self.model, self.data, self.info = ph.model, ph.data, ph.info
+        self.cell = ph.cell
         self.dims, self.frame_skip, self.dt = ph.dims, ph.frame_skip, ph.dt
         self.goal_x, self.extent = ph.goal_x, ph.extent
         self._free = ph.free

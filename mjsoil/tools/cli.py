@@ -350,7 +350,7 @@ def _cmd_tradeoff(args) -> int:
         return _err("mjsoil tradeoff", f"--workers = {args.workers} is invalid: at least 1")
     try:
         paths = tradeoff.main(out=args.out, scenes=scenes, quick=args.quick,
-                              workers=args.workers)
+                              workers=args.workers, rerender=args.rerender)
     except ValueError as e:
         return _err("mjsoil tradeoff", str(e))
     _wrote(paths)
@@ -487,6 +487,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="comma-separated scenes (default wheel,rover,climb,paper)")
     tr.add_argument("--workers", type=int, default=1,
                     help="Ray workers (default 1: serial, in this process)")
+    tr.add_argument("--rerender", action="store_true",
+                    help="no new runs: the report again from --out's tradeoff_runs.json")
     tr.add_argument("--out", default="docs", metavar="FOLDER",
                     help="output folder, created if missing (default docs)")
     tr.set_defaults(func=_cmd_tradeoff)

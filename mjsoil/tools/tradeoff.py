@@ -68,6 +68,11 @@ SCENES = ("wheel", "rover", "climb", "paper")
 CELLS = (0.05, 0.04, 0.02, 0.01, 0.007, 0.005)
 CELLS_QUICK = (0.05, 0.04, 0.02)
 DEFAULT_CELL = 0.02
+#: scenes whose outcome is a threshold (over the step or stalled): measured
+#: and reported, but left out of the accuracy table, which they would make
+#: meaningless (the marsokhod climb does not converge in cell size: its
+#: 0.7 cm run differs from the 0.5 cm reference by 36 %, the 2 cm by 8 %)
+THRESHOLD_SCENES = ("climb",)
 
 
 @dataclass(frozen=True)
@@ -443,7 +448,7 @@ def accuracy_table(rows) -> dict:
     """The dimensionless table :mod:`mjsoil.cosim.accuracy` reads."""
     cell, dts, subs, margins = {}, [], [], []
     conv = []
-    for sc in sorted({r["scene"] for r in rows}):
+    for sc in sorted({r["scene"] for r in rows} - set(THRESHOLD_SCENES)):
         mine = [r for r in rows if r["scene"] == sc and r["ok"]]
         plain = sorted((r for r in mine if r["sweep"] == "cell"),
                        key=lambda r: r["setting"]["cell"])
@@ -514,6 +519,7 @@ def accuracy_table(rows) -> dict:
     mrows = worst(margins, "value")
     mrows.sort(key=lambda r: r["cost"])
     return dict(
+        left_out=[sc for sc in THRESHOLD_SCENES if any(r["scene"] == sc for r in rows)],
         about="mjsoil tradeoff: errors relative to each scene's converged reference; "
               "x = cell / L (L = wheel radius); step value = dt / sqrt(L / g); "
               "a factor's effect is against its finest value in the same scene (smallest "
@@ -629,8 +635,16 @@ def markdown(rows, pngs, quick, table) -> str:
         L.append(f"- {sc}: the next-finest cell ({pts[1]['cell'] * 100:g} cm) differs from the "
                  f"reference ({pts[0]['cell'] * 100:g} cm) by {pts[1]['error']:.3g} (max over "
                  f"metrics).")
-    L.append(f"\nThe accuracy table's floor (the references' uncertainty): "
-             f"{table['floor']:.3g}; `attach(accuracy=)` refuses to promise less.\n")
+    for sc in table.get("left_out", []):
+        pts = sorted((r for r in rows if r["scene"] == sc and r["ok"] and r["sweep"] == "cell"),
+                     key=lambda r: r["setting"]["cell"])
+        if len(pts) > 1:
+            L.append(f"- {sc}: **not converged** — the next-finest cell "
+                     f"({pts[1]['setting']['cell'] * 100:g} cm) differs from the finest by "
+                     f"{pts[1]['error']:.3g}; its outcome is a threshold (over the step or "
+                     f"stalled), so it is reported here but left out of the accuracy table.")
+    L.append(f"\nThe accuracy table's floor (the references' uncertainty, scenes of the "
+             f"table): {table['floor']:.3g}; `attach(accuracy=)` refuses to promise less.\n")
     L.append("\n## Pareto plots\n")
     for p in pngs:
         L.append(f"![{p.stem}]({p.name})")
@@ -651,7 +665,7 @@ def _jsonable(o):
 
 
 def main(out="docs", scenes=SCENES, quick=False, workers=1, table_path=None,
-         progress=print) -> list[pathlib.Path]:
+         progress=print, rerender=False) -> list[pathlib.Path]:
     """Sweep, report, write; returns the paths written. ``table_path``: where
     the accuracy table goes (default: beside :mod:`mjsoil.cosim.accuracy`,
     but a ``--quick`` run writes it into ``out`` instead, so that a quick
@@ -661,13 +675,20 @@ def main(out="docs", scenes=SCENES, quick=False, workers=1, table_path=None,
         raise ValueError(f"scenes = {bad} are invalid: valid {', '.join(SCENES)}")
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = sweep(scenes, quick, workers, progress)
+    runs = out / "tradeoff_runs.json"
+    if rerender:
+        # the report again from the runs measured before (no new runs)
+        rows = [r for r in json.loads(runs.read_text()) if r["scene"] in scenes]
+        for r in rows:
+            if r.get("ok"):
+                r["profiles"] = {k: tuple(v) for k, v in r["profiles"].items()}
+    else:
+        rows = sweep(scenes, quick, workers, progress)
     errors(rows)
     table = accuracy_table(rows)
     pngs = plots(rows, out)
     md = out / "speed_vs_error.md"
     md.write_text(markdown(rows, pngs, quick, table))
-    runs = out / "tradeoff_runs.json"
     runs.write_text(json.dumps(_jsonable(rows), indent=1))
     if table_path is None:
         table_path = out / _acc.TABLE_PATH.name if quick else _acc.TABLE_PATH
