@@ -185,51 +185,69 @@ def choose(accuracy, model, geom_ids, *, cell=None, margin_cells=None, table=Non
     above = [r["value"] for r in steps if r["value"] >= tau * (1 - 1e-9)]
     top = above[0] if above else tau
     e_dt = max([r["effect"] for r in steps if r["value"] <= top * (1 + 1e-9)] or [0.0])
-    sub, e_sub = _factor_pick(sorted(tab["substeps"], key=lambda r: r["value"]), budget, 1)
-    if margin_cells is not None:
-        margin, kept = margin_cells, kept + ["margin_cells"]
-        rows = [r for r in tab["margin"]
-                if list(np.atleast_1d(r["value"])) == list(np.atleast_1d(margin))]
-        e_m = float(rows[0]["effect"]) if rows else float("nan")
-    else:
-        margin, e_m = _factor_pick(tab["margin"], budget, tab["margin_default"])
-    e_m_num = e_m if math.isfinite(e_m) else 0.0
-    left = a - e_dt - e_sub - e_m_num
-    if cell is not None:
-        kept.append("cell")
-        x = float(cell) / L
-        e_c = cell_error(tab, x)
-        chosen = float(cell)
-    else:
-        xs = sorted({p["x"] for sc in tab["cell"].values() for p in sc})
-        best = None
-        # scan finely between the measured points (log spaced) for the
-        # coarsest cell whose envelope error fits what is left
-        grid = np.exp(np.linspace(math.log(xs[0]), math.log(xs[-1]), 200))
-        for x in grid:
-            e = cell_error(tab, x)
-            if e is not None and e <= left:
-                best = (x, e)
-        if best is None:
-            raise ValueError(f"accuracy = {a:g} cannot be met with the measured settings "
-                             f"(the finest cell's error {cell_error(tab, xs[0]):.3g} plus "
-                             f"step/substeps/margin {a - left:.3g}): valid range "
-                             f"[{lo:.3g}, 1]")
-        x, e_c = best
-        c = x * L
-        # round down to two significant digits (a finer cell, never coarser)
-        p = 10.0 ** (math.floor(math.log10(c)) - 1)
-        chosen = math.floor(c / p + 1e-9) * p
-        e_c = cell_error(tab, chosen / L)
+    # substeps and margin: the cheapest within their share of the budget;
+    # when the cell then cannot fit, their finer values leave it more room
+    for share in (budget, 0.25 * budget, 0.0):
+        sub, e_sub = _factor_pick(sorted(tab["substeps"], key=lambda r: r["value"]), share, 1)
+        if margin_cells is not None:
+            margin, kept_m = margin_cells, ["margin_cells"]
+            rows = [r for r in tab["margin"]
+                    if list(np.atleast_1d(r["value"])) == list(np.atleast_1d(margin))]
+            e_m = float(rows[0]["effect"]) if rows else float("nan")
+        else:
+            kept_m = []
+            margin, e_m = _factor_pick(tab["margin"], share, tab["margin_default"])
+        e_m_num = e_m if math.isfinite(e_m) else 0.0
+        left = a - e_dt - e_sub - e_m_num
+        best = _cell_pick(tab, left, cell, L)
+        if best is not None:
+            break
+    kept = kept_m + (["cell"] if cell is not None else [])
+    if best is None:
+        need = e_dt + e_sub + e_m_num + float(cell_error(tab, min(
+            p["x"] for sc in tab["cell"].values() for p in sc)))
+        raise ValueError(f"accuracy = {a:g} is invalid for this model: with its physics step "
+                         f"({model.opt.timestep:g} s, error {e_dt:.3g}) the measured settings "
+                         f"reach {need:.3g} at best: valid range [{need:.3g}, 1] (a finer "
+                         f"model.opt.timestep lowers it)")
+    chosen, e_c = best
     if isinstance(margin, list):
         margin = tuple(margin)
     total = None if e_c is None else float(e_c + e_dt + e_sub + e_m_num)
+    note = ("the user's settings are kept: " + ", ".join(kept)) if kept else ""
+    if kept and (total is None or total > a):
+        note += (f"; with them the expected error is {_fmt(total)}, above the asked {a:g}"
+                 if total is not None else "; the user's cell is outside the measured table")
     return dict(asked=a, cell=float(chosen), margin_cells=margin, substeps_factor=int(sub),
                 expected_error=total, length_scale=L, kept=kept,
                 terms=dict(cell=e_c, step=float(e_dt), substeps=float(e_sub),
                            margin=None if not math.isfinite(e_m) else float(e_m)),
-                note=("the user's settings are kept: " + ", ".join(kept)) if kept else "",
-                table=TABLE_PATH.name)
+                note=note, table=TABLE_PATH.name)
+
+
+def _fmt(x) -> str:
+    return f"{x:.3g}"
+
+
+def _cell_pick(tab, left, cell, L):
+    """(cell [m], its error): the user's cell, or the coarsest cell whose
+    envelope error fits ``left``, rounded down to two significant digits;
+    None when none fits."""
+    if cell is not None:
+        return float(cell), cell_error(tab, float(cell) / L)
+    xs = sorted({p["x"] for sc in tab["cell"].values() for p in sc})
+    best = None
+    # scan log-spaced between the measured points for the coarsest fit
+    for x in np.exp(np.linspace(math.log(xs[0]), math.log(xs[-1]), 200)):
+        e = cell_error(tab, x)
+        if e is not None and e <= left:
+            best = x
+    if best is None:
+        return None
+    c = best * L
+    p = 10.0 ** (math.floor(math.log10(c)) - 1)
+    c = math.floor(c / p + 1e-9) * p          # finer, never coarser
+    return float(c), cell_error(tab, c / L)
 
 
 def set_substeps(soil, n: int) -> None:

@@ -117,6 +117,7 @@ class RoverPhysics:
         # ---- the rover alone: layout, actuators, the soil it needs ---------
         xml = _rovers.load_xml(rover, grousers=grousers, tires=tires)
         model0 = mujoco.MjModel.from_xml_string(xml)
+        user_step = timestep is not None
         if timestep is None and isinstance(rover, str) and rover in _rovers.names():
             timestep = ENV_TIMESTEP
         if timestep is not None:
@@ -146,7 +147,7 @@ class RoverPhysics:
         self._user_cell = cell
         if cell is None and accuracy is None:
             cell = self.cell = 0.025
-        if accuracy is not None and timestep is None and frame_skip is None:
+        if accuracy is not None and not user_step and frame_skip is None:
             # the env owns its model: a step too coarse for the accuracy is
             # refined to a whole fraction of the control period
             from ..cosim import accuracy as _acc

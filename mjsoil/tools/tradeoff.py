@@ -280,7 +280,8 @@ def scene_rover(s: Setting, quick=False):
                 soil=dict(soil_speed=float(np.sqrt((car.state.vel ** 2).sum(axis=0)).max()),
                           depth_left=float((car.surface() - car.model.substratum).min())),
                 length=info.wheel_radius, sim_s=sim, cpu_s=clock.cpu, wall_s=clock.wall,
-                substeps=soil.substeps, dt=float(m.opt.timestep))
+                substeps=soil.substeps, dt=float(m.opt.timestep),
+                accuracy=soil.report.get("accuracy"))
 
 
 def scene_climb(s: Setting, quick=False):
@@ -353,6 +354,8 @@ def plan(scenes=SCENES, quick=False) -> list[tuple[str, Setting, str]]:
             out.append((sc, Setting(sub=k), "substeps"))
         for mg in ((0, 1, 4, 16) if not quick else (0,)):
             out.append((sc, Setting(margin=mg), "margin"))
+        if quick:
+            continue              # float32 and refinement: compiled kernels of their own
         out.append((sc, Setting(dtype="float32"), "dtype"))
         if sc == "wheel":
             out.append((sc, Setting(refinement=True), "refinement"))
@@ -645,6 +648,24 @@ def markdown(rows, pngs, quick, table) -> str:
                      f"stalled), so it is reported here but left out of the accuracy table.")
     L.append(f"\nThe accuracy table's floor (the references' uncertainty, scenes of the "
              f"table): {table['floor']:.3g}; `attach(accuracy=)` refuses to promise less.\n")
+    L.append("\n## What `attach(accuracy=)` picks from this table\n")
+    L.append("Cell, margin, substeps (a multiple of the stability bound's) and the expected "
+             "error (the sum of the cell's envelope error over the table's scenes and the "
+             "measured effects of step, substeps and margin), for the bundled rovers at their "
+             "MJCF step (2 ms):\n")
+    L.append("| model | accuracy | cell | margin | substeps x | expected error |")
+    L.append("|---|---|---|---|---|---|")
+    from ..cosim._model import custom, select_geoms
+    for name in ("rover4", "marsokhod"):
+        m = rovers.load_model(name)
+        ids = select_geoms(m, custom(m, "mjsoil/geoms"), None)
+        for a in (0.1, 0.2, 0.5):
+            try:
+                c = _acc.choose(a, m, ids, table=table)
+                L.append(f"| {name} | {a:g} | {c['cell'] * 100:.3g} cm | {c['margin_cells']} | "
+                         f"{c['substeps_factor']} | {_fmt(c['expected_error'])} |")
+            except ValueError as e:
+                L.append(f"| {name} | {a:g} | refused: {str(e)[:120]} | | | |")
     L.append("\n## Pareto plots\n")
     for p in pngs:
         L.append(f"![{p.stem}]({p.name})")
