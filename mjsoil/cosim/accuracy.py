@@ -15,11 +15,13 @@ scene). It is dimensionless so that it carries to other bodies:
 - the active-domain margin in cells.
 
 Each entry's error is the largest relative error over the scene's metrics
-(sinkage, slip, drawbar pull per load, distance, time to cross, rut
-profiles) against the scene's converged reference (its finest cell). The
-expected error of a choice is the sum of the cell's error and the measured
-own effects of step, substeps and margin (a conservative bound: the errors
-may cancel, they are not allowed to).
+(sinkage, slip, drawbar pull per load, distance, rut profiles) against the
+scene's converged reference (its finest cell). The expected error of a
+choice is the sum of the cell's error, the reference's own uncertainty (the
+table's ``floor``: its difference to the next finer cell, the triangle
+inequality against the exact solution) and the measured own effects of step,
+substeps and margin (a conservative bound: the errors may cancel, they are
+not allowed to).
 """
 from __future__ import annotations
 
@@ -75,20 +77,24 @@ def _monotone(x, e):
     return x, np.maximum.accumulate(e)
 
 
-def _interp_loglog(x, xs, es):
-    """Error at x between measured points (log-log linear); None outside."""
+def _interp_lin(x, xs, es):
+    """Error at x between measured points (linear: the reference's zero
+    stays usable); None outside."""
     if x < xs[0] * (1 - 1e-9) or x > xs[-1] * (1 + 1e-9):
         return None
-    if len(xs) == 1:
-        return float(es[0])
-    lx = np.log(xs)
-    le = np.log(np.maximum(es, 1e-12))
-    return float(np.exp(np.interp(math.log(x), lx, le)))
+    return float(np.interp(x, xs, es))
 
 
 def cell_error(table, x) -> float | None:
-    """Envelope over the scenes of the error at ``x = cell / L``; None when
-    ``x`` is coarser than every scene measured (or finer than all: 0)."""
+    """Envelope over the scenes of the error at ``x = cell / L`` against the
+    exact solution, bounded by the triangle inequality: the measured
+    difference to the reference plus the reference's own uncertainty (the
+    table's floor). None when ``x`` is coarser than every scene measured."""
+    e = _measured_cell_error(table, x)
+    return None if e is None else e + floor(table)
+
+
+def _measured_cell_error(table, x) -> float | None:
     worst, inside = 0.0, False
     for sc in table["cell"].values():
         xs, es = _monotone([p["x"] for p in sc], [p["error"] for p in sc])
@@ -96,7 +102,7 @@ def cell_error(table, x) -> float | None:
             inside = True        # finer than this scene's finest: its floor
             worst = max(worst, float(es[0]))
             continue
-        e = _interp_loglog(x, xs, es)
+        e = _interp_lin(x, xs, es)
         if e is not None:
             inside = True
             worst = max(worst, e)

@@ -286,8 +286,7 @@ def scene_rover(s: Setting, quick=False):
 
 def scene_climb(s: Setting, quick=False):
     """marsokhod, full throttle, over the env's climb step (8 s; quick 4 s)."""
-    from ..envs.tasks import _climb_step, TASKS
-    goal = TASKS["climb"].goal_distance
+    goal = CLIMB_GOAL
     seconds = 4.0 if quick else 8.0
     m, d, soil, info, x0, dist, slip, t_goal, sim, clock = _rover_run(
         "marsokhod", s, seconds, 1.0, lambda x0: (x0 - 1.0, x0 + 3.5, -0.6, 0.6),
@@ -302,6 +301,17 @@ def scene_climb(s: Setting, quick=False):
                           depth_left=float((car.surface() - car.model.substratum).min())),
                 length=info.wheel_radius, sim_s=sim, cpu_s=clock.cpu, wall_s=clock.wall,
                 substeps=soil.substeps, dt=float(m.opt.timestep))
+
+
+#: the env's ``climb`` task (mjsoil/envs/tasks.py ``_climb_step`` and its
+#: goal; tools may not import envs, so its numbers are repeated here):
+#: a 12 cm soil step, 10 cm C1 ramp, 1 m ahead of the start, soil 0.3 m deep
+CLIMB_GOAL = 2.0
+
+
+def _climb_step(x_start: float):
+    from ..soil import terrain as _terrain
+    return _terrain.step(x0=x_start + 1.0, rise=0.12, width=0.10, depth=0.3)
 
 
 #: the paper scene's soil (bench/bench_paper_scene.py: rows under the wheels)
@@ -461,9 +471,8 @@ def accuracy_table(rows) -> dict:
         pts = [dict(x=r["setting"]["cell"] / L, cell=r["setting"]["cell"],
                     error=(r["error"] if not r["reference"] else 0.0), cost=r["cost"])
                for r in plain]
-        # the reference stands for cells finer than itself with the next
-        # finer run's difference as its uncertainty (the convergence shown)
-        pts[0]["error"] = plain[1]["error"]
+        # the reference's own uncertainty: the next finer run's difference
+        # (the convergence shown); accuracy.py adds it to every error
         conv.append(plain[1]["error"])
         cell[sc] = pts
         default = [r for r in plain if abs(r["setting"]["cell"] - DEFAULT_CELL) < 1e-12]
