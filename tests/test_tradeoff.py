@@ -74,11 +74,14 @@ def test_looser_accuracy_picks_coarser_settings():
     for a, p in zip(asks, picks):
         assert p["expected_error"] <= a
         assert p["length_scale"] == pytest.approx(rig.radius)
-    # the cell scales with the wheel: a wheel twice as large gets a cell twice as
-    # large (within the two-digit rounding), for the same accuracy
+    # the cell scales with the wheel: a wheel twice as large gets at least a
+    # cell twice as large (within the two-digit rounding; its step, the same
+    # in seconds, is finer against its slower dynamics sqrt(L/g) and leaves
+    # the cell more of the budget), for the same accuracy
     m2, _, _ = _rig(diameter=0.6, width=0.1, load=150.0)
     p2 = acc.choose(asks[0], m2, [m2.geom("wheel_geom").id])
-    assert p2["cell"] == pytest.approx(2 * picks[0]["cell"], rel=0.1)
+    assert p2["cell"] >= 0.9 * 2 * picks[0]["cell"]
+    assert p2["terms"]["step"] <= picks[0]["terms"]["step"]
 
 
 def test_explicit_settings_are_kept():
