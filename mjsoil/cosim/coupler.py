@@ -517,6 +517,39 @@ def _domains(cbox, gdom, vel, mmin, mmax, wake, ny, nx, rects):
 
 
 @njit(forceinline=True)
+def _add_awake(awake, rects, n):
+    """The hook of soil kept awake whatever the geoms do (``awake`` (A, 4):
+    rows j0:j1, columns i0:i1; an empty row adds nothing), e.g. the carpet
+    under a grain patch (:mod:`mjsoil.cosim.hybrid`): appended to the ``n``
+    active domains ``rects`` and merged with those it overlaps. Returns
+    the new count."""
+    for q in range(awake.shape[0]):
+        if awake[q, 1] <= awake[q, 0] or awake[q, 3] <= awake[q, 2]:
+            continue
+        for c in range(4):
+            rects[n, c] = awake[q, c]
+        n += 1
+        merged = True
+        while merged:
+            merged = False
+            for a in range(n):
+                for b in range(a + 1, n):
+                    if (rects[a, 0] < rects[b, 1] and rects[b, 0] < rects[a, 1]
+                            and rects[a, 2] < rects[b, 3] and rects[b, 2] < rects[a, 3]):
+                        for c in range(2):
+                            rects[a, 2 * c] = min(rects[a, 2 * c], rects[b, 2 * c])
+                            rects[a, 2 * c + 1] = max(rects[a, 2 * c + 1], rects[b, 2 * c + 1])
+                        for c in range(4):
+                            rects[b, c] = rects[n - 1, c]
+                        n -= 1
+                        merged = True
+                        break
+                if merged:
+                    break
+    return n
+
+
+@njit(forceinline=True)
 def _clear_stale(old, new, ck, cgeom, st, ft, fext, bias):
     """Masses that left every footprint lose their contact state."""
     for r in range(old.shape[0]):
@@ -672,6 +705,7 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
                          h, dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox)
         nrect = _domains(cbox, gdom, vel, ipar[I_MARGIN], ipar[I_MMAX], par[P_WAKE], ny, nx,
                          rects)
+        nrect = _add_awake(work[22], rects, nrect)
         if ipar[I_BIAS]:
             # the refinement surface's weight on the active masses out of contact
             for r in range(nrect):
@@ -1041,7 +1075,10 @@ class SoilCoupling:
         self.dbest = np.zeros(shp)
         #: (fewest, most) cells of soil integrated around the masses in contact
         self.margin = _margins(margin_cells)
-        self.rects = np.zeros((ng + 1, 4), dtype=np.int64)   # active domains
+        #: (A, 4) soil kept awake whatever the geoms do (rows j0:j1, columns
+        #: i0:i1; an empty row: none): the hook of :mod:`mjsoil.cosim.hybrid`
+        self.awake = np.zeros((1, 4), dtype=np.int64)
+        self.rects = np.zeros((ng + 1 + len(self.awake), 4), dtype=np.int64)   # active domains
         self.wrench_body = np.zeros((model.nbody, 6))
         self.wrench_geom = np.zeros((ng, 6))
         self.soil_force = np.zeros(3)
@@ -1092,7 +1129,7 @@ class SoilCoupling:
                       self.ft, self.bias, self.wrench_body, self.wrench_geom, self.soil_force,
                       carpet.world_force, self._twist, self._last_wrench, self._body_work,
                       self._warn_seen, self._wsum, self._cbox, self._act_work, self._gdom,
-                      self._sub, self._rock_force)
+                      self._sub, self._rock_force, self.awake)
         self._par = np.array([dt, cm.cell_area, self.kn, self.cn_visc, self.kt, self.ct_visc,
                               self.mu, self.zmax_soil, self.work_limit, WAKE_SPEED,
                               self.adhesion, float(self._sub.max())])
@@ -1467,7 +1504,7 @@ def attach(model, data, preset=None, terrain=None, *, kind="carpet", grain_radiu
            cell=None, extent=None, dims=None,
            width=None, geoms=None, group=None, layers=1, contact_stiffness=None,
            margin_cells=None, dtype=np.float64, refinement=None,
-           bulldozing=None) -> SoilCoupling:
+           bulldozing=None, grains=None, grain_preset=None) -> SoilCoupling:
     """Lay a soil under a MuJoCo model and couple them.
 
     Settings may come from the MJCF (``<custom>`` fields ``mjsoil/preset``,
@@ -1518,7 +1555,29 @@ def attach(model, data, preset=None, terrain=None, *, kind="carpet", grain_radiu
     ``kind="grains"`` lays a bed of grains instead (``grain_radius`` [m],
     ``depth`` [m], ``extent``, ``dims``, ``geoms``, ``group``, a grain
     ``preset``): :func:`mjsoil.cosim.grain_coupler.attach_grains`.
+
+    ``grains=(xmin, xmax, ymin, ymax[, zmax])`` [m] lays an agglomerate
+    patch into the carpet there, only where the soil must break (a bank's
+    edge): the grains rest on the carpet, lowered under the box by ``depth``
+    [m] under the patch's top ``zmax``; ``grain_preset``, ``grain_radius``
+    the grains'. Returns a :class:`mjsoil.cosim.hybrid.HybridCoupling`
+    (:func:`mjsoil.cosim.hybrid.attach_hybrid`).
     """
+    if grains is not None:
+        if kind != "carpet":
+            raise ValueError(f"kind = {kind!r} with grains=: the patch lies in a carpet; "
+                             f"use kind='carpet'")
+        if refinement:
+            raise ValueError("refinement with grains=: the refinement surface is not laid "
+                             "over a grain patch; use one or the other")
+        from .hybrid import attach_hybrid            # carpet + grain patch (issue #13.5)
+        return attach_hybrid(model, data, grains, preset=preset, terrain=terrain,
+                             grain_preset=grain_preset, grain_radius=grain_radius, depth=depth,
+                             cell=cell, extent=extent, dims=dims, width=width, geoms=geoms,
+                             group=group, layers=layers, contact_stiffness=contact_stiffness,
+                             margin_cells=margin_cells, dtype=dtype, bulldozing=bulldozing)
+    if grain_preset is not None:
+        raise ValueError(f"grain_preset = {grain_preset!r} is for grains= (a grain patch) only")
     if kind != "carpet" or grain_radius is not None or depth is not None:
         from .grain_coupler import attach_grains      # the grain bed (issue #13)
         return attach_grains(model, data, kind=kind, preset=preset, grain_radius=grain_radius,

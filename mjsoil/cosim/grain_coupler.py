@@ -238,7 +238,8 @@ class GrainCoupling:
     def __init__(self, model, data, agglomerate: Agglomerate, *, geoms=None, group=None,
                  stiffness: float | None = None, damping: float | None = None,
                  friction: float | None = None, tangential_damping: float | None = None,
-                 tangential_stiffness: float | None = None, report: dict | None = None):
+                 tangential_stiffness: float | None = None, report: dict | None = None,
+                 step_dt: float | None = None):
         if not isinstance(agglomerate, Agglomerate):
             raise ValueError(f"agglomerate must be an Agglomerate, got {type(agglomerate).__name__}")
         check_integrator(model)
@@ -255,7 +256,10 @@ class GrainCoupling:
         self.kt = v.in_range("tangential_stiffness", 0.0 if tangential_stiffness is None
                              else tangential_stiffness, 0.0, self.k, "N/m")
         bound = agglomerate.stable_dt(extra_stiffness=self.k)
-        if model.opt.timestep > bound:
+        # the contact force is held over step_dt [s]: a physics step, or the
+        # substep of a caller that recomputes the contacts within it (hybrid)
+        held = model.opt.timestep if step_dt is None else v.positive("step_dt", step_dt, "s")
+        if held > bound:
             raise ValueError(f"model.opt.timestep = {model.opt.timestep:.4g} s exceeds the "
                              f"stability bound {bound:.4g} s of the grains with a contact of "
                              f"stiffness {self.k:.4g} N/m (the contact force is held through a "
