@@ -14,9 +14,10 @@ surface is the grains' floor. That is the paper's own picture of a soil of
 two layers (a plastic carpet under, grains over) and it needs no new law:
 each grain touches the carpet's surface height field under it (bilinear in
 the surface masses' heights) through the same thresholded visco-elastic
-collision as a geom, ``f = max(0, k (r - d) - c v_n)`` along the local
-normal ``n`` of the surface (``d`` the grain's distance to its tangent
-plane), with a viscous friction capped at ``mu f`` against the surface's
+collision as a geom: its spring the gradient of ``k (r - gap)^2 / 2``
+(``gap`` the grain centre's height over the surface: a potential, so energy
+is kept where the surface's slope jumps between cells), its damping along
+the surface's normal, with a viscous friction capped at ``mu f`` against the surface's
 velocity. The vertical part of the force's exact opposite is shared among
 the four surface masses under the grain (bilinear weights, summing to one)
 as an external force on them: the carpet carries the grains' weight and is
@@ -78,10 +79,13 @@ def floor_contacts(pos, vel, rad, x0, y0, dx, dy, zs, vs, k, c, mu, gt, f_ext, f
     ``zs`` (ny, nx) [m] the surface masses' heights on the grid nodes
     ``(x0 + i dx, y0 + j dy)``, ``vs`` (3, ny, nx) [m/s] their velocities.
     A grain ``i`` (``pos``, ``vel`` (n, 3) [m], [m/s], radius ``rad`` [m])
-    over the grid with ``z - z_s < r`` (``z_s`` bilinear under it) is pushed
-    up by ``f = max(0, k (r - (z - z_s)) - c (v_z - v_sz))`` [N] (``k``
-    [N/m], ``c`` [N s/m]) and dragged against its horizontal sliding on the
-    surface by ``min(gt |v_t|, mu f)`` [N]. Adds the force on each grain to
+    over the grid with ``gap = z - z_s < r`` (``z_s`` bilinear under it) is
+    pushed along the surface's normal ``n`` by ``f = max(0, k (r - gap) |m|
+    - c v_n)`` [N] (``m = (-dz_s/dx, -dz_s/dy, 1)``: the spring is the
+    gradient of ``k (r - gap)^2 / 2``, conservative; ``k`` [N/m], ``c``
+    [N s/m], ``v_n`` the speed along ``n`` relative to the surface) and
+    dragged against its sliding on the surface by ``min(gt |v_t|, mu f)``
+    [N]. Adds the force on each grain to
     ``f_ext`` (n, 3) [N]; the vertical force's opposite, split with the
     bilinear weights, to ``f_carpet`` (ny, nx) [N] (along z); the friction's
     opposite to ``anchor`` (3,) [N]. Returns the grains in contact."""
@@ -102,18 +106,21 @@ def floor_contacts(pos, vel, rad, x0, y0, dx, dy, zs, vs, k, c, mu, gt, f_ext, f
         gap = pos[g, 2] - h
         if gap >= rad[g]:
             continue
-        # the surface's slope under the grain (the bilinear patch's gradient)
-        # gives the local tangent plane: normal n, the grain's distance gap*cos
+        # the surface's slope under the grain (the bilinear patch's gradient):
+        # the spring is the gradient of U = k (r - gap)^2 / 2 in the grain's
+        # position and the node heights (conservative: the potential is
+        # continuous across cells, though the slope is not), so along
+        # m = (-h_x, -h_y, 1); the damping acts along the unit normal
         hx = ((1.0 - b) * (zs[j, i + 1] - zs[j, i]) + b * (zs[j + 1, i + 1] - zs[j + 1, i])) / dx
         hy = ((1.0 - a) * (zs[j + 1, i] - zs[j, i]) + a * (zs[j + 1, i + 1] - zs[j, i + 1])) / dy
-        cs = 1.0 / math.sqrt(1.0 + hx * hx + hy * hy)
-        nx_, ny_, nz_ = -hx * cs, -hy * cs, cs
+        mm = math.sqrt(1.0 + hx * hx + hy * hy)
+        nx_, ny_, nz_ = -hx / mm, -hy / mm, 1.0 / mm
         sx = w00 * vs[0, j, i] + w01 * vs[0, j, i + 1] + w10 * vs[0, j + 1, i] + w11 * vs[0, j + 1, i + 1]
         sy = w00 * vs[1, j, i] + w01 * vs[1, j, i + 1] + w10 * vs[1, j + 1, i] + w11 * vs[1, j + 1, i + 1]
         sz = w00 * vs[2, j, i] + w01 * vs[2, j, i + 1] + w10 * vs[2, j + 1, i] + w11 * vs[2, j + 1, i + 1]
         rx, ry, rz = vel[g, 0] - sx, vel[g, 1] - sy, vel[g, 2] - sz
         vn = rx * nx_ + ry * ny_ + rz * nz_
-        f = k * (rad[g] - gap * cs) - c * vn
+        f = k * (rad[g] - gap) * mm - c * vn          # along the unit normal
         if f <= 0.0:
             continue
         cnt += 1
@@ -127,7 +134,7 @@ def floor_contacts(pos, vel, rad, x0, y0, dx, dy, zs, vs, k, c, mu, gt, f_ext, f
             if ft > mu * f:
                 ft = mu * f
             ox, oy, oz = ft * tx / vt, ft * ty / vt, ft * tz / vt
-        gx, gy, gz = f * nx_ - ox, f * ny_ - oy, f * nz_ - oz
+        gx, gy, gz = f * nx_ - ox, f * ny_ - oy, f * nz_ - oz   # on the grain
         f_ext[g, 0] += gx
         f_ext[g, 1] += gy
         f_ext[g, 2] += gz
@@ -212,6 +219,17 @@ def patch_grains(kinds, fractions, box, floor_fn, top: float, gravity: float, se
     return Agglomerate(kinds, p[keep], lo, hi, typ=bed.typ[keep], gravity=gravity)
 
 
+def floor_stiffness(k: float, carpet_model) -> float:
+    """The floor contact's stiffness [N/m] along its normal on the
+    steepest part of the carpet's rest surface: ``k (1 + |grad z_s|^2)``
+    (:func:`floor_contacts`' spring is ``k (r - gap)`` along
+    ``(-grad z_s, 1)``)."""
+    z = carpet_model.rest_z[-1]
+    gx = np.diff(z, axis=1) / carpet_model.dx if z.shape[1] > 1 else np.zeros(1)
+    gy = np.diff(z, axis=0) / carpet_model.dy if z.shape[0] > 1 else np.zeros(1)
+    return k * (1.0 + float(np.max(gx ** 2, initial=0.0)) + float(np.max(gy ** 2, initial=0.0)))
+
+
 def grain_substep(dt: float, agglomerate: Agglomerate, k: float) -> tuple[int, float]:
     """(count, length [s]) of the grains' substeps in a physics step ``dt``
     [s] with contacts of stiffness ``k`` [N/m] recomputed at each."""
@@ -242,7 +260,8 @@ class HybridCoupling:
         self.k_floor, self.c_floor = kind.stiffness, kind.damping
         self.mu_floor, self.gt_floor = kind.friction, kind.tangential_damping
         dt = self.model.opt.timestep
-        self.substeps, self.h = grain_substep(dt, ag, max(grains.k, self.k_floor))
+        self.substeps, self.h = grain_substep(dt, ag, max(grains.k, floor_stiffness(
+            self.k_floor, cm)))
         self._x0, self._y0, self._dx, self._dy = float(cm.x[0]), float(cm.y[0]), cm.dx, cm.dy
         self._nx, self._ny = cm.nx, cm.ny
         self.carpet_load = np.zeros((cm.ny, cm.nx))
@@ -296,8 +315,18 @@ class HybridCoupling:
         their means into :attr:`grain_wrench` and :attr:`carpet_load`."""
         g, ag, cs = self.grains, self.soil, self.carpet.carpet
         st = cs.state
-        zs = np.ascontiguousarray(cs.model.rest_z[-1] + st.u[2, -1])
-        vs = np.ascontiguousarray(st.vel[:, -1])
+        # the carpet under the grains (the awake rectangle): its surface
+        # moves on at its velocity through the substeps (as the geoms do),
+        # so the grains press the carpet where it will be, not a step late
+        # (a step's lag is a negative damping k dt that out-weighs the
+        # contact's own and keeps grains rattling on a settled carpet)
+        self._awake()
+        j0, j1, i0, i1 = (int(a) for a in self.carpet.awake[0])
+        zs0 = np.ascontiguousarray(cs.model.rest_z[-1, j0:j1, i0:i1] + st.u[2, -1, j0:j1, i0:i1])
+        vs = np.ascontiguousarray(st.vel[:, -1, j0:j1, i0:i1])
+        zs = np.empty_like(zs0)
+        load = np.zeros_like(zs0)
+        xr, yr = self._x0 + i0 * self._dx, self._y0 + j0 * self._dy
         self._load[:] = 0.0
         self._wr[:] = 0.0
         self._anchor[:] = 0.0
@@ -315,14 +344,17 @@ class HybridCoupling:
                     self.data.xipos, self.data.cvel, self.data.subtree_com, ag.pos, ag.vel,
                     ag.rad, g.k, g.z, g.mu, g.gt, g.kt, g._hist, self.h, g._axes, ag.f_ext,
                     self._wr, g.geom_contacts)
-            n_floor = floor_contacts(ag.pos, ag.vel, ag.rad, self._x0, self._y0, self._dx,
+            np.multiply(vs[2], s * self.h, out=zs)
+            zs += zs0
+            n_floor = floor_contacts(ag.pos, ag.vel, ag.rad, xr, yr, self._dx,
                                      self._dy, zs, vs, self.k_floor, self.c_floor,
-                                     self.mu_floor, self.gt_floor, ag.f_ext, self._load,
+                                     self.mu_floor, self.gt_floor, ag.f_ext, load,
                                      self._anchor)
             fsum += ag.f_ext.sum(axis=0)
             ag.step(self.h, 1)
         inv = 1.0 / self.substeps
         self.grain_wrench[:] = self._wr * inv
+        self._load[j0:j1, i0:i1] = load
         self.carpet_load[:] = self._load * inv
         self.anchor_force[:] = self._anchor * inv
         self.grain_force[:] = fsum * inv
@@ -340,7 +372,6 @@ class HybridCoupling:
             user_g = d.xfrc_applied[gb].copy()
             self._grain_substeps(True)
             c.bias[:] = self.carpet_load
-            self._awake()
             uz0 = c.carpet.state.u[2, -1].copy()
             # the carpet's step: xfrc_applied = user + carpet wrench
             c._compiled(1, False, False)
@@ -385,7 +416,6 @@ class HybridCoupling:
         nsub = c.substeps
         for _ in range(max(1, int(round(duration / dt)))):
             self._grain_substeps(False)
-            self._awake()
             j0, j1, i0, i1 = (int(a) for a in c.awake[0])
             car.f_ext[:] = 0.0
             car.f_ext[2] = self.carpet_load
@@ -473,7 +503,8 @@ def attach_hybrid(model, data, region, *, preset=None, terrain=None, grain_prese
     kinds, fractions = _gpresets.get(gp, radius=rad)
     g = float(-model.opt.gravity[2])
     ag = patch_grains(kinds, fractions, (x0, x1, y0, y1), lowered.surface, top, g, seed=seed)
-    h = grain_substep(model.opt.timestep, ag, kinds[0].stiffness)[1]
+    h = grain_substep(model.opt.timestep, ag, max(kinds[0].stiffness, floor_stiffness(
+        kinds[0].stiffness, carpet.carpet.model)))[1]
     grains = GrainCoupling(model, data, ag, geoms=list(carpet.geom_ids), step_dt=h)
     report = dict(carpet.report, kind="hybrid", grain_preset=gp, grain_radius=rad,
                   grains=ag.n, patch=dict(box=[x0, x1, y0, y1], top=top, depth=depth))
