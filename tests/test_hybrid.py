@@ -35,7 +35,7 @@ def across():
     return model, data, soil
 
 
-def _floor_reference(pos, vel, rad, x0, y0, dx, dy, zs, vs, k, c, mu, gt):
+def _floor_reference(pos, vel, rad, x0, y0, dx, dy, zs, vs, k, c, mu, gt, kt, hist, h):
     """floor_contacts in plain NumPy, grain by grain, from its formulas."""
     ny, nx = zs.shape
     f = np.zeros_like(pos)
@@ -55,17 +55,28 @@ def _floor_reference(pos, vel, rad, x0, y0, dx, dy, zs, vs, k, c, mu, gt):
         m = np.array([-grad[0], -grad[1], 1.0])
         n = m / np.linalg.norm(m)
         if pos[g, 2] - h >= rad[g]:
+            hist[g] = 0.0
             continue
         sv = np.array([(wts * vs[q, j:j + 2, i:i + 2]).sum() for q in range(3)])
         rel = vel[g] - sv
         # spring: minus the gradient of k (r - gap)^2 / 2 (gap = z - h(x, y))
         fn = k * (rad[g] - (pos[g, 2] - h)) * np.linalg.norm(m) - c * rel @ n
         if fn <= 0:
+            hist[g] = 0.0
             continue
         t = rel - (rel @ n) * n
-        ft = np.zeros(3)
-        if np.linalg.norm(t) > 0:
-            ft = min(gt * np.linalg.norm(t), mu * fn) * t / np.linalg.norm(t)
+        # Cundall-Strack: stretch grown by t h in the tangent plane; the
+        # spring capped at mu fn (slip: the stretch follows the cap), else
+        # spring + damping, capped at mu fn
+        xi = hist[g] - (hist[g] @ n) * n + t * h
+        if kt * np.linalg.norm(xi) > mu * fn:
+            xi *= mu * fn / (kt * np.linalg.norm(xi))
+            ft = kt * xi
+        else:
+            ft = kt * xi + gt * t
+            if np.linalg.norm(ft) > mu * fn:
+                ft *= mu * fn / np.linalg.norm(ft)
+        hist[g] = xi
         fg = fn * n - ft
         f[g] += fg
         anchor[:2] -= fg[:2]
@@ -83,10 +94,13 @@ def test_floor_contacts_match_a_numpy_reference():
                            rng.uniform(-0.005, 0.02, n)])
     vel = rng.normal(0, 0.1, (n, 3))
     rad = np.full(n, 0.01)
-    args = (pos, vel, rad, 0.0, 0.0, dx, dy, zs, vs, 3000.0, 2.0, 0.6, 4.0)
+    hist = rng.normal(0, 1e-4, (n, 3))
+    hist_ref = hist.copy()
+    args = (pos, vel, rad, 0.0, 0.0, dx, dy, zs, vs, 3000.0, 2.0, 0.6, 4.0, 850.0)
     f = np.zeros((n, 3)); fc = np.zeros((ny, nx)); anchor = np.zeros(3)
-    cnt = H.floor_contacts(*args, f, fc, anchor)
-    f_ref, fc_ref, a_ref = _floor_reference(*args)
+    cnt = H.floor_contacts(*args, hist, 2e-4, f, fc, anchor)
+    f_ref, fc_ref, a_ref = _floor_reference(*args, hist_ref, 2e-4)
+    np.testing.assert_allclose(hist, hist_ref, rtol=0, atol=1e-15)
     assert cnt > 10
     np.testing.assert_allclose(f, f_ref, rtol=0, atol=1e-12)
     np.testing.assert_allclose(fc, fc_ref, rtol=0, atol=1e-12)

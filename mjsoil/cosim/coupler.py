@@ -1260,6 +1260,14 @@ class SoilCoupling:
         if w >= 0:
             self._raise(MUJOCO_BAD, w)
 
+    def after_step2(self) -> None:
+        """The step's bookkeeping once the caller's own ``mj_step2`` is done
+        (after ``_compiled(1, False, False)``: the hybrid's step); raises
+        SoilDivergenceError on a MuJoCo bad-state warning."""
+        w = _after_step2(self._mjd, self._work, self._par, self._acc)
+        if w >= 0:
+            self._raise(MUJOCO_BAD, w)
+
     def _raise(self, status, detail):
         d = self.data
         if status == SOIL_DIVERGED:
@@ -1504,7 +1512,7 @@ def attach(model, data, preset=None, terrain=None, *, kind="carpet", grain_radiu
            cell=None, extent=None, dims=None,
            width=None, geoms=None, group=None, layers=1, contact_stiffness=None,
            margin_cells=None, dtype=np.float64, refinement=None,
-           bulldozing=None, grains=None, grain_preset=None) -> SoilCoupling:
+           bulldozing=None, grains=None, grain_preset=None, grain_top=None) -> SoilCoupling:
     """Lay a soil under a MuJoCo model and couple them.
 
     Settings may come from the MJCF (``<custom>`` fields ``mjsoil/preset``,
@@ -1560,7 +1568,8 @@ def attach(model, data, preset=None, terrain=None, *, kind="carpet", grain_radiu
     patch into the carpet there, only where the soil must break (a bank's
     edge): the grains rest on the carpet, lowered under the box by ``depth``
     [m] under the patch's top ``zmax``; ``grain_preset``, ``grain_radius``
-    the grains'. Returns a :class:`mjsoil.cosim.hybrid.HybridCoupling`
+    the grains' (``grain_top="terrain"``: the patch's top follows the
+    terrain, a skin ``depth`` deep). Returns a :class:`mjsoil.cosim.hybrid.HybridCoupling`
     (:func:`mjsoil.cosim.hybrid.attach_hybrid`).
     """
     if grains is not None:
@@ -1571,13 +1580,18 @@ def attach(model, data, preset=None, terrain=None, *, kind="carpet", grain_radiu
             raise ValueError("refinement with grains=: the refinement surface is not laid "
                              "over a grain patch; use one or the other")
         from .hybrid import attach_hybrid            # carpet + grain patch (issue #13.5)
-        return attach_hybrid(model, data, grains, preset=preset, terrain=terrain,
+
+        def carpet_for(terr):
+            return attach(model, data, preset, terr, cell=cell, extent=extent, dims=dims,
+                          width=width, geoms=geoms, group=group, layers=layers,
+                          contact_stiffness=contact_stiffness, margin_cells=margin_cells,
+                          dtype=dtype, bulldozing=bulldozing)
+        return attach_hybrid(model, data, grains, carpet_for, terrain=terrain, cell=cell,
                              grain_preset=grain_preset, grain_radius=grain_radius, depth=depth,
-                             cell=cell, extent=extent, dims=dims, width=width, geoms=geoms,
-                             group=group, layers=layers, contact_stiffness=contact_stiffness,
-                             margin_cells=margin_cells, dtype=dtype, bulldozing=bulldozing)
-    if grain_preset is not None:
-        raise ValueError(f"grain_preset = {grain_preset!r} is for grains= (a grain patch) only")
+                             dims=dims, grain_top=grain_top)
+    if grain_preset is not None or grain_top is not None:
+        raise ValueError(f"grain_preset = {grain_preset!r}, grain_top = {grain_top!r}: these "
+                         f"are for grains= (a grain patch) only")
     if kind != "carpet" or grain_radius is not None or depth is not None:
         from .grain_coupler import attach_grains      # the grain bed (issue #13)
         return attach_grains(model, data, kind=kind, preset=preset, grain_radius=grain_radius,

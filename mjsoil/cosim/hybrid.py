@@ -17,8 +17,9 @@ the surface masses' heights) through the same thresholded visco-elastic
 collision as a geom: its spring the gradient of ``k (r - gap)^2 / 2``
 (``gap`` the grain centre's height over the surface: a potential, so energy
 is kept where the surface's slope jumps between cells), its damping along
-the surface's normal, with a viscous friction capped at ``mu f`` against the surface's
-velocity. The vertical part of the force's exact opposite is shared among
+the surface's normal, with a friction capped at ``mu f`` against the surface's
+velocity (viscous, or a stick-slip spring where the grains have a
+tangential stiffness; see ``kt_floor``). The vertical part of the force's exact opposite is shared among
 the four surface masses under the grain (bilinear weights, summing to one)
 as an external force on them: the carpet carries the grains' weight and is
 marked by what presses them. The horizontal part is taken by the carpet's
@@ -72,8 +73,8 @@ ENERGY_CHECK_PERIOD = 2.0
 
 
 @njit(**NO_REFCOUNT)
-def floor_contacts(pos, vel, rad, x0, y0, dx, dy, zs, vs, k, c, mu, gt, f_ext, f_carpet,
-                   anchor):
+def floor_contacts(pos, vel, rad, x0, y0, dx, dy, zs, vs, k, c, mu, gt, kt, hist, h, f_ext,
+                   f_carpet, anchor):
     """Grains on the carpet's surface, a height field.
 
     ``zs`` (ny, nx) [m] the surface masses' heights on the grid nodes
@@ -84,8 +85,13 @@ def floor_contacts(pos, vel, rad, x0, y0, dx, dy, zs, vs, k, c, mu, gt, f_ext, f
     - c v_n)`` [N] (``m = (-dz_s/dx, -dz_s/dy, 1)``: the spring is the
     gradient of ``k (r - gap)^2 / 2``, conservative; ``k`` [N/m], ``c``
     [N s/m], ``v_n`` the speed along ``n`` relative to the surface) and
-    dragged against its sliding on the surface by ``min(gt |v_t|, mu f)``
-    [N]. Adds the force on each grain to
+    dragged against its sliding on the surface ``v_t``: ``kt = 0``, by
+    ``min(gt |v_t|, mu f)`` [N] (it creeps); ``kt > 0`` [N/m], by the
+    elasto-plastic tangential spring (``hist`` (n, 3) [m] the stretch of
+    each grain, grown by ``v_t h`` over the substep ``h`` [s], turned into
+    the tangent plane; the spring capped at ``mu f``, slipping there, the
+    damping ``gt v_t`` added while it sticks, the sum capped at ``mu f``:
+    Cundall–Strack; stiction). Adds the force on each grain to
     ``f_ext`` (n, 3) [N]; the vertical force's opposite, split with the
     bilinear weights, to ``f_carpet`` (ny, nx) [N] (along z); the friction's
     opposite to ``anchor`` (3,) [N]. Returns the grains in contact."""
@@ -105,6 +111,7 @@ def floor_contacts(pos, vel, rad, x0, y0, dx, dy, zs, vs, k, c, mu, gt, f_ext, f
         h = w00 * zs[j, i] + w01 * zs[j, i + 1] + w10 * zs[j + 1, i] + w11 * zs[j + 1, i + 1]
         gap = pos[g, 2] - h
         if gap >= rad[g]:
+            hist[g, 0] = hist[g, 1] = hist[g, 2] = 0.0
             continue
         # the surface's slope under the grain (the bilinear patch's gradient):
         # the spring is the gradient of U = k (r - gap)^2 / 2 in the grain's
@@ -122,6 +129,7 @@ def floor_contacts(pos, vel, rad, x0, y0, dx, dy, zs, vs, k, c, mu, gt, f_ext, f
         vn = rx * nx_ + ry * ny_ + rz * nz_
         f = k * (rad[g] - gap) * mm - c * vn          # along the unit normal
         if f <= 0.0:
+            hist[g, 0] = hist[g, 1] = hist[g, 2] = 0.0
             continue
         cnt += 1
         tx, ty, tz = rx - vn * nx_, ry - vn * ny_, rz - vn * nz_
@@ -129,7 +137,32 @@ def floor_contacts(pos, vel, rad, x0, y0, dx, dy, zs, vs, k, c, mu, gt, f_ext, f
         ox = 0.0
         oy = 0.0
         oz = 0.0
-        if vt > 0.0 and gt > 0.0:
+        if kt > 0.0:
+            xi = hist[g]
+            xn = xi[0] * nx_ + xi[1] * ny_ + xi[2] * nz_
+            xi[0] += h * tx - xn * nx_
+            xi[1] += h * ty - xn * ny_
+            xi[2] += h * tz - xn * nz_
+            # Cundall-Strack: the spring alone is capped at mu f (it slips,
+            # its stretch follows the cap); the damping acts only while it
+            # sticks, the sum capped again. (Capping spring + damping and
+            # setting the stretch from it stores up to gt |v_t| in the spring,
+            # which then pushes a reversing grain: energy from nowhere.)
+            cap = mu * f
+            sp = kt * math.sqrt(xi[0] * xi[0] + xi[1] * xi[1] + xi[2] * xi[2])
+            if sp > cap:                              # slips
+                sc = cap / sp
+                xi[0] *= sc; xi[1] *= sc; xi[2] *= sc
+                ox, oy, oz = kt * xi[0], kt * xi[1], kt * xi[2]
+            else:                                     # sticks
+                ox = kt * xi[0] + gt * tx
+                oy = kt * xi[1] + gt * ty
+                oz = kt * xi[2] + gt * tz
+                on = math.sqrt(ox * ox + oy * oy + oz * oz)
+                if on > cap:
+                    sc = cap / on
+                    ox, oy, oz = ox * sc, oy * sc, oz * sc
+        elif vt > 0.0 and gt > 0.0:
             ft = gt * vt
             if ft > mu * f:
                 ft = mu * f
@@ -178,39 +211,45 @@ def check_region(region, extent, cell: float) -> tuple:
 
 def patch_terrain(terrain: _terrain.Terrain, box, top: float, depth: float) -> _terrain.Terrain:
     """``terrain`` with room for the patch: inside ``box`` (xmin, xmax, ymin,
-    ymax) [m] the surface is ``min(surface, top - depth)`` [m]."""
+    ymax) [m] the surface is ``min(surface, top - depth)`` [m] (``top`` a
+    height [m] or a callable ``(x, y) -> z`` [m]), out of it rising at 45 deg
+    back to the surface."""
     x0, x1, y0, y1 = box
     base = terrain.height_fn
-    floor = top - depth
+    top_fn = top if callable(top) else (lambda x, y: top)
 
     def fn(x, y):
         z = base(x, y)
         # the pit's sides slope at 45 deg from the box's edges (a grain
         # against them feels a normal of moderate slope, not a wall)
         out = np.maximum(np.maximum(x0 - x, x - x1), np.maximum(y0 - y, y - y1))
-        return np.minimum(z, floor + np.maximum(out, 0.0))
+        return np.minimum(z, top_fn(x, y) - depth + np.maximum(out, 0.0))
 
     return _terrain.Terrain(f"{terrain.name}+patch", fn, terrain.depth_source,
-                            dict(terrain.params, patch=dict(box=list(box), top=top,
-                                                            depth=depth)))
+                            dict(terrain.params, patch=dict(
+                                box=list(box), top="terrain" if callable(top) else top,
+                                depth=depth)))
 
 
 def patch_grains(kinds, fractions, box, floor_fn, top: float, gravity: float, seed: int = 0,
                  walls: float = 0.3) -> Agglomerate:
     """An agglomerate filling ``box`` (xmin, xmax, ymin, ymax) [m] from the
-    floor ``floor_fn(x, y)`` [m] up to ``top`` [m], on the hex lattice of
+    floor ``floor_fn(x, y)`` [m] up to ``top`` [m] (a height or a callable), on the hex lattice of
     :meth:`Agglomerate.bed` (every lattice grain wholly between floor and
     top), walled ``walls`` m around the box, its own floor well under the
     lowest ground (the carpet is the grains' floor)."""
     x0, x1, y0, y1 = box
     xs, ys = np.meshgrid(np.linspace(x0, x1, 41), np.linspace(y0, y1, 41))
     zmin = float(np.min(floor_fn(xs, ys)))
+    top_fn = top if callable(top) else (lambda x, y: np.full(np.shape(x), top))
+    top = float(np.max(top_fn(xs, ys)))
     if not top > zmin:
         raise ValueError(f"the patch's top {top:.4g} m lies under its floor {zmin:.4g} m")
     bed = Agglomerate.bed(kinds, dims=3, extent=(x0, x1, y0, y1), depth=top - zmin,
                           fractions=fractions, seed=seed, floor=zmin)
     p, r = bed.pos, bed.rad
-    keep = (p[:, 2] - r >= floor_fn(p[:, 0], p[:, 1]) - 1e-9) & (p[:, 2] + r <= top + 1e-9)
+    keep = ((p[:, 2] - r >= floor_fn(p[:, 0], p[:, 1]) - 1e-9)
+            & (p[:, 2] + r <= top_fn(p[:, 0], p[:, 1]) + 1e-9))
     if keep.sum() < 2:
         raise ValueError(f"the patch box {tuple(box)} with top {top:.4g} m holds no grain of "
                          f"radius {r.max():.4g} m: make it thicker (depth) or the grains smaller")
@@ -259,6 +298,15 @@ class HybridCoupling:
         kind = ag.kinds[0]
         self.k_floor, self.c_floor = kind.stiffness, kind.damping
         self.mu_floor, self.gt_floor = kind.friction, kind.tangential_damping
+        #: [N/m] the floor's tangential (stick-slip) spring: the grains' own
+        #: (0 for the agglomerate presets: the viscous law, which creeps).
+        #: Known gap: with 2/7 of the normal stiffness on an agglomerate_2b
+        #: patch the settled patch gained energy (KE 1e-3 J, drifting
+        #: 5 mm/s on a frozen floor, measured; the viscous law: 4e-8 J, no
+        #: drift), cause not found yet; so a pushed patch creeps over its
+        #: floor as a block where stiction would hold it
+        self.kt_floor = kind.tangential_stiffness
+        self._fhist = np.zeros((ag.n, 3))
         dt = self.model.opt.timestep
         self.substeps, self.h = grain_substep(dt, ag, max(grains.k, floor_stiffness(
             self.k_floor, cm)))
@@ -348,8 +396,8 @@ class HybridCoupling:
             zs += zs0
             n_floor = floor_contacts(ag.pos, ag.vel, ag.rad, xr, yr, self._dx,
                                      self._dy, zs, vs, self.k_floor, self.c_floor,
-                                     self.mu_floor, self.gt_floor, ag.f_ext, load,
-                                     self._anchor)
+                                     self.mu_floor, self.gt_floor, self.kt_floor,
+                                     self._fhist, self.h, ag.f_ext, load, self._anchor)
             fsum += ag.f_ext.sum(axis=0)
             ag.step(self.h, 1)
         inv = 1.0 / self.substeps
@@ -364,7 +412,6 @@ class HybridCoupling:
         """``n`` physics steps of the model, the carpet and the grains."""
         n = v.positive_int("n", n)
         m, d, c = self.model, self.data, self.carpet
-        from .coupler import MUJOCO_BAD, _after_step2
         bodies = c._soil_bodies
         gb = self.grains._bodies
         for _ in range(n):
@@ -381,9 +428,7 @@ class HybridCoupling:
             finally:
                 d.xfrc_applied[bodies] = c._user_xfrc
                 d.xfrc_applied[gb] = user_g
-            w = _after_step2(c._mjd, c._work, c._par, c._acc)
-            if w >= 0:
-                c._raise(MUJOCO_BAD, w)
+            c.after_step2()
             self.grain_work += float((self.carpet_load * (c.carpet.state.u[2, -1] - uz0)).sum())
             self._unchecked += 1
             if self._unchecked >= self._check_every:
@@ -430,11 +475,13 @@ class HybridCoupling:
         c.bias[:] = self.carpet_load
         self.grain_work = 0.0
         self._pristine = self.carpet_load.copy()
+        self._pristine_hist = self._fhist.copy()
 
     def reset(self) -> None:
         """Pristine carpet and patch (as settled), counters at zero."""
         self.carpet.reset()
         self.grains.reset()
+        self._fhist[:] = self._pristine_hist if self._pristine is not None else 0.0
         self.carpet._ipar[3] = 1
         if self._pristine is not None:
             self.carpet.bias[:] = self._pristine
@@ -459,9 +506,9 @@ class HybridCoupling:
         return self.carpet.substeps
 
 
-def attach_hybrid(model, data, region, *, preset=None, terrain=None, grain_preset=None,
-                  grain_radius=None, depth=None, seed: int = 0, settle: float = SETTLE,
-                  **carpet_kw) -> HybridCoupling:
+def attach_hybrid(model, data, region, carpet_for, *, terrain=None, cell=None,
+                  grain_preset=None, grain_radius=None, depth=None, seed: int = 0,
+                  settle: float = SETTLE, dims=None, grain_top=None) -> HybridCoupling:
     """A carpet under ``(model, data)`` with an agglomerate patch in
     ``region`` (``mjsoil.attach(model, data, ..., grains=region)``).
 
@@ -469,37 +516,48 @@ def attach_hybrid(model, data, region, *, preset=None, terrain=None, grain_prese
     inside the soil's extent; ``zmax`` its top (default: the terrain's
     highest surface in the box); ``depth`` [m] its thickness under the top
     (default :data:`DEPTH`; where the terrain lies lower the grains fill down
-    to it: a bank's face in the box is grains); ``grain_preset`` (default
+    to it: a bank's face in the box is grains; ``grain_top="terrain"``: the
+    top follows the terrain's surface, a skin ``depth`` m deep, and ``zmax``
+    must not be given); ``grain_preset`` (default
     :data:`PRESET`) and ``grain_radius`` [m] (default :data:`RADIUS`) the
-    grains'. The carpet (``preset``, ``terrain``, ``cell``, ``extent``,
-    ... as :func:`mjsoil.attach`) is laid with the terrain lowered under the
-    box (:func:`patch_terrain`); the patch settles ``settle`` s on it. 3D
-    soils only."""
-    from .coupler import attach
+    grains'. ``carpet_for(terrain)`` lays the carpet (a
+    :class:`SoilCoupling`; :func:`mjsoil.attach` passes itself with the
+    user's carpet settings), first on ``terrain`` to know its extent, then
+    on the terrain lowered under the box (:func:`patch_terrain`); the patch
+    settles ``settle`` s on it. 3D soils only."""
     from ._model import custom as _custom
-    if carpet_kw.get("dims", None) not in (None, 3):
-        raise ValueError(f"dims = {carpet_kw['dims']!r} is invalid with grains=: the hybrid "
-                         f"patch is 3D; valid: 3")
+    if dims not in (None, 3) or (dims is None and int(_custom(model, "mjsoil/dims") or 3) != 3):
+        raise ValueError(f"dims = {dims!r} is invalid with grains=: the hybrid patch is 3D; "
+                         f"valid: 3")
     terr = _terrain.get(terrain if terrain is not None
                         else (_custom(model, "mjsoil/terrain") or "flat"))
-    cell = float(carpet_kw.get("cell") or _custom(model, "mjsoil/cell") or 0.02)
+    cell = float(cell or _custom(model, "mjsoil/cell") or 0.02)
     depth = v.positive("depth", DEPTH if depth is None else depth, "m")
     gp = v.choice("grain_preset", PRESET if grain_preset is None else grain_preset,
                   _gpresets.names())
     rad = v.positive("grain_radius", RADIUS if grain_radius is None else grain_radius, "m")
     # the carpet as the user asked, to know its extent (the region is checked
     # against it before anything is lowered)
-    probe = attach(model, data, preset=preset, terrain=terr, **carpet_kw)
+    probe = carpet_for(terr)
     ex = probe.carpet.model.extent
     del probe
     x0, x1, y0, y1, top = check_region(region, ex, cell)
     xs, ys = np.meshgrid(np.linspace(x0, x1, 41), np.linspace(y0, y1, 41))
-    top = float(terr.surface(xs, ys).max()) if top is None else top
+    if grain_top not in (None, "terrain"):
+        raise ValueError(f"grain_top = {grain_top!r} is invalid: valid are None (a flat top, "
+                         f"zmax) and 'terrain' (the top follows the terrain)")
+    if grain_top == "terrain":
+        if top is not None:
+            raise ValueError(f"grains = {region!r} gives zmax = {top!r} with grain_top="
+                             f"'terrain': give one or the other")
+        top = terr.surface
+    else:
+        top = float(terr.surface(xs, ys).max()) if top is None else top
     if depth < 2 * rad:
         raise ValueError(f"depth = {depth!r} m is invalid: the patch must hold one grain of "
                          f"diameter {2 * rad:.4g} m; valid range is [{2 * rad:.4g}, inf)")
     lowered = patch_terrain(terr, (x0, x1, y0, y1), top, depth)
-    carpet = attach(model, data, preset=preset, terrain=lowered, **carpet_kw)
+    carpet = carpet_for(lowered)
     kinds, fractions = _gpresets.get(gp, radius=rad)
     g = float(-model.opt.gravity[2])
     ag = patch_grains(kinds, fractions, (x0, x1, y0, y1), lowered.surface, top, g, seed=seed)
@@ -507,7 +565,8 @@ def attach_hybrid(model, data, region, *, preset=None, terrain=None, grain_prese
         kinds[0].stiffness, carpet.carpet.model)))[1]
     grains = GrainCoupling(model, data, ag, geoms=list(carpet.geom_ids), step_dt=h)
     report = dict(carpet.report, kind="hybrid", grain_preset=gp, grain_radius=rad,
-                  grains=ag.n, patch=dict(box=[x0, x1, y0, y1], top=top, depth=depth))
+                  grains=ag.n, patch=dict(box=[x0, x1, y0, y1],
+                                          top="terrain" if callable(top) else top, depth=depth))
     hyb = HybridCoupling(carpet, grains, report=report)
     hyb.settle(settle)
     return hyb
