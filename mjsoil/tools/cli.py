@@ -25,6 +25,10 @@ Commands:
     :mod:`mjsoil.tools.balltest`): a MuJoCo ball of increasing load on each
     agglomerate; writes ``balltest.json``, ``balltest_penetration.png``,
     ``balltest_unloading.png`` and ``agglomerates.md``.
+``bank``
+    the marsokhod up a sand bank whose edge is an agglomerate patch (the
+    hybrid soil, :mod:`mjsoil.tools.bank`), or all carpet, or all grains;
+    writes ``metrics.json``, ``bank.mp4`` and ``bank.png`` per variant.
 
 ``validate``
     the validation battery (:mod:`mjsoil.validation`): each suite run per
@@ -100,6 +104,34 @@ def _cmd_validate(args) -> int:
     print(f"{len(counted) - len(fails)} passed, {len(fails)} failed")
     _wrote(paths)
     return 1 if fails else 0
+
+
+# ---------------------------------------------------------------------- bank
+def _cmd_bank(args) -> int:
+    from . import bank
+
+    paths = []
+    for variant in args.variant:
+        out = pathlib.Path(args.out) / variant
+        try:
+            m = bank.run_bank(variant, seconds=args.seconds, out=out, video=not args.no_video,
+                              fps=args.fps, width=args.width, height=args.height)
+        except ValueError as e:
+            return _err("mjsoil bank", str(e))
+        except RuntimeError as e:              # e.g. no OpenGL context for the video
+            print(f"mjsoil bank: error: {e}", file=sys.stderr)
+            return 1
+        broke = m.get("edge_grains_moved_over_one_diameter")
+        print(f"{variant}: {m['sim_s']:.2f} s simulated, climbed={m['climbed']} "
+              f"(at {m['climb_time_s']} s), x {m['x_start']:.3f} -> {m['x_end']:.3f} m, slip "
+              f"{m['slip_mean'] if m['slip_mean'] is None else round(m['slip_mean'], 3)}, "
+              f"wall/sim {m['wall_over_sim']:.2f}, thread CPU/sim {m['cpu_over_sim']:.2f}"
+              + (f", edge grains moved > 1 d: {broke}/{m['edge_grains']}" if broke is not None
+                 else "") + (f"; ERROR {m['error']}" if m["error"] else ""))
+        paths += [out / "metrics.json"] + ([out / "bank.mp4", out / "bank.png"]
+                                           if not args.no_video else [])
+    _wrote(paths)
+    return 0
 
 
 # ------------------------------------------------------------------- rollout
@@ -423,6 +455,23 @@ def build_parser() -> argparse.ArgumentParser:
     mo.add_argument("--out", default=None, metavar="FOLDER",
                     help="output folder, created if missing: modes.png (default: no plot)")
     mo.set_defaults(func=_cmd_modes)
+
+    bk = sub.add_parser("bank", help="the marsokhod climbs a sand bank whose edge is an "
+                                     "agglomerate patch (the hybrid soil)",
+                        description="The marsokhod at full throttle up a 12 cm bank on the "
+                                    "hybrid soil (carpet + an agglomerate patch at the bank's "
+                                    "edge), all carpet or all grains; writes metrics.json, "
+                                    "bank.mp4 and bank.png into --out/VARIANT.")
+    bk.add_argument("--variant", nargs="+", default=["hybrid"],
+                    choices=["hybrid", "carpet", "grains"], help="soil(s) (default hybrid)")
+    bk.add_argument("--seconds", type=float, default=6.0, help="simulated time [s]")
+    bk.add_argument("--out", default="out/bank", metavar="FOLDER",
+                    help="output folder, created if missing (default out/bank)")
+    bk.add_argument("--no-video", action="store_true", help="skip bank.mp4 and bank.png")
+    bk.add_argument("--fps", type=float, default=30.0, help="video frame rate [1/s]")
+    bk.add_argument("--width", type=int, default=640, help="video width [px]")
+    bk.add_argument("--height", type=int, default=480, help="video height [px]")
+    bk.set_defaults(func=_cmd_bank)
 
     bt = sub.add_parser("balltest", help="the ball experiment on the particle agglomerates "
                                          "(paper §4.2)",
