@@ -18,7 +18,8 @@ start, a C1 ramp BANK_WIDTH m wide (the ``climb`` task's step, nearer).
 The rover drives at full throttle (``constant_drive``) for ``seconds``.
 
 Written into ``out``: ``metrics.json`` (did it climb, when, slip, grains
-broken off the edge, cost: wall and thread CPU per simulated second),
+broken off the edge, cost: wall and thread CPU per simulated second of the
+steps after the first, which compiles or loads the kernels),
 ``bank.mp4`` (grains drawn as spheres added to the scene) and ``bank.png``
 (a still frame at the end).
 """
@@ -44,7 +45,7 @@ BANK_X, BANK_RISE, BANK_WIDTH = 0.7, 0.12, 0.10
 #: 20 cm over its top, y across both wheel tracks
 BANK_PATCH = (BANK_X - 0.10, BANK_X + 0.25, -0.45, 0.45)
 DEPTH, GRAIN_RADIUS, GRAIN_PRESET = 0.06, 0.01, "agglomerate_2b"
-ALL_DEPTH, ALL_RADIUS = 0.06, 0.02
+ALL_DEPTH, ALL_RADIUS = 0.06, 0.015
 #: the soil bin [m] (x from behind the start to past the bank, y across)
 EXTENT = (-0.9, 2.1, -0.8, 0.8)
 CELL = 0.02
@@ -146,6 +147,7 @@ def run_bank(variant="hybrid", seconds=6.0, out="out_bank", video=True, fps=30, 
     frame_every = max(1, int(round(1.0 / (fps * dt))))
     rec_every = max(1, int(round(0.02 / dt)))
     n_frames = 0
+    first = 0.0
     error = None
     mujoco.mj_forward(model, data)
     try:
@@ -156,8 +158,11 @@ def run_bank(variant="hybrid", seconds=6.0, out="out_bank", video=True, fps=30, 
             data.ctrl[:] = ctl(data.time, model, data)
             w0, c0 = time.perf_counter(), time.thread_time()
             soil.step(1)
-            wall += time.perf_counter() - w0
-            cpu += time.thread_time() - c0
+            if k == 0:      # the first step compiles or loads the kernels: apart
+                first = time.perf_counter() - w0
+            else:
+                wall += time.perf_counter() - w0
+                cpu += time.thread_time() - c0
             if k % rec_every == 0:
                 rec_t.append(data.time)
                 rec_x.append(float(data.xpos[root][0]))
@@ -187,9 +192,9 @@ def run_bank(variant="hybrid", seconds=6.0, out="out_bank", video=True, fps=30, 
         x_start=rec_x[0] if rec_x else None, x_end=float(data.xpos[root][0]),
         wheel_z_end=[float(z) for z in data.xpos[wb][:, 2]],
         slip_mean=float(np.mean(slips)) if slips else None,
-        wall_physics_s=wall, cpu_physics_s=cpu, wall_build_s=t_build,
-        wall_over_sim=wall / sim if sim > 0 else None,
-        cpu_over_sim=cpu / sim if sim > 0 else None,
+        wall_physics_s=wall, cpu_physics_s=cpu, wall_build_s=t_build, wall_first_step_s=first,
+        wall_over_sim=wall / (sim - dt) if sim > dt else None,
+        cpu_over_sim=cpu / (sim - dt) if sim > dt else None,
         soil_report=getattr(soil, "report", {}),
         video=dict(file="bank.mp4", frames=n_frames, fps=fps) if video else None,
     )
