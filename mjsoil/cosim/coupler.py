@@ -1187,9 +1187,8 @@ class SoilCoupling:
         #: (G,) [1] per soil mass in contact: A (dt c_t + dt^2 k_t) / M_eff, the
         #: implicit tangential law's share of the body's response (see
         #: _contact_prepare and tangent_mobility)
-        dt = model.opt.timestep
-        self.gmob = (tangent_mobility(model, data, self.geom_ids, self.grb)
-                     * carpet.model.cell_area * (dt * self.ct_visc + dt ** 2 * self.kt))
+        self.gmob = np.zeros(len(self.geom_ids))
+        self._mobility_stale = True        # computed at the first step (update_mobility)
         self._bcnt = np.zeros((model.nbody, 2))
         #: [N] the contact's adhesion per soil mass (see CONTACT_ADHESION_RATIO)
         self.adhesion = CONTACT_ADHESION_RATIO * p.cohesion * carpet.model.cell_area
@@ -1353,7 +1352,22 @@ class SoilCoupling:
             f"Fastest mass (layer {l}, row {j}, col {i}) at x = {cm.x[i]:.3f} m, "
             f"y = {cm.y[j]:.3f} m: {sp[l, j, i]:.3g} m/s, plastic slip {st.slip[l, j, i]:.3g} m")
 
+    def update_mobility(self) -> None:
+        """Recompute the bodies' tangential mobility (:func:`tangent_mobility`,
+        the implicit tangential law's share of each geom's response) from the
+        model's current masses, inertias and damping and the current pose.
+        Done at the first step after attach and after :meth:`reset`, so
+        that an episode does not depend on the previous one (domain
+        randomisation rescales masses between episodes); call it after
+        changing ``model.body_mass``/``body_inertia`` mid-run."""
+        m, dt = self.model, self.model.opt.timestep
+        self.gmob[:] = (tangent_mobility(m, self.data, self.geom_ids, self.grb)
+                        * self.carpet.model.cell_area * (dt * self.ct_visc + dt ** 2 * self.kt))
+        self._mobility_stale = False
+
     def _compiled(self, n, do1, do2):
+        if self._mobility_stale:
+            self.update_mobility()
         if self._entry is None:
             # the first call goes through numba's dispatcher (compiles or loads
             # _run_packed); later ones call the compiled function's entry
@@ -1372,6 +1386,8 @@ class SoilCoupling:
     def _python_step(self):
         """One physics step with MuJoCo called from Python, and the
         refinement surface (if on) between the soil and ``mj_step2``."""
+        if self._mobility_stale:
+            self.update_mobility()
         m, d = self.model, self.data
         b = self._soil_bodies
         t0 = time.perf_counter()
@@ -1501,6 +1517,7 @@ class SoilCoupling:
         zero, timers reset (the MuJoCo state, ``xfrc_applied`` included, is
         the caller's)."""
         self.carpet.reset()
+        self._mobility_stale = True        # masses or pose may change before the next step
         self.cgeom[:] = -1
         self.st[:] = 0.0
         self.ft[:] = 0.0
