@@ -1,0 +1,229 @@
+"""A user's own car on the soil against MuJoCo's rigid plane: cost per physics
+step (not a test: a timing is a benchmark, DESIGN §7; issue #12 item 4).
+
+Two cars written here in MJCF, not the bundled rovers (the project's own
+benches tune for those): a free chassis box and four wheels on hinge joints,
+each spun by a motor at constant throttle (``ctrl`` set by a plain Python
+controller, as a user would), wheel joints damped so that the car reaches a
+steady speed in the 10 s it drives:
+
+- ``car03``: wheels 0.3 m radius, 0.16 m wide, 1.5 m wheelbase, 1.2 m track,
+  400 kg in all (the size of the car the issue measured at 3.0x; not that
+  car itself, whose MJCF is not in the project);
+- ``car045``: bigger, wider wheels, 0.45 m radius, 0.30 m wide, 1.8 m
+  wheelbase, 1.5 m track, 700 kg in all.
+
+Each car drives on the soil (``attach``: preset ``--preset``, 2 cm cells, a
+12 m x 4 m soil; the model's floor plane stops colliding) and on the rigid
+plane (the same model, its floor on), same controller, same 2 ms step, in
+the same run; each case is run ``--repeat`` times and the fastest kept (the
+machine is shared). Both wall time (``time.perf_counter``) and this
+thread's CPU time (``time.thread_time``: what other processes on the
+machine do not inflate) are printed, with the ratio soil/rigid of each, the
+time per physics step in MuJoCo, in the contacts and in the carpet
+(``soil.timers``, measured inside the compiled step), the soil's grid, and
+rover4's figure from bench/bench_rover.py beside them.
+
+The controller is called at every physics step (``soil.step(1)`` against
+``mujoco.mj_step(m, d)``: a user's loop) and, second, at 50 Hz
+(``soil.step(10)`` against ``mj_step(m, d, 10)``: the physics alone).
+
+On a shared machine wall time is inflated by whatever else runs (the
+process waits for a core); the thread CPU time is not (it still feels the
+caches the others evict): read the CPU ratio there.
+
+    python bench/bench_car.py [--quick] [--repeat 3] [--preset dry_sand] [--cars car03,car045]
+                              [--cell 0.02] [--every 1,10] [--no-rover4]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+
+import mujoco
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+from mjsoil.cosim.coupler import attach  # noqa: E402
+from mjsoil.vehicles import controllers, rovers  # noqa: E402
+
+#: the project's target and goal for soil/rigid (issue #12 item 4)
+TARGET, GOAL = 2.0, 1.5
+
+#: name -> (wheel radius [m], wheel width [m], wheelbase [m], track [m],
+#: chassis mass [kg], wheel mass [kg], motor gear [N m], wheel damping [N m s])
+CARS = {
+    "car03": (0.30, 0.16, 1.5, 1.2, 340.0, 15.0, 200.0, 25.0),
+    "car045": (0.45, 0.30, 1.8, 1.5, 580.0, 30.0, 350.0, 45.0),
+}
+
+
+def car_xml(radius, width, wheelbase, track, chassis_mass, wheel_mass, gear, damping,
+            timestep=0.002):
+    """A four-wheel car in MJCF: chassis box on a free joint, wheel centres
+    ``radius`` above the ground plane z = 0 (the car starts touching it),
+    motors ``drive_*`` (ctrl in [-1, 1], torque ``gear`` ctrl [N m])."""
+    z = radius + 0.005
+    hx, hy, hz = 0.5 * wheelbase + 0.3, 0.5 * track - 0.5 * width - 0.05, 0.15
+    wheels, motors = [], []
+    for name, sx, sy in (("fl", 1, 1), ("fr", 1, -1), ("rl", -1, 1), ("rr", -1, -1)):
+        px, py = sx * 0.5 * wheelbase, sy * 0.5 * track
+        wheels.append(f"""
+      <body name="wheel_{name}" pos="{px} {py} 0">
+        <joint name="spin_{name}" type="hinge" axis="0 1 0" damping="{damping}"/>
+        <geom name="wheel_{name}" type="cylinder" size="{radius} {0.5 * width}"
+              euler="90 0 0" mass="{wheel_mass}" friction="0.8"/>
+      </body>""")
+        motors.append(f'<motor name="drive_{name}" joint="spin_{name}" gear="{gear}" '
+                      f'ctrlrange="-1 1" ctrllimited="true"/>')
+    return f"""<mujoco model="user_car">
+  <option timestep="{timestep}" integrator="Euler"/>
+  <worldbody>
+    <geom name="floor" type="plane" size="50 50 0.1" friction="0.8"/>
+    <body name="chassis" pos="0 0 {z}">
+      <freejoint name="root"/>
+      <geom name="chassis" type="box" size="{hx} {hy} {hz}" pos="0 0 0.2"
+            mass="{chassis_mass}"/>{''.join(wheels)}
+    </body>
+  </worldbody>
+  <actuator>
+    {' '.join(motors)}
+  </actuator>
+</mujoco>"""
+
+
+def _scene(car, soil_on, preset, cell, length, width):
+    m = mujoco.MjModel.from_xml_string(car_xml(*CARS[car]))
+    d = mujoco.MjData(m)
+    soil = None
+    if soil_on:
+        # the car starts 1 m from the soil's rear edge, centred across it
+        soil = attach(m, d, preset=preset, cell=cell,
+                      extent=(-1.0 - 0.5 * CARS[car][2], length - 1.0, -width / 2, width / 2))
+    return m, d, soil
+
+
+def _drive(m, d, soil, throttle, seconds, every):
+    """Constant throttle for ``seconds``, the controller (a Python function
+    writing ``ctrl``) called every ``every`` physics steps; returns
+    (wall [s], this thread's CPU time [s])."""
+    n = int(round(seconds / m.opt.timestep)) // every
+
+    def ctl(t):
+        return throttle
+
+    w0, c0 = time.perf_counter(), time.thread_time()
+    for _ in range(n):
+        d.ctrl[:] = ctl(d.time)
+        if soil is not None:
+            soil.step(every)
+        else:
+            mujoco.mj_step(m, d, every)
+    return time.perf_counter() - w0, time.thread_time() - c0
+
+
+def bench_car(car, preset, cell, seconds, throttle, every, length=12.0, width=4.0, repeat=3):
+    m, d, soil = _scene(car, True, preset, cell, length, width)
+    _drive(m, d, soil, throttle, 0.05, every)               # warm-up (compile or load)
+    best = dict(wall_soil=np.inf, cpu_soil=np.inf, wall_rigid=np.inf, cpu_rigid=np.inf)
+    for _ in range(repeat):
+        m, d, soil = _scene(car, True, preset, cell, length, width)
+        w, c = _drive(m, d, soil, throttle, seconds, every)
+        if w < best["wall_soil"]:
+            best.update(wall_soil=w, dist=float(d.qpos[0]), timers=soil.timers.as_dict(),
+                        grid=soil.report["grid"], substeps=soil.substeps,
+                        nrect=soil.nrect, sink=-float(soil.carpet.state.u[2, -1].min()))
+        best["cpu_soil"] = min(best["cpu_soil"], c)
+        m2, d2, _ = _scene(car, False, preset, cell, length, width)
+        w, c = _drive(m2, d2, None, throttle, seconds, every)
+        if w < best["wall_rigid"]:
+            best.update(wall_rigid=w, dist_rigid=float(d2.qpos[0]))
+        best["cpu_rigid"] = min(best["cpu_rigid"], c)
+    best.update(seconds=seconds, dt=float(m.opt.timestep), every=every)
+    return best
+
+
+def _rover4(preset, seconds, every, repeat):
+    """rover4 as bench/bench_rover.py runs it (its 6 m x 3 m soil at 2 cm),
+    wall and thread CPU time, best of ``repeat``."""
+    sys.path.insert(0, os.path.dirname(__file__))
+    import bench_rover as br
+    ctl = controllers.ConstantDrive(0.6)
+    m, d, soil = br._rover_scene(True, preset, 0.02, 6.0, 3.0)
+    br._drive(m, d, soil, ctl, 0.05, every)
+    out = dict(wall_soil=np.inf, cpu_soil=np.inf, wall_rigid=np.inf, cpu_rigid=np.inf)
+    for _ in range(repeat):
+        for on in (True, False):
+            ctl.reset()
+            m, d, soil = br._rover_scene(on, preset, 0.02, 6.0, 3.0)
+            c0 = time.thread_time()
+            w = br._drive(m, d, soil, ctl, seconds, every)
+            c = time.thread_time() - c0
+            k = "soil" if on else "rigid"
+            if on and w < out["wall_soil"]:
+                out["timers"] = soil.timers.as_dict()
+            out[f"wall_{k}"] = min(out[f"wall_{k}"], w)
+            out[f"cpu_{k}"] = min(out[f"cpu_{k}"], c)
+    return out
+
+
+def _line(name, r):
+    t = r["timers"]
+    n = t["steps"]
+    ratio_w = r["wall_soil"] / r["wall_rigid"]
+    ratio_c = r["cpu_soil"] / r["cpu_rigid"]
+    flag = "goal" if ratio_w <= GOAL else ("target" if ratio_w <= TARGET else "MISSES")
+    rest = r["wall_soil"] - t["mujoco_s"] - t["soil_s"]
+    print(f"   {name:8s} {ratio_w:6.2f} {ratio_c:6.2f}  {flag:6s} "
+          f"{1e6 * r['wall_soil'] / n:7.1f} {1e6 * r['wall_rigid'] / n:7.1f} "
+          f"{1e6 * t['mujoco_s'] / n:7.1f} {1e6 * t['contact_s'] / n:7.1f} "
+          f"{1e6 * t['carpet_s'] / n:7.1f} {1e6 * rest / n:7.1f}")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="3 s drives instead of 10 s")
+    ap.add_argument("--preset", default="dry_sand")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per case; the fastest is kept")
+    ap.add_argument("--throttle", type=float, default=0.6)
+    ap.add_argument("--cars", default="car03,car045")
+    ap.add_argument("--no-rover4", action="store_true", help="skip rover4's figure")
+    ap.add_argument("--every", default="1,10", help="controller periods [physics steps]")
+    ap.add_argument("--cell", type=float, default=0.02, help="soil cell size [m] of the cars")
+    a = ap.parse_args(argv)
+    seconds = 3.0 if a.quick else 10.0
+    cars = [c for c in a.cars.split(",") if c]
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"python {platform.python_version()}, mujoco {mujoco.__version__}; serial kernels; "
+          f"preset {a.preset}, cars on {100 * a.cell:g} cm cells (rover4 on 2 cm), throttle {a.throttle}, {seconds:.0f} s driven, "
+          f"best of {a.repeat}")
+    for c in cars:
+        r, w, wb, tr, mc, mw, gear, damp = CARS[c]
+        print(f"   {c}: wheels r {r} m, {w} m wide, wheelbase {wb} m, track {tr} m, "
+              f"{mc + 4 * mw:.0f} kg, motors {gear} N m at ctrl 1, wheel damping {damp} N m s")
+    for every in (int(e) for e in a.every.split(",")):
+        rate = 1.0 / (every * 0.002)
+        print(f"\ncontroller at {rate:.0f} Hz (every {every} physics step(s)); per physics "
+              f"step [us]: soil run, rigid run, and the soil run's MuJoCo / contact / carpet / "
+              f"rest (Python, controller, call)")
+        print(f"   {'case':8s} {'wall':>6} {'cpu':>6}  {'':6s} {'soil':>7} {'rigid':>7} "
+              f"{'mujoco':>7} {'contact':>7} {'carpet':>7} {'rest':>7}   (soil/rigid: wall, "
+              f"thread CPU)")
+        details = []
+        for c in cars:
+            r = bench_car(c, a.preset, a.cell, seconds, a.throttle, every, repeat=a.repeat)
+            _line(c, r)
+            details.append(f"   {c}: grid {r['grid']} (ny, nx), {r['substeps']} substep(s), "
+                           f"{r['nrect']} domain(s) at the end, drove {r['dist']:.2f} m "
+                           f"(rigid {r['dist_rigid']:.2f} m), deepest mass {1e3 * r['sink']:.1f} mm")
+        if not a.no_rover4:
+            _line("rover4", _rover4(a.preset, seconds, every, a.repeat))
+        print("\n".join(details))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
