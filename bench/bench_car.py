@@ -13,8 +13,10 @@ steady speed in the 10 s it drives:
 - ``car045``: bigger, wider wheels, 0.45 m radius, 0.30 m wide, 1.8 m
   wheelbase, 1.5 m track, 700 kg in all.
 
-Each car drives on the soil (``attach``: preset ``--preset``, 2 cm cells, a
-12 m x 4 m soil; the model's floor plane stops colliding) and on the rigid
+Each car drives on the soil (``attach``: preset ``--preset``, 2 cm cells
+(``--cell``), a soil from 1 m behind the rear axle to 15 m ahead of the
+start, 4 m wide: the cars drive 8-11 m on it in 10 s; the model's floor
+plane stops colliding) and on the rigid
 plane (the same model, its floor on), same controller, same 2 ms step, in
 the same run; each case is run ``--repeat`` times and the fastest kept (the
 machine is shared). Both wall time (``time.perf_counter``) and this
@@ -125,7 +127,7 @@ def _drive(m, d, soil, throttle, seconds, every):
     return time.perf_counter() - w0, time.thread_time() - c0
 
 
-def bench_car(car, preset, cell, seconds, throttle, every, length=12.0, width=4.0, repeat=3):
+def bench_car(car, preset, cell, seconds, throttle, every, length=16.0, width=4.0, repeat=3):
     m, d, soil = _scene(car, True, preset, cell, length, width)
     _drive(m, d, soil, throttle, 0.05, every)               # warm-up (compile or load)
     best = dict(wall_soil=np.inf, cpu_soil=np.inf, wall_rigid=np.inf, cpu_rigid=np.inf)
