@@ -50,7 +50,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 from mjsoil.cosim.coupler import attach  # noqa: E402
-from mjsoil.vehicles import controllers, rovers  # noqa: E402
+from mjsoil.vehicles import controllers  # noqa: E402
 
 #: the project's target and goal for soil/rigid (issue #12 item 4)
 TARGET, GOAL = 2.0, 1.5
@@ -200,17 +200,17 @@ def main(argv=None):
     cars = [c for c in a.cars.split(",") if c]
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"python {platform.python_version()}, mujoco {mujoco.__version__}; serial kernels; "
-          f"preset {a.preset}, cars on {100 * a.cell:g} cm cells (rover4 on 2 cm), throttle {a.throttle}, {seconds:.0f} s driven, "
-          f"best of {a.repeat}")
+          f"preset {a.preset}, cars on {100 * a.cell:g} cm cells (rover4 on 2 cm), "
+          f"throttle {a.throttle}, {seconds:.0f} s driven, best of {a.repeat}")
     for c in cars:
         r, w, wb, tr, mc, mw, gear, damp = CARS[c]
         print(f"   {c}: wheels r {r} m, {w} m wide, wheelbase {wb} m, track {tr} m, "
               f"{mc + 4 * mw:.0f} kg, motors {gear} N m at ctrl 1, wheel damping {damp} N m s")
     for every in (int(e) for e in a.every.split(",")):
-        rate = 1.0 / (every * 0.002)
+        rate = 1.0 / (every * 0.002)                # the cars' and rover4's 2 ms step
         print(f"\ncontroller at {rate:.0f} Hz (every {every} physics step(s)); per physics "
-              f"step [us]: soil run, rigid run, and the soil run's MuJoCo / contact / carpet / "
-              f"rest (Python, controller, call)")
+              f"step [us, wall]: soil run, rigid run, and the soil run's MuJoCo / contact / "
+              f"carpet / rest (Python, controller, call)")
         print(f"   {'case':8s} {'wall':>6} {'cpu':>6}  {'':6s} {'soil':>7} {'rigid':>7} "
               f"{'mujoco':>7} {'contact':>7} {'carpet':>7} {'rest':>7}   (soil/rigid: wall, "
               f"thread CPU)")
@@ -220,7 +220,8 @@ def main(argv=None):
             _line(c, r)
             details.append(f"   {c}: grid {r['grid']} (ny, nx), {r['substeps']} substep(s), "
                            f"{r['nrect']} domain(s) at the end, drove {r['dist']:.2f} m "
-                           f"(rigid {r['dist_rigid']:.2f} m), deepest mass {1e3 * r['sink']:.1f} mm")
+                           f"(rigid {r['dist_rigid']:.2f} m), deepest mass "
+                           f"{1e3 * r['sink']:.1f} mm")
         if not a.no_rover4:
             _line("rover4", _rover4(a.preset, seconds, every, a.repeat))
         print("\n".join(details))
