@@ -111,8 +111,9 @@ def _hvar(s, n, s0, expo):
         return 0.0
     if expo:
         return math.expm1(s / s0)
-    # exp(n ln S), not S ** n: the same to ~1e-15 relative, and a third
-    # cheaper (the C library's pow handles every case of its two arguments)
+    # exp(n ln S), not S ** n: the same within 7e-15 relative (S from 1e-9 to
+    # 2 m, the presets' n), and cheaper (the C library's pow handles every
+    # case of its two arguments): bench/bench_car.py's car, 330 of these a step
     return math.exp(n * math.log(s))
 
 
