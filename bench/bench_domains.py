@@ -5,7 +5,8 @@ benchmark, DESIGN §7; issue #12 item 4).
 Each setting is a margin ``margin_cells`` (an int, or ``(fewest, most)``)
 and the border speed ``WAKE_SPEED`` [m/s] above which a side of a domain
 grows (see ``mjsoil.cosim.coupler._domains``), written ``MARGIN@SPEED``,
-e.g. ``"(2,8)@0.005"`` (the defaults before this bench) or ``"1"`` (a fixed
+e.g. ``"(2,8)@0.005"`` (the defaults before this bench; A by default, B
+``"(2,8)@0.02"``, the defaults since) or ``"1"`` (a fixed
 margin of 1 cell at the default speed).
 
 For each vehicle (car03 and car045 of bench/bench_car.py, rover4 of
@@ -21,7 +22,7 @@ the block-by-block ratio B/A, soil/rigid for each, the masses integrated per
 step (mean) and in contact, and the results: distance driven [m] and the
 deepest sinkage in the soil [mm] after the drive, for A and B.
 
-    python bench/bench_domains.py [--a "(2,8)@0.005"] [--b "(1,8)@0.02"] [--seconds 4]
+    python bench/bench_domains.py [--a "(2,8)@0.005"] [--b "(2,8)@0.02"] [--seconds 4]
                                   [--vehicles car03,car045,rover4] [--block 25]
 """
 from __future__ import annotations
@@ -103,7 +104,7 @@ def ab(vehicle, preset, a, b, seconds, block, throttle=0.6):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--a", default="(2,8)@0.005", help="setting A: MARGIN@SPEED")
-    ap.add_argument("--b", default="(1,8)@0.02", help="setting B: MARGIN@SPEED")
+    ap.add_argument("--b", default="(2,8)@0.02", help="setting B: MARGIN@SPEED")
     ap.add_argument("--preset", default="dry_sand")
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--block", type=int, default=25, help="physics steps per timed block")

@@ -87,15 +87,16 @@ CONTACT_ADHESION_RATIO = 1.0
 #: _domains). A fixed margin of 4 gives the slip, sinkage and distance of 8
 #: within their seed-to-seed spread, 2 makes a large slipping wheel slip 12 %
 #: less (its bow wave and the rebound behind it are cut off); the adaptive
-#: margin 2..8 is measured in docs/benchmarks.md. 1..8 with WAKE_SPEED
-#: 2 cm/s (bench/bench_domains.py, same-run A/B against 2..8 at 5 mm/s):
-#: car03 integrates 855 masses instead of 1336 (297 in contact), 0.83x the
-#: CPU per step, distance and sinkage within 0.01 %; rover4 10 s 4.3269 m
-#: against 4.3277 m, sinkage 27.13 against 27.09 mm; the quick wheel suite
-#: keeps its pass count, clay at 60 % slip sinks 36.02 mm against 36.75.
-MARGIN_CELLS = (1, 8)
+#: margin 2..8 is measured in docs/benchmarks.md; 1..8 together with a
+#: border speed of 2 cm/s makes a stalled spinning wheel dig 2.2x deeper
+#: (see WAKE_SPEED)
+MARGIN_CELLS = (2, 8)
 #: [m/s] a mass slower than this counts as at rest at a domain's border
-#: (the soil springing back behind a wheel at a few mm/s does not widen it)
+#: (the soil springing back behind a rolling wheel at a few mm/s does not
+#: widen it). bench/bench_domains.py, same-run A/B against 5 mm/s: see the
+#: commit that set it; rover4 at full torque against a wall for 30 s digs
+#: 68.4 mm against 68.8 (margin 1..8 and 2 cm/s together: 151 mm, an outlier
+#: against 63.5-68.8 mm for 1..8 or 2 cm/s alone)
 WAKE_SPEED = 0.02
 #: [s] of simulated time between two checks of the soil's own energy balance
 #: (its mechanical energy against the bodies' work on it): a runaway of the
