@@ -86,10 +86,17 @@ CONTACT_ADHESION_RATIO = 1.0
 #: _domains). A fixed margin of 4 gives the slip, sinkage and distance of 8
 #: within their seed-to-seed spread, 2 makes a large slipping wheel slip 12 %
 #: less (its bow wave and the rebound behind it are cut off); the adaptive
-#: margin 2..8 is measured in docs/benchmarks.md
+#: margin 2..8 is measured in docs/benchmarks.md; 1..8 together with a
+#: border speed of 2 cm/s makes a stalled spinning wheel dig 2.2x deeper
+#: (see WAKE_SPEED)
 MARGIN_CELLS = (2, 8)
 #: [m/s] a mass slower than this counts as at rest at a domain's border
-WAKE_SPEED = 0.005
+#: (the soil springing back behind a rolling wheel at a few mm/s does not
+#: widen it). bench/bench_domains.py, same-run A/B against 5 mm/s: see the
+#: commit that set it; rover4 at full torque against a wall for 30 s digs
+#: 68.4 mm against 68.8 (margin 1..8 and 2 cm/s together: 151 mm, an outlier
+#: against 63.5-68.8 mm for 1..8 or 2 cm/s alone)
+WAKE_SPEED = 0.02
 #: [s] of simulated time between two checks of the soil's own energy balance
 #: (its mechanical energy against the bodies' work on it): a runaway of the
 #: soil grows over seconds, and a check costs ~1 ms per 54 000 masses (rover4's
