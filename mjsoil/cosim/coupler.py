@@ -599,8 +599,32 @@ A_WORK, A_MUJOCO, A_CONTACT, A_CARPET, A_STEPS, A_MOTOR, A_REFINE = 0, 1, 2, 3, 
 N_ACC = 7
 P_DT, P_AREA, P_KN, P_CN, P_KT, P_CT, P_MU, P_ZMAX, P_WLIM, P_WAKE, P_ADH, P_SUBTOP = range(12)
 I_SUB, I_MARGIN, I_CHAIN, I_BIAS, I_NRECT, I_HAVE, I_MMAX, I_BULL = 0, 1, 2, 3, 4, 5, 6, 7
-#: why a run of steps stopped early
-OK, SOIL_DIVERGED, MUJOCO_BAD, SOIL_GAVE_ENERGY = 0, 1, 2, 3
+#: a tiled soil's window (1 = tiled), and the bounds its footprints and
+#: domains must keep within (rows j0 >= I_WJ0, j1 <= I_WJ1, columns alike)
+#: before the window shifts (see _near_window_edge)
+I_TILED, I_WJ0, I_WJ1, I_WI0, I_WI1 = 8, 9, 10, 11, 12
+N_IPAR = 13
+#: why a run of steps stopped early (NEED_SHIFT: a tiled soil's window must
+#: move before the next step)
+OK, SOIL_DIVERGED, MUJOCO_BAD, SOIL_GAVE_ENERGY, NEED_SHIFT = 0, 1, 2, 3, 4
+
+
+@njit(forceinline=True)
+def _near_window_edge(grect, rects, ipar):
+    """Whether a footprint ``grect`` or an active domain (the first
+    ``ipar[I_NRECT]`` of ``rects``) reaches past the guard bounds of a tiled
+    soil's window (``ipar[I_WJ0:I_WI1 + 1]``): the window must shift before
+    the next step (a window edge that is the grid's own never asks)."""
+    for g in range(grect.shape[0]):
+        if grect[g, 1] > grect[g, 0] and grect[g, 3] > grect[g, 2]:
+            if (grect[g, 0] < ipar[I_WJ0] or grect[g, 1] > ipar[I_WJ1]
+                    or grect[g, 2] < ipar[I_WI0] or grect[g, 3] > ipar[I_WI1]):
+                return True
+    for r in range(ipar[I_NRECT]):
+        if (rects[r, 0] < ipar[I_WJ0] or rects[r, 1] > ipar[I_WJ1]
+                or rects[r, 2] < ipar[I_WI0] or rects[r, 3] > ipar[I_WI1]):
+            return True
+    return False
 
 
 # _soil_step and _run allocate nothing: they only borrow arrays that the
@@ -797,6 +821,9 @@ def _run(n, do_step1, do_step2, step1, step2, mptr, dptr, clock, ts,
             w = _after_step2(mjd, work, par, acc)
             if w >= 0:
                 status, done, detail = MUJOCO_BAD, k + 1, w
+                break
+            if ipar[I_TILED] and _near_window_edge(work[0], work[2], ipar):
+                status, done, detail = NEED_SHIFT, k + 1, 0
                 break
     if do_step2 or status != OK:
         for q in range(sb.shape[0]):
@@ -997,6 +1024,15 @@ def _bounding_radius(gtype, size):
     return max(r, h, c)                      # ellipsoid
 
 
+#: ``storage="auto"`` tiles a grid of more surface nodes than this: 2^20
+#: (20 m x 20 m at 2 cm) takes ~0.4 GB and ~1 s to attach dense, and its
+#: rows are far apart in memory (each row of a domain on other pages); a
+#: tiled window around a small vehicle is ~10^5 nodes whatever the terrain
+#: (bench/bench_terrain_size.py)
+TILED_ABOVE = 1 << 20
+#: a tiled window's room for travel on each side before it shifts [tiles]
+WINDOW_TRAVEL = 2
+
 #: memory [bytes] a :class:`SoilCoupling` adds per surface node of its
 #: carpet: cgeom (int64), st (3), ft (3), dbest, bias (rest_top is a view of
 #: the top layer's rest heights)
@@ -1097,7 +1133,12 @@ class SoilCoupling:
                               self.mu, self.zmax_soil, self.work_limit, WAKE_SPEED,
                               self.adhesion, float(self._sub.max())])
         self._ipar = np.array([self.substeps, self.margin[0], cm.dims == 2,
-                               refinement is not None, 0, 0, self.margin[1], 0], dtype=np.int64)
+                               refinement is not None, 0, 0, self.margin[1], 0, 0, 0, 0, 0, 0],
+                              dtype=np.int64)
+        assert len(self._ipar) == N_IPAR
+        self.tiles = carpet.tiles
+        if self.tiles is not None:
+            self._init_tiles()
         # bulldozing (off: placeholders of the same types, the same compiled step)
         bp = _bulldozing.params_from(bulldozing)
         #: the :class:`mjsoil.soil.bulldozing.Bulldozing` state, or None (off)
@@ -1191,6 +1232,13 @@ class SoilCoupling:
         else:
             status, done, detail = self._entry(n, do1, do2, self._args)
         self.carpet.state.time += done * self._dt
+        while status == NEED_SHIFT:
+            self._shift_window()
+            n -= done
+            if n <= 0:
+                return
+            status, done, detail = self._entry(n, do1, do2, self._args)
+            self.carpet.state.time += done * self._dt
         if status != OK:
             self._raise(status, detail)
 
@@ -1222,6 +1270,8 @@ class SoilCoupling:
         w = _after_step2(self._mjd, self._work, self._par, self._acc)
         if w >= 0:
             self._raise(MUJOCO_BAD, w)
+        if self.tiles is not None and _near_window_edge(self.grect, self.rects, self._ipar):
+            self._shift_window()
 
     def _raise(self, status, detail):
         d = self.data
@@ -1312,12 +1362,142 @@ class SoilCoupling:
     def _sync_warnings(self):
         self._warn_seen[:] = self.data.warning.number
 
+    # -- the tiled soil's window ----------------------------------------
+    def _init_tiles(self):
+        """A tiled soil: the coupler's per-node arrays move with the window
+        (the contact memory is stored with the tiles; ``dbest`` is rewritten
+        before it is read, ``bias`` is the refinement's, off here), and its
+        guard keeps every footprint and domain :attr:`window_guard` cells
+        from a window edge that can move (the rest of the grid beyond it)."""
+        t = self.tiles
+        cm = self.carpet.model
+        if not (np.shares_memory(self.rest_top, cm.rest_z) and np.shares_memory(self._sub,
+                                                                               cm.substratum)):
+            raise RuntimeError("tiled soil: rest_top and the substratum must be the model's")
+        t.register("cgeom", self.cgeom, -1, True)
+        t.register("st", self.st, 0.0, True)
+        t.register("ft", self.ft, 0.0, True)
+        t.register("dbest", self.dbest, 0.0, False)
+        t.register("bias", self.bias, 0.0, False)
+        # a domain grows at most margin[1] cells past its contact box, which
+        # lies in the footprint; the footprint's first box (before its cut to
+        # the bounding sphere, _footprints) is at most the bounding radius
+        # wider; 2 cells for the motion of one step
+        reach = int(math.ceil(float(self.grb.max()) / cm.dx))
+        #: [cells] the least distance of a footprint or domain to a window
+        #: edge that can move, kept by shifting the window
+        self.window_guard = self.margin[1] + reach + 2
+        self._ipar[I_TILED] = 1
+        self._window_changed()
+
+    def _window_changed(self):
+        """The window's guard bounds and its culling heights, after a shift."""
+        t = self.tiles
+        g = self.window_guard
+        ny, nx = t.shape
+        oj, oi = t.origin
+        self._ipar[I_WJ0] = g if oj > 0 else -1
+        self._ipar[I_WJ1] = ny - g if oj + ny < t.grid[0] else ny + 1
+        self._ipar[I_WI0] = g if oi > 0 else -1
+        self._ipar[I_WI1] = nx - g if oi + nx < t.grid[1] else nx + 1
+        self.zmax_soil = float(self.rest_top.max()) + 0.05
+        self._par[P_ZMAX] = self.zmax_soil
+        self._par[P_SUBTOP] = float(self._sub.max())
+
+    def shift_window(self, dtj: int, dti: int) -> None:
+        """Move a tiled soil's window by ``dtj`` tile rows and ``dti`` tile
+        columns now (it follows the bodies by itself; this forces a shift,
+        e.g. to test that one changes nothing). Refused where a footprint
+        or domain would come within :attr:`window_guard` cells of a window
+        edge that can move."""
+        if self.tiles is None:
+            raise ValueError("shift_window: this soil is dense (storage='dense'), it has no window")
+        t = self.tiles
+        ny, nx = t.shape
+        dj, di = int(dtj) * t.tile, int(dti) * t.tile
+        boxes = [b for b in self.grect if b[1] > b[0] and b[3] > b[2]]
+        boxes += [b for b in self.rects[:self.nrect]]
+        g = self.window_guard
+        for b in boxes:
+            if (b[0] - dj < g and t.origin[0] + dj > 0 or b[1] - dj > ny - g
+                    and t.origin[0] + dj + ny < t.grid[0] or b[2] - di < g
+                    and t.origin[1] + di > 0 or b[3] - di > nx - g
+                    and t.origin[1] + di + nx < t.grid[1]):
+                raise ValueError(f"shift_window({dtj}, {dti}): the bodies' soil (window rows "
+                                 f"{b[0]}:{b[1]}, columns {b[2]}:{b[3]}) would come within "
+                                 f"{g} cells of the window's edge")
+        self._shift_by(int(dtj), int(dti))
+
+    def _shift_by(self, dtj, dti):
+        e0 = self.carpet.mechanical_energy()
+        self.tiles.shift(dtj, dti)
+        dj, di = self.tiles.last_shift
+        self._move_indices(dj, di)
+        self._soil_e0 += self.carpet.mechanical_energy() - e0
+        self._window_changed()
+
+    def _shift_window(self):
+        """Move a tiled soil's window by whole tiles to centre the footprints
+        and domains in it, and every index-based state with it: footprints,
+        domains, contact boxes (values, not recomputed: the same bits as a
+        dense grid). The soil's energy balance is rebased: the energy of the
+        soil that left and entered the window (at rest) is not the bodies'."""
+        t = self.tiles
+        tile = t.tile
+        ny, nx = t.shape
+        boxes = [b for b in self.grect if b[1] > b[0] and b[3] > b[2]]
+        boxes += [b for b in self.rects[:self.nrect]]
+        if not boxes:
+            return
+        bb = np.array(boxes)
+        g = self.window_guard
+        oj, oi = t.origin
+        shift = []
+        for lo, hi, o, n, gn, axis in ((bb[:, 0].min(), bb[:, 1].max(), oj, ny, t.grid[0], "y"),
+                                       (bb[:, 2].min(), bb[:, 3].max(), oi, nx, t.grid[1], "x")):
+            # the tiles it may move by: the boxes keep the guard from every
+            # edge that can move on (not the grid's own), centred as well as
+            # that allows
+            want = int(round((0.5 * (lo + hi) - n / 2) / tile))
+            span = n // tile + 2
+            ok = [k for k in range(max(want - span, -(o // tile)),
+                                   min(want + span, (gn - n - o) // tile) + 1)
+                  if (o + k * tile == 0 or lo - k * tile >= g)
+                  and (o + k * tile + n == gn or hi - k * tile <= n - g)]
+            if not ok:
+                raise SoilDivergenceError(
+                    f"the bodies' soil spans window cells {lo}:{hi} along {axis} at t = "
+                    f"{self.data.time:.3f} s, more than the tiled window of {n} cells can "
+                    f"follow (guard {g} cells each side): attach with storage='dense', or a "
+                    f"model whose soil geoms stay within {(n - 2 * g - tile) * t.cell:.3g} m")
+            shift.append(min(ok, key=lambda k: abs(k - want)))
+        dtj, dti = shift
+        if dtj == 0 and dti == 0:
+            return
+        self._shift_by(dtj, dti)
+
+    def _move_indices(self, dj, di):
+        """Index-based state (window rows and columns) after the window moved
+        by ``dj`` rows, ``di`` columns: footprints, domains, contact boxes."""
+        d = np.array([dj, dj, di, di], dtype=np.int64)
+        for arr in (self.grect, self._gold, self.rects):
+            live = (arr[:, 1] > arr[:, 0]) & (arr[:, 3] > arr[:, 2])
+            arr[live] -= d
+        live = (self._cbox[:, 1] > self._cbox[:, 0]) & (self._cbox[:, 3] > self._cbox[:, 2])
+        self._cbox[live] -= d
+        live = (self._gdom[:, 1] > self._gdom[:, 0]) & (self._gdom[:, 3] > self._gdom[:, 2])
+        self._gdom[np.ix_(live, [0, 1, 2, 3])] -= d
+        self._gdom[np.ix_(live, [8, 9, 10, 11])] -= d
+
     # -- state -----------------------------------------------------------
     def reset(self) -> None:
         """Pristine soil, no contact memory, energy and work counters at
         zero, timers reset (the MuJoCo state, ``xfrc_applied`` included, is
         the caller's)."""
         self.carpet.reset()
+        if self.tiles is not None:
+            self._ipar[I_TILED] = 1
+            self._window_changed()
         self.cgeom[:] = -1
         self.st[:] = 0.0
         self.ft[:] = 0.0
@@ -1467,7 +1647,7 @@ def attach(model, data, preset=None, terrain=None, *, kind="carpet", grain_radiu
            cell=None, extent=None, dims=None,
            width=None, geoms=None, group=None, layers=1, contact_stiffness=None,
            margin_cells=None, dtype=np.float64, refinement=None,
-           bulldozing=None) -> SoilCoupling:
+           bulldozing=None, storage="auto") -> SoilCoupling:
     """Lay a soil under a MuJoCo model and couple them.
 
     Settings may come from the MJCF (``<custom>`` fields ``mjsoil/preset``,
@@ -1502,6 +1682,15 @@ def attach(model, data, preset=None, terrain=None, *, kind="carpet", grain_radiu
     the angle of repose (the soil's friction angle); the displaced volume is
     kept. See :mod:`mjsoil.soil.bulldozing` for the formulas. Totals in
     ``soil.bulldozing`` (None when off).
+
+    ``storage``: ``"dense"`` (the whole grid in memory), ``"tiled"`` (a
+    dense window of whole tiles around the bodies that follows them, the
+    rest of the soil stored per tile where it was touched and laid from the
+    terrain where not: :mod:`mjsoil.soil.tiles`; 3D only, without
+    refinement or bulldozing; the grid covers the extent rounded up to
+    whole tiles) or ``"auto"`` (default): tiled where the dense grid would
+    have more than :data:`TILED_ABOVE` surface nodes and tiling is possible,
+    else dense. The choice is in ``soil.report["storage"]``.
 
     Gravity (``model.opt.gravity``) must point along -z: the soil's weight,
     its Mohr-Coulomb normal load and the carpet's anchors act along -z. A
@@ -1573,15 +1762,52 @@ def attach(model, data, preset=None, terrain=None, *, kind="carpet", grain_radiu
         raise ValueError(f"the soil extent {extent} does not lie under the model's soil geoms "
                          f"(their x range {gx[:, 0].min():.3f}..{gx[:, 0].max():.3f} m, "
                          f"y range {gx[:, 1].min():.3f}..{gx[:, 1].max():.3f} m)")
-    carpet = Carpet(params, terrain, extent=ext, cell=cell, dims=dims,
-                    width=width if width is not None else 0.5, layers=layers,
-                    gravity=-gvec[2], dtype=dtype, extra_per_cell=BYTES_PER_CELL,
-                    what="soil grid under the model")
+    if storage not in ("auto", "dense", "tiled"):
+        raise ValueError(f"storage = {storage!r} is invalid: valid values are 'auto', 'dense', "
+                         f"'tiled'")
+    can_tile = dims == 3 and not refinement and not bulldozing_params
+    if storage == "tiled" and not can_tile:
+        raise ValueError(f"storage = 'tiled' needs dims = 3 (got {dims}) and neither refinement "
+                         f"(got {refinement!r}) nor bulldozing (got {bulldozing!r}): their "
+                         f"arrays do not follow the window; use storage='dense'")
+    if storage == "auto":
+        cell_ = v.positive("cell", cell, "m")
+        nodes = (math.ceil((ext[1] - ext[0]) / cell_) + 1) * (
+            math.ceil((ext[3] - ext[2]) / cell_) + 1 if dims == 3 else 1)
+        storage = "tiled" if can_tile and nodes > TILED_ABOVE else "dense"
+    if storage == "tiled":
+        from ..soil import tiles as _tiles
+        rb = model.geom_rbound[ids]
+        focus = (float((gx[:, 0] - rb).min()), float((gx[:, 0] + rb).max()),
+                 float((gx[:, 1] - rb).min()), float((gx[:, 1] + rb).max()))
+        # a square window (the bodies may turn): their span plus the guard
+        # (see SoilCoupling._init_tiles) and WINDOW_TRAVEL of travel on
+        # each side before it shifts
+        span = max(focus[1] - focus[0], focus[3] - focus[2])
+        cx, cy = 0.5 * (focus[0] + focus[1]), 0.5 * (focus[2] + focus[3])
+        focus = (cx - span / 2, cx + span / 2, cy - span / 2, cy + span / 2)
+        lo, hi = _margins(MARGIN_CELLS if margin_cells is None else margin_cells)
+        guard = (hi + math.ceil(float(rb.max()) / float(cell)) + 2) * float(cell)
+        carpet = _tiles.tiled_carpet(params, terrain, extent=ext, cell=cell, focus=focus,
+                                     reach=guard + WINDOW_TRAVEL * _tiles.TILE * float(cell),
+                                     layers=layers, gravity=-gvec[2], dtype=dtype,
+                                     extra_per_cell=BYTES_PER_CELL,
+                                     what="soil window under the model")
+    else:
+        carpet = Carpet(params, terrain, extent=ext, cell=cell, dims=dims,
+                        width=width if width is not None else 0.5, layers=layers,
+                        gravity=-gvec[2], dtype=dtype, extra_per_cell=BYTES_PER_CELL,
+                        what="soil grid under the model")
     # the soil is the ground: world planes and height fields stop colliding
     disabled = disable_floors(model)
     report = dict(preset=params.name, terrain=terrain.name, cell=cell, dims=dims,
                   extent=carpet.model.extent, grid=(carpet.model.ny, carpet.model.nx),
-                  soil_geoms=len(ids), floor_disabled=disabled)
+                  soil_geoms=len(ids), floor_disabled=disabled, storage=storage)
+    if carpet.tiles is not None:
+        tl = carpet.tiles
+        report.update(grid=tl.grid, extent=(ext[0], ext[0] + cell * (tl.grid[1] - 1), ext[2],
+                                            ext[2] + cell * (tl.grid[0] - 1)),
+                      tiles=dict(tile=tl.tile, window=tl.shape, window_origin=tl.origin))
     refine = None
     if refinement:
         from ..surface.refinement import RefinementSurface

@@ -336,37 +336,32 @@ def check_grid_size(extent, cell, dims: int = 3, layers: int = 1, dtype=np.float
         f"physical memory). What fits: {fits}")
 
 
-def build_model(params: SoilParams, terrain=None, *, extent=(-1.0, 1.0, -1.0, 1.0),
-                cell: float = 0.02, dims: int = 3, width: float = 0.5,
-                layers: int = 1, gravity: float = 9.81, dtype=np.float64,
-                extra_per_cell: int = 0, what: str = "soil grid") -> CarpetModel:
-    """Lay a carpet over ``terrain`` (default flat, surface z = 0, 0.3 m deep).
+def lay_nodes(terrain, x0: float, y0: float, cell: float, dims: int, layers: int, grid,
+              rows, cols) -> dict:
+    """The static node arrays of rows ``rows = (j0, j1)``, columns ``cols =
+    (i0, i1)`` of a carpet grid of ``grid = (ny, nx)`` nodes spaced ``cell``
+    [m] from (``x0``, ``y0``) [m] (2D: one row at y = 0): node coordinates
+    ``x, y`` [m], ``rest_z``, ``substratum``, ``normal``, ``capacity``,
+    ``floor`` (as in :class:`CarpetModel`), and ``flat`` (every normal is
+    (0, 0, 1)).
 
-    ``extent`` (xmin, xmax, ymin, ymax) [m] in 3D or (xmin, xmax) in 2D;
-    nodes are spaced exactly ``cell`` [m] from xmin (and ymin), and the grid
-    covers the extent (its last node may lie up to one cell past it).
-    ``width`` [m]: the 2D strip's width across y (centred on y = 0).
-    A grid that does not fit in memory is refused first
-    (:func:`check_grid_size`, for a carpet of state ``dtype`` plus
-    ``extra_per_cell`` bytes per surface node, named ``what``).
-    """
-    if not isinstance(params, SoilParams):
-        raise ValueError(f"params must be a SoilParams, got {type(params).__name__}")
-    # the grid's arguments, and whether it fits in memory, before anything is allocated
-    ny, nx = check_grid_size(extent, cell, dims, layers, dtype, extra_per_cell=extra_per_cell,
-                             what=what)
-    cell = float(cell)
-    gravity = v.positive("gravity", gravity, "m/s^2")
-    terrain = _terrain.flat() if terrain is None else _terrain.get(terrain)
-    ext = tuple(float(e) for e in extent)
-    x = ext[0] + cell * np.arange(nx)
+    Any block of the grid gets the same bits as the whole grid would have
+    there: the terrain is sampled node by node, and its normals come from
+    central differences on the block grown by one node on each side (the
+    grid's own edges use one-sided ones, as :func:`numpy.gradient` does on
+    the whole grid). The tiled storage (:mod:`mjsoil.soil.tiles`) lays its
+    window's entering tiles with it."""
+    ny, nx = grid
+    j0, j1 = rows
+    i0, i1 = cols
+    pi0, pi1 = max(i0 - 1, 0), min(i1 + 1, nx)
+    x = x0 + cell * np.arange(pi0, pi1)
     if dims == 3:
-        y = ext[2] + cell * np.arange(ny)
-        dy = cell
+        pj0, pj1 = max(j0 - 1, 0), min(j1 + 1, ny)
+        y = y0 + cell * np.arange(pj0, pj1)
     else:
-        dy = v.positive("width", width, "m")
+        pj0, pj1 = 0, 1
         y = np.array([0.0])
-    dx = cell
     xx, yy = np.meshgrid(x, y)
     surf, depth = terrain.sample(xx, yy)
     surf = np.asarray(surf, float); depth = np.asarray(depth, float)
@@ -374,15 +369,14 @@ def build_model(params: SoilParams, terrain=None, *, extent=(-1.0, 1.0, -1.0, 1.
         j, i = np.argwhere(~np.isfinite(surf))[0]
         raise ValueError(f"terrain {terrain.name!r} surface height is not finite at "
                          f"x = {x[i]:.4g} m, y = {y[j]:.4g} m: {surf[j, i]!r}")
-    sub = surf - depth
-
     # rest normal of the terrain from central differences of the surface
-    gzx = np.gradient(surf, dx, axis=1) if x.size > 1 else np.zeros_like(surf)
-    gzy = np.gradient(surf, dy, axis=0) if dims == 3 else np.zeros_like(surf)
+    gzx = np.gradient(surf, cell, axis=1) if nx > 1 else np.zeros_like(surf)
+    gzy = np.gradient(surf, cell, axis=0) if dims == 3 else np.zeros_like(surf)
+    inner = (slice(j0 - pj0, j0 - pj0 + (j1 - j0)), slice(i0 - pi0, i0 - pi0 + (i1 - i0)))
+    surf, depth, gzx, gzy = surf[inner], depth[inner], gzx[inner], gzy[inner]
+    sub = surf - depth
     nrm = np.stack([-gzx, -gzy, np.ones_like(surf)])
     nrm /= np.linalg.norm(nrm, axis=0)
-
-    p = params
     nl = layers
     frac = (np.arange(nl) + 1.0) / nl
     rest_z = sub[None] + depth[None] * frac[:, None, None]
@@ -392,7 +386,64 @@ def build_model(params: SoilParams, terrain=None, *, extent=(-1.0, 1.0, -1.0, 1.
     # round-off) is rock: the kernel knows it by floor >= 0, without reading
     # its capacity
     capacity[floor >= 0.0] = 0.0
+    flat = bool(np.all(nrm[0] == 0.0) and np.all(nrm[1] == 0.0) and np.all(nrm[2] == 1.0))
+    return dict(x=x[inner[1]], y=y[inner[0]] if dims == 3 else y, rest_z=rest_z, substratum=sub,
+                normal=nrm, capacity=capacity, floor=floor, flat=flat)
 
+
+def build_model(params: SoilParams, terrain=None, *, extent=(-1.0, 1.0, -1.0, 1.0),
+                cell: float = 0.02, dims: int = 3, width: float = 0.5,
+                layers: int = 1, gravity: float = 9.81, dtype=np.float64,
+                extra_per_cell: int = 0, what: str = "soil grid", grid=None,
+                window=None) -> CarpetModel:
+    """Lay a carpet over ``terrain`` (default flat, surface z = 0, 0.3 m deep).
+
+    ``extent`` (xmin, xmax, ymin, ymax) [m] in 3D or (xmin, xmax) in 2D;
+    nodes are spaced exactly ``cell`` [m] from xmin (and ymin), and the grid
+    covers the extent (its last node may lie up to one cell past it).
+    ``width`` [m]: the 2D strip's width across y (centred on y = 0).
+    A grid that does not fit in memory is refused first
+    (:func:`check_grid_size`, for a carpet of state ``dtype`` plus
+    ``extra_per_cell`` bytes per surface node, named ``what``).
+
+    ``window`` (j0, j1, i0, i1): lay only those rows and columns of the grid
+    (the tiled storage's dense window, :mod:`mjsoil.soil.tiles`), which
+    then has ``grid`` (ny, nx) nodes in all (default: what covers the
+    extent); the memory check is the window's.
+    """
+    if not isinstance(params, SoilParams):
+        raise ValueError(f"params must be a SoilParams, got {type(params).__name__}")
+    # the grid's arguments, and whether it fits in memory, before anything is allocated
+    if window is None:
+        ny, nx = check_grid_size(extent, cell, dims, layers, dtype, extra_per_cell=extra_per_cell,
+                                 what=what)
+        if grid is not None and tuple(grid) != (ny, nx):
+            raise ValueError(f"grid = {grid!r} does not match the extent's ({ny}, {nx}) nodes")
+        window = (0, ny, 0, nx)
+    else:
+        ny, nx = (int(a) for a in grid)
+        j0, j1, i0, i1 = (int(a) for a in window)
+        if not (0 <= j0 < j1 <= ny and 0 <= i0 < i1 <= nx):
+            raise ValueError(f"window = {window!r} is invalid: rows and columns within the "
+                             f"grid's {ny} x {nx} nodes, j0 < j1 and i0 < i1")
+        c_ = v.positive("cell", cell, "m")
+        check_grid_size((0.0, c_ * (i1 - i0 - 1), 0.0, c_ * (j1 - j0 - 1)) if dims == 3 else
+                        (0.0, c_ * (i1 - i0 - 1)), c_, dims, layers, dtype,
+                        extra_per_cell=extra_per_cell, what=what)
+    cell = float(cell)
+    gravity = v.positive("gravity", gravity, "m/s^2")
+    terrain = _terrain.flat() if terrain is None else _terrain.get(terrain)
+    ext = tuple(float(e) for e in extent)
+    if dims == 3:
+        dy = cell
+    else:
+        dy = v.positive("width", width, "m")
+    dx = cell
+    lay = lay_nodes(terrain, ext[0], ext[2] if dims == 3 else 0.0, cell, dims, layers,
+                    (ny, nx), window[:2], window[2:])
+
+    p = params
+    nl = layers
     area = dx * dy
     mass = p.areal_density * area
     kv = p.k_vert * area * nl                        # layers in series keep k_vert
@@ -432,12 +483,10 @@ def build_model(params: SoilParams, terrain=None, *, extent=(-1.0, 1.0, -1.0, 1.
     c[K.C_S0] = s0
     c[K.C_EXPO] = 1.0 if p.hardening == "exponential" else 0.0
     c[K.C_VMAX] = V_DIVERGED
-    c[K.C_FLAT] = 1.0 if (np.all(nrm[0] == 0.0) and np.all(nrm[1] == 0.0)
-                          and np.all(nrm[2] == 1.0)) else 0.0
+    c[K.C_FLAT] = 1.0 if lay.pop("flat") else 0.0
     preload = mass * gravity * (nl - np.arange(nl, dtype=float))
-    arrs = dict(x=x, y=y, rest_z=rest_z, substratum=sub, normal=nrm, capacity=capacity,
-                floor=floor, const=c, kv_l=np.full(nl, kv), kphia_l=np.full(nl, kphia),
-                preload_l=preload)
+    arrs = dict(const=c, kv_l=np.full(nl, kv), kphia_l=np.full(nl, kphia), preload_l=preload,
+                **lay)
     for a in arrs.values():
         a.setflags(write=False)
     return CarpetModel(params=p, dims=dims, dx=dx, dy=dy, gravity=gravity, terrain=terrain, **arrs)
@@ -460,7 +509,7 @@ class Carpet:
 
     def __init__(self, params="dry_sand", terrain=None, *, extent=(-1.0, 1.0, -1.0, 1.0),
                  cell=0.02, dims=3, width=0.5, layers=1, gravity=9.81, dtype=np.float64,
-                 extra_per_cell=0, what="soil grid"):
+                 extra_per_cell=0, what="soil grid", grid=None, window=None):
         if np.dtype(dtype) not in (np.dtype(np.float64), np.dtype(np.float32)):
             raise ValueError(f"dtype = {dtype!r} is invalid: valid are float64 and float32")
         if isinstance(params, str):
@@ -468,8 +517,12 @@ class Carpet:
             params = presets.get(params)
         self.model = build_model(params, terrain, extent=extent, cell=cell, dims=dims,
                                  width=width, layers=layers, gravity=gravity, dtype=dtype,
-                                 extra_per_cell=extra_per_cell, what=what)
+                                 extra_per_cell=extra_per_cell, what=what, grid=grid,
+                                 window=window)
         m = self.model
+        #: the tiled storage (:class:`mjsoil.soil.tiles.TileStore`) whose dense
+        #: window this carpet is, or None (dense: the carpet is the whole soil)
+        self.tiles = None
         self.dtype = np.dtype(dtype)
         self.state = CarpetState((m.nl, m.ny, m.nx), self.dtype)
         self._pristine = self.state.copy()
@@ -564,9 +617,14 @@ class Carpet:
         self.f_ext[:] = 0.0
         for a in self.contact.values():
             a[...] = 0.0
+        if self.tiles is not None:
+            self.tiles.reset()
 
     def snapshot(self) -> CarpetState:
         """A copy of the whole state (restore it with :meth:`restore`)."""
+        if self.tiles is not None:
+            raise ValueError("snapshot() of a tiled soil is not supported: its state is the "
+                             "window's plus the tile store's (use storage='dense')")
         return self.state.copy()
 
     def restore(self, snap: CarpetState) -> None:
@@ -590,7 +648,10 @@ class Carpet:
 
     def height(self, x, y=None) -> np.ndarray:
         """Surface height [m] at points (x, y) [m], bilinear between masses
-        (2D: along x only; ``y`` is ignored)."""
+        (2D: along x only; ``y`` is ignored). On a tiled soil, anywhere on
+        its grid: the window, the stored tiles, the untouched terrain."""
+        if self.tiles is not None:
+            return self.tiles.height(x, y)
         m = self.model
         z = self.surface()
         x = np.asarray(x, float)

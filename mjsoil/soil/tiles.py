@@ -1,0 +1,479 @@
+"""Sparse, unbounded soil: a dense window on a grid of tiles (issue #12.3).
+
+The carpet's kernel and the coupler step dense arrays over active domains
+(the rest sleeps). A tiled soil keeps that: its :class:`~mjsoil.soil.carpet.Carpet`
+is a dense *window* of whole tiles (:data:`TILE` x :data:`TILE` nodes) of a
+grid that may be as large as the terrain function reaches; everything
+outside the window lives in a :class:`TileStore`, one compact record per
+tile whose state differs from the pristine soil's. A tile never touched
+costs nothing: its static arrays (rest heights, normals, capacity) are laid
+again from the terrain function when it enters the window
+(:func:`mjsoil.soil.carpet.lay_nodes`: the same bits as a dense grid).
+
+When the bodies near the window's edge, the window shifts by whole tiles
+(:meth:`TileStore.shift`): leaving tiles are saved, the rest of the window
+moves by the same whole number of nodes, entering tiles are loaded (or laid
+pristine). Every array the window holds moves: the carpet's state, its
+external forces and contact arrays, and the arrays its owner registered
+(the coupler's contact memory, :meth:`TileStore.register`); the owner moves
+its own index-based state (domains, boxes) by :attr:`TileStore.last_shift`.
+Since a shift moves values and never computes any, a run with shifts gives
+the same bits as the dense grid on the same scene (tests/test_tiles.py).
+
+A record keeps, for its tile's *touched* nodes only (those whose state
+differs from the pristine soil's), the fields that are not pristine at any
+of them, byte-shuffled and deflated (zlib) without loss. Dropped: the
+fields that are pristine at every touched node of the tile (most often the
+excavation, the tension offsets of a dry soil), the hardening variable
+``H`` where it is exactly ``H(S)`` (checked bit for bit at saving), and the
+contact arrays that a released contact leaves stale and nothing reads while
+its stiffness is 0 (normal, viscosity, penetration, normal speed, force).
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+import zlib
+
+import numpy as np
+
+from .._numba import njit
+from . import _carpet_kernel as K
+from . import carpet as _carpet
+
+#: nodes along a tile's side
+TILE = 32
+#: zlib level of the records (1: fastest; 6 gives ~3 % smaller records for
+#: 3x the time, bench/bench_terrain_size.py)
+ZLIB_LEVEL = 1
+#: the carpet's own arrays, and what a pristine soil holds in them: stored
+#: in the records (True) or stale where they matter not (False, see above)
+_CARPET_PLANES = (("f_ext", 0.0, True), ("k", 0.0, True), ("n", 0.0, False),
+                  ("c", 0.0, False), ("pen", 0.0, False), ("vn", 0.0, False),
+                  ("f", 0.0, False))
+#: the model's arrays laid from the terrain (moved with the window, laid anew
+#: where tiles enter it)
+_MODEL_PLANES = ("rest_z", "substratum", "normal", "capacity", "floor")
+
+
+@njit
+def _hvar_all(S, n, s0, expo, out):
+    """``out = H(S)`` node by node, with the kernel's own hardening function."""
+    for k in range(S.shape[0]):
+        out[k] = K._hvar(S[k], n, s0, expo)
+
+
+class TileStore:
+    """The soil outside a tiled carpet's window, and the window's place.
+
+    ``carpet``: the window (a :class:`~mjsoil.soil.carpet.Carpet` laid with
+    ``window=``); ``extent``, ``cell``, ``layers``: the grid's, as given to
+    :func:`~mjsoil.soil.carpet.build_model`; ``grid`` (ny, nx) whole tiles
+    of nodes; ``origin`` (j0, i0): the grid node of the window's first row
+    and column (multiples of ``tile``).
+
+    ``records``: {(tile row, tile column): record} of the stored tiles.
+    """
+
+    def __init__(self, carpet, *, extent, cell, layers, grid, origin, tile=TILE):
+        self.carpet = carpet
+        self.terrain = carpet.model.terrain
+        self.extent = tuple(float(e) for e in extent)
+        self.cell = float(cell)
+        self.layers = int(layers)
+        self.grid = tuple(int(a) for a in grid)
+        self.tile = int(tile)
+        self.origin = tuple(int(a) for a in origin)
+        self.origin0 = self.origin
+        self.shape = (carpet.model.ny, carpet.model.nx)
+        if any(a % self.tile for a in self.grid + self.origin + self.shape):
+            raise ValueError(f"grid {self.grid}, origin {self.origin} and window {self.shape} "
+                             f"must be whole tiles of {self.tile} nodes")
+        self.records = {}
+        #: (name, (k, ny, nx) view, pristine value, stored) of every window array
+        self.planes = []
+        st = carpet.state
+        for name in st.FIELDS:
+            self.register(name, getattr(st, name), 0.0, True)
+        for name, fill, kept in _CARPET_PLANES:
+            arr = carpet.f_ext if name == "f_ext" else carpet.contact[name]
+            self.register(name, arr, fill, kept)
+        #: (rows, columns) the window moved by at its last shift [nodes]
+        self.last_shift = (0, 0)
+        self.shifts = 0
+        #: thread CPU time [s] spent shifting (saving, moving, loading)
+        self.shift_time = 0.0
+        self._s_index = [k for k, p in enumerate(self.planes) if p[0] == "S"][0]
+        self._h_index = [k for k, p in enumerate(self.planes) if p[0] == "H"][0]
+        carpet.tiles = self
+
+    # -- layout ------------------------------------------------------------
+    def register(self, name, arr, fill, stored=True) -> None:
+        """Move ``arr`` (..., ny, nx), a window array, with the window; a
+        pristine node holds ``fill`` in it; ``stored``: kept in the records
+        (else laid ``fill`` where tiles enter)."""
+        ny, nx = self.shape
+        if arr.shape[-2:] != (ny, nx):
+            raise ValueError(f"{name}: shape {arr.shape} does not end in the window's {(ny, nx)}")
+        view = arr.reshape((-1, ny, nx))
+        if not np.shares_memory(view, arr):
+            raise ValueError(f"{name}: not contiguous, cannot be moved in place")
+        self.planes.append((name, view, fill, bool(stored)))
+
+    def tile_range(self, origin=None):
+        """(tile rows, tile columns) of the window at ``origin`` (default its own)."""
+        oj, oi = self.origin if origin is None else origin
+        t = self.tile
+        return (range(oj // t, (oj + self.shape[0]) // t),
+                range(oi // t, (oi + self.shape[1]) // t))
+
+    def node_xy(self, j, i):
+        """World (x, y) [m] of grid node (row j, column i)."""
+        return (self.extent[0] + self.cell * i, self.extent[2] + self.cell * j)
+
+    # -- records -----------------------------------------------------------
+    def _save(self, tj, ti) -> None:
+        """Record tile (tj, ti) of the window (or drop its record where it is
+        pristine again)."""
+        t = self.tile
+        r0 = tj * t - self.origin[0]
+        c0 = ti * t - self.origin[1]
+        sl = (slice(None), slice(r0, r0 + t), slice(c0, c0 + t))
+        kept = [(k, p[1][sl], p[2]) for k, p in enumerate(self.planes) if p[3]]
+        touched = np.zeros((t, t), bool)
+        for _, b, fill in kept:
+            touched |= (b != fill).any(axis=0)
+        n = int(touched.sum())
+        self.records.pop((tj, ti), None)
+        if n == 0:
+            return
+        present = 0
+        chunks = []
+        vals = {}
+        for k, b, fill in kept:
+            v_ = b[:, touched]
+            if np.any(v_ != fill):
+                vals[k] = v_
+        hs, sk = self._h_index, self._s_index
+        if hs in vals and sk in vals:
+            c = self.carpet.model.const
+            h2 = np.empty(vals[sk].size)
+            _hvar_all(vals[sk].astype(np.float64).ravel(), c[K.C_N], c[K.C_S0],
+                      c[K.C_EXPO] > 0.5, h2)
+            if np.array_equal(h2.astype(vals[hs].dtype).view(np.uint8),
+                              np.ascontiguousarray(vals[hs]).ravel().view(np.uint8)):
+                del vals[hs]            # derivable from S, bit for bit
+                present |= 1 << 62
+        for k, v_ in vals.items():
+            present |= 1 << k
+            a = np.ascontiguousarray(v_)
+            isz = a.dtype.itemsize
+            # byte-shuffled: the high bytes of neighbouring values agree
+            chunks.append(a.view(np.uint8).reshape(a.shape[0], n, isz).transpose(0, 2, 1)
+                          .tobytes())
+        self.records[(tj, ti)] = (np.packbits(touched).tobytes(), present,
+                                  zlib.compress(b"".join(chunks), ZLIB_LEVEL))
+
+    def _load(self, tj, ti) -> None:
+        """Tile (tj, ti) of the window from its record (its arrays already
+        laid pristine); the record leaves the store (the window holds it)."""
+        rec = self.records.pop((tj, ti), None)
+        if rec is None:
+            return
+        mask, present, data = rec
+        t = self.tile
+        touched = np.unpackbits(np.frombuffer(mask, np.uint8))[:t * t].reshape(t, t).astype(bool)
+        n = int(touched.sum())
+        raw = zlib.decompress(data)
+        r0 = tj * t - self.origin[0]
+        c0 = ti * t - self.origin[1]
+        pos = 0
+        for k, (name, view, fill, stored) in enumerate(self.planes):
+            if not (present >> k) & 1:
+                continue
+            kk = view.shape[0]
+            isz = view.dtype.itemsize
+            nb = kk * n * isz
+            a = (np.frombuffer(raw, np.uint8, nb, pos).reshape(kk, isz, n).transpose(0, 2, 1)
+                 .copy().view(view.dtype).reshape(kk, n))
+            pos += nb
+            view[:, r0:r0 + t, c0:c0 + t][:, touched] = a
+        if (present >> 62) & 1:
+            c = self.carpet.model.const
+            S = self.planes[self._s_index][1][:, r0:r0 + t, c0:c0 + t]
+            H = self.planes[self._h_index][1][:, r0:r0 + t, c0:c0 + t]
+            s = np.ascontiguousarray(S[:, touched]).astype(np.float64).ravel()
+            h2 = np.empty(s.size)
+            _hvar_all(s, c[K.C_N], c[K.C_S0], c[K.C_EXPO] > 0.5, h2)
+            H[:, touched] = h2.reshape(S.shape[0], n).astype(H.dtype)
+
+    def store_bytes(self) -> int:
+        """Real bytes the store takes: each record's buffers and Python
+        objects (``sys.getsizeof``: the bytes objects, the tuple, the key and
+        its ints, the dict's slot)."""
+        total = sys.getsizeof(self.records)
+        for key, rec in self.records.items():
+            total += sys.getsizeof(key) + sum(sys.getsizeof(a) for a in key)
+            total += sys.getsizeof(rec) + sum(sys.getsizeof(a) for a in rec)
+        return total
+
+    def touched_nodes(self) -> int:
+        """Touched nodes (state differs from pristine) of the stored tiles."""
+        t = self.tile
+        return sum(int(np.unpackbits(np.frombuffer(r[0], np.uint8))[:t * t].sum())
+                   for r in self.records.values())
+
+    def save_all(self) -> None:
+        """Record every tile of the window too (the window keeps its state):
+        for measuring what the whole soil would take in the store."""
+        rows, cols = self.tile_range()
+        for tj in rows:
+            for ti in cols:
+                self._save(tj, ti)
+
+    # -- the window's motion ----------------------------------------------
+    def _lay(self, rows, cols, origin) -> bool:
+        """Lay the model's arrays of window rows ``rows``, columns ``cols``
+        (window indices) from the terrain; returns whether they are flat."""
+        (j0, j1), (i0, i1) = rows, cols
+        if j1 <= j0 or i1 <= i0:
+            return True
+        m = self.carpet.model
+        e = self.extent
+        lay = _carpet.lay_nodes(self.terrain, e[0], e[2], self.cell, m.dims, self.layers,
+                                self.grid, (origin[0] + j0, origin[0] + j1),
+                                (origin[1] + i0, origin[1] + i1))
+        for name in _MODEL_PLANES:
+            getattr(m, name)[..., j0:j1, i0:i1] = lay[name]
+        return lay["flat"]
+
+    def _set_model(self, origin, rows, cols) -> None:
+        m = self.carpet.model
+        arrs = [getattr(m, n) for n in _MODEL_PLANES] + [m.x, m.y, m.const]
+        for a in arrs:
+            a.setflags(write=True)
+        try:
+            ny, nx = self.shape
+            e = self.extent
+            m.x[:] = e[0] + self.cell * np.arange(origin[1], origin[1] + nx)
+            m.y[:] = e[2] + self.cell * np.arange(origin[0], origin[0] + ny)
+            flat = True
+            for r, c in zip(rows, cols):
+                flat &= self._lay(r, c, origin)
+            if not flat:
+                # a window with slopes: the kernel reads the normals from now on
+                m.const[K.C_FLAT] = 0.0
+        finally:
+            for a in arrs:
+                a.setflags(write=False)
+
+    def shift(self, dtj: int, dti: int) -> None:
+        """Move the window by ``dtj`` tile rows and ``dti`` tile columns
+        (within the grid): leaving tiles saved, the rest moved, entering
+        tiles laid from the terrain and loaded from their records."""
+        t0 = time.thread_time()
+        t = self.tile
+        ny, nx = self.shape
+        dj, di = int(dtj) * t, int(dti) * t
+        old = self.origin
+        new = (old[0] + dj, old[1] + di)
+        if not (0 <= new[0] <= self.grid[0] - ny and 0 <= new[1] <= self.grid[1] - nx):
+            raise ValueError(f"window shift by ({dtj}, {dti}) tiles leaves the grid: origin "
+                             f"{new} outside [0, {self.grid[0] - ny}] x [0, {self.grid[1] - nx}]")
+        orow, ocol = self.tile_range(old)
+        nrow, ncol = self.tile_range(new)
+        for tj in orow:
+            for ti in ocol:
+                if tj not in nrow or ti not in ncol:
+                    self._save(tj, ti)
+        m = self.carpet.model
+        # what stays in the window moves: new[j] = old[j + dj]
+        src_j = slice(max(dj, 0), ny + min(dj, 0)); dst_j = slice(max(-dj, 0), ny + min(-dj, 0))
+        src_i = slice(max(di, 0), nx + min(di, 0)); dst_i = slice(max(-di, 0), nx + min(-di, 0))
+        keep = abs(dj) < ny and abs(di) < nx
+        for a in (getattr(m, n) for n in _MODEL_PLANES):
+            a.setflags(write=True)
+        try:
+            moving = [(p[1], p[2]) for p in self.planes]
+            moving += [(getattr(m, n).reshape((-1, ny, nx)), None) for n in _MODEL_PLANES]
+            for view, fill in moving:
+                if keep:
+                    view[:, dst_j, dst_i] = view[:, src_j, src_i].copy()
+                if fill is not None:
+                    if not keep:
+                        view[...] = fill
+                    else:
+                        view[:, :dst_j.start] = fill; view[:, dst_j.stop:] = fill
+                        view[:, :, :dst_i.start] = fill; view[:, :, dst_i.stop:] = fill
+        finally:
+            for a in (getattr(m, n) for n in _MODEL_PLANES):
+                a.setflags(write=False)
+        self.origin = new
+        # the entering nodes: the rows that came in (all columns), then the
+        # columns that came in (the other rows)
+        if keep:
+            er = (dst_j.stop, ny) if dj > 0 else (0, dst_j.start)
+            ec = (dst_i.stop, nx) if di > 0 else (0, dst_i.start)
+            rest = (dst_j.start, dst_j.stop)
+            self._set_model(new, [er, rest], [(0, nx), ec])
+        else:
+            self._set_model(new, [(0, ny)], [(0, nx)])
+        for tj in nrow:
+            for ti in ncol:
+                if tj not in orow or ti not in ocol:
+                    self._load(tj, ti)
+        self.last_shift = (dj, di)
+        self.shifts += 1
+        self.shift_time += time.thread_time() - t0
+
+    def reset(self) -> None:
+        """Pristine soil everywhere (the store emptied), the window back at its
+        first place (the carpet's own arrays already reset by the carpet)."""
+        self.records.clear()
+        ny, nx = self.shape
+        for _, view, fill, _ in self.planes:
+            view[...] = fill
+        self.last_shift = (self.origin0[0] - self.origin[0], self.origin0[1] - self.origin[1])
+        self.origin = self.origin0
+        self._set_model(self.origin, [(0, ny)], [(0, nx)])
+
+    # -- queries -----------------------------------------------------------
+    def height(self, x, y) -> np.ndarray:
+        """Surface height [m] at points (x, y) [m] anywhere on the grid,
+        bilinear between masses: the window's masses, a stored tile's, or
+        the terrain's rest surface where the soil was never touched (the
+        grid's edge clamps, as the dense carpet's does)."""
+        x = np.asarray(x, float); y = np.asarray(y, float)
+        x, y = np.broadcast_arrays(x, y)
+        gny, gnx = self.grid
+        e, c = self.extent, self.cell
+        fx = np.clip((x - e[0]) / c, 0.0, gnx - 1.000001)
+        fy = np.clip((y - e[2]) / c, 0.0, gny - 1.000001)
+        i0 = fx.astype(np.int64); tx = fx - i0
+        j0 = fy.astype(np.int64); ty = fy - j0
+        z = [self._node_heights(j0 + a, i0 + b) for a in (0, 1) for b in (0, 1)]
+        return ((z[0] * (1 - tx) + z[1] * tx) * (1 - ty) + (z[2] * (1 - tx) + z[3] * tx) * ty)
+
+    def _node_heights(self, j, i) -> np.ndarray:
+        """Surface height [m] of grid nodes (j, i) (arrays of one shape)."""
+        out = np.empty(j.shape)
+        ny, nx = self.shape
+        oj, oi = self.origin
+        wj, wi = j - oj, i - oi
+        inw = (wj >= 0) & (wj < ny) & (wi >= 0) & (wi < nx)
+        m, st = self.carpet.model, self.carpet.state
+        out[inw] = m.rest_z[-1][wj[inw], wi[inw]] + st.u[2, -1][wj[inw], wi[inw]]
+        rest = ~inw
+        if rest.any():
+            jj, ii = j[rest], i[rest]
+            x, y = self.node_xy(jj, ii)
+            surf, depth = self.terrain.sample(x, y)
+            depth = np.asarray(depth, float)
+            # the top layer's rest height, as lay_nodes makes it
+            z = (np.asarray(surf, float) - depth) + depth * 1.0
+            t = self.tile
+            keys = (jj // t) * (1 << 32) + (ii // t)
+            for key in np.unique(keys):
+                tj, ti = int(key >> 32), int(key & 0xFFFFFFFF)
+                if (tj, ti) not in self.records:
+                    continue
+                sel = keys == key
+                z[sel] += self._tile_uz(tj, ti)[jj[sel] - tj * t, ii[sel] - ti * t]
+            out[rest] = z
+        return out
+
+    def tile_state(self, tj, ti) -> dict:
+        """Every stored array of tile (tj, ti) of the grid as the soil holds
+        it: {name: (k, tile, tile)} (pristine for a tile never touched; the
+        window's own values for a tile in it)."""
+        t = self.tile
+        rows, cols = self.tile_range()
+        if tj in rows and ti in cols:
+            r0 = tj * t - self.origin[0]
+            c0 = ti * t - self.origin[1]
+            return {p[0]: p[1][:, r0:r0 + t, c0:c0 + t].copy() for p in self.planes if p[3]}
+        out = {p[0]: np.full((p[1].shape[0], t, t), p[2], p[1].dtype)
+               for p in self.planes if p[3]}
+        rec = self.records.get((tj, ti))
+        if rec is None:
+            return out
+        mask, present, data = rec
+        touched = np.unpackbits(np.frombuffer(mask, np.uint8))[:t * t].reshape(t, t).astype(bool)
+        n = int(touched.sum())
+        raw = zlib.decompress(data)
+        pos = 0
+        for k, (name, view, fill, stored) in enumerate(self.planes):
+            if not (present >> k) & 1:
+                continue
+            kk, isz = view.shape[0], view.dtype.itemsize
+            a = (np.frombuffer(raw, np.uint8, kk * n * isz, pos).reshape(kk, isz, n)
+                 .transpose(0, 2, 1).copy().view(view.dtype).reshape(kk, n))
+            pos += kk * n * isz
+            out[name][:, touched] = a
+        if (present >> 62) & 1:
+            c = self.carpet.model.const
+            s_ = out["S"][:, touched].astype(np.float64).ravel()
+            h2 = np.empty(s_.size)
+            _hvar_all(s_, c[K.C_N], c[K.C_S0], c[K.C_EXPO] > 0.5, h2)
+            out["H"][:, touched] = h2.reshape(-1, n).astype(out["H"].dtype)
+        return out
+
+    def _tile_uz(self, tj, ti) -> np.ndarray:
+        """(tile, tile) surface displacement uz [m] of a stored tile."""
+        u = self.tile_state(tj, ti)["u"]
+        return u[3 * self.layers - 1].astype(np.float64)
+
+
+def window_for(grid, focus_nodes, reach_nodes, tile=TILE):
+    """(origin (j0, i0), shape (ny, nx)) in nodes of a window of whole tiles
+    over ``focus_nodes`` (j0, j1, i0, i1) grown by ``reach_nodes`` on every
+    side and by one tile more (the least a shift moves), centred on it and
+    kept within ``grid`` (ny, nx) (whole tiles)."""
+    out_o, out_s = [], []
+    for (a, b), n in zip(((focus_nodes[0], focus_nodes[1]), (focus_nodes[2], focus_nodes[3])),
+                         grid):
+        need = (b - a) + 2 * reach_nodes + tile
+        w = min(int(math.ceil(need / tile)) * tile, n)
+        mid = 0.5 * (a + b)
+        o = int(round((mid - w / 2) / tile)) * tile
+        o = min(max(o, 0), n - w)
+        out_o.append(o); out_s.append(w)
+    return tuple(out_o), tuple(out_s)
+
+
+def tiled_grid(extent, cell, tile=TILE):
+    """(ny, nx) nodes of the tiled grid over ``extent`` [m]: the dense grid's
+    (:func:`~mjsoil.soil.carpet.check_grid_size`'s), rounded up to whole tiles
+    (the grid covers the extent, its last node up to a tile past it)."""
+    nx = _carpet._axis_count(extent[0], extent[1], cell)
+    ny = _carpet._axis_count(extent[2], extent[3], cell)
+    return (int(math.ceil(ny / tile)) * tile, int(math.ceil(nx / tile)) * tile)
+
+
+def tiled_carpet(params, terrain=None, *, extent, cell, focus, reach, layers=1, gravity=9.81,
+                 dtype=np.float64, tile=TILE, extra_per_cell=0, what="soil window"):
+    """A tiled soil over ``extent`` (xmin, xmax, ymin, ymax) [m] at ``cell``
+    [m] (3D only): its :class:`~mjsoil.soil.carpet.Carpet` window covers
+    ``focus`` (xmin, xmax, ymin, ymax) [m] (the bodies) plus ``reach`` [m]
+    on every side, in whole tiles of ``tile`` nodes; the carpet's ``tiles``
+    is its :class:`TileStore`. The memory check is the window's."""
+    cell = float(cell)
+    tile = int(tile)
+    if tile < 4:
+        raise ValueError(f"tile = {tile!r} is invalid: valid range is [4, inf) nodes")
+    ext = tuple(float(e) for e in extent)
+    if len(ext) != 4:
+        raise ValueError(f"a tiled soil needs extent (xmin, xmax, ymin, ymax), got {extent!r}")
+    grid = tiled_grid(ext, cell, tile)
+    f = [(focus[0] - ext[0]) / cell, (focus[1] - ext[0]) / cell,
+         (focus[2] - ext[2]) / cell, (focus[3] - ext[2]) / cell]
+    fn = (int(math.floor(f[2])), int(math.ceil(f[3])) + 1, int(math.floor(f[0])),
+          int(math.ceil(f[1])) + 1)
+    origin, shape = window_for(grid, fn, int(math.ceil(reach / cell)), tile)
+    car = _carpet.Carpet(params, terrain, extent=ext, cell=cell, dims=3, layers=layers,
+                         gravity=gravity, dtype=dtype, extra_per_cell=extra_per_cell, what=what,
+                         grid=grid, window=(origin[0], origin[0] + shape[0], origin[1],
+                                            origin[1] + shape[1]))
+    TileStore(car, extent=ext, cell=cell, layers=layers, grid=grid, origin=origin, tile=tile)
+    return car
