@@ -1429,16 +1429,28 @@ class SoilCoupling:
         self._shift_by(int(dtj), int(dti))
 
     def _shift_by(self, dtj, dti):
-        e0 = self.carpet.mechanical_energy()
-        self.tiles.shift(dtj, dti)
-        dj, di = self.tiles.last_shift
+        """Shift by whole tiles, with the index-based state; the energy
+        balance rebased by the energy of the soil that left the window and
+        of the soil that entered it (at rest, tile by tile: the links across
+        tile edges left out, elastic energies of links at rest, far below
+        :attr:`work_limit`)."""
+        t = self.tiles
+        dj, di = int(dtj) * t.tile, int(dti) * t.tile
+        g = self.grect
+        live = (g[:, 1] > g[:, 0]) & (g[:, 3] > g[:, 2])
+        box = ((int(g[live, 0].min()), int(g[live, 1].max()), int(g[live, 2].min()),
+                int(g[live, 3].max())) if live.any() else (0, 0, 0, 0))
+        t.shift(dtj, dti, live=box)
         self._move_indices(dj, di)
-        self._soil_e0 += self.carpet.mechanical_energy() - e0
+        e_out, e_in = t.last_energy
+        self._soil_e0 += e_in - e_out
         self._window_changed()
 
     def _shift_window(self):
-        """Move a tiled soil's window by whole tiles to centre the footprints
-        and domains in it, and every index-based state with it: footprints,
+        """Move a tiled soil's window by whole tiles along an axis where the
+        footprints or domains reached its guard, as far as the guard allows
+        (the bodies go on that way: the whole window ahead of them, the
+        fewest shifts), and every index-based state with it: footprints,
         domains, contact boxes (values, not recomputed: the same bits as a
         dense grid). The soil's energy balance is rebased: the energy of the
         soil that left and entered the window (at rest) is not the bodies'."""
@@ -1470,7 +1482,14 @@ class SoilCoupling:
                     f"{self.data.time:.3f} s, more than the tiled window of {n} cells can "
                     f"follow (guard {g} cells each side): attach with storage='dense', or a "
                     f"model whose soil geoms stay within {(n - 2 * g - tile) * t.cell:.3g} m")
-            shift.append(min(ok, key=lambda k: abs(k - want)))
+            if hi > n - g and o + n < gn:
+                # the bodies near the far edge (going on that way): as far as
+                # the guard lets them, the window's whole length ahead
+                shift.append(max(ok))
+            elif lo < g and o > 0:
+                shift.append(min(ok))
+            else:
+                shift.append(0 if 0 in ok else min(ok, key=lambda k: abs(k - want)))
         dtj, dti = shift
         if dtj == 0 and dti == 0:
             return

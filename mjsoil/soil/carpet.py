@@ -387,7 +387,8 @@ def lay_nodes(terrain, x0: float, y0: float, cell: float, dims: int, layers: int
     # its capacity
     capacity[floor >= 0.0] = 0.0
     flat = bool(np.all(nrm[0] == 0.0) and np.all(nrm[1] == 0.0) and np.all(nrm[2] == 1.0))
-    return dict(x=x[inner[1]], y=y[inner[0]] if dims == 3 else y, rest_z=rest_z, substratum=sub,
+    return dict(x=x[inner[1]].copy(), y=y[inner[0]].copy() if dims == 3 else y, rest_z=rest_z,
+                substratum=sub,
                 normal=nrm, capacity=capacity, floor=floor, flat=flat)
 
 
@@ -673,11 +674,21 @@ class Carpet:
     def kinetic_energy(self) -> float:
         return 0.5 * self.model.node_mass * float((self.state.vel ** 2).sum())
 
-    def mechanical_energy(self) -> float:
+    def mechanical_energy(self, region=None) -> float:
         """Kinetic + elastic + potential energy of the soil [J], from its
         rest state (0 there): see :func:`mechanical_energy`. A passive soil's
-        mechanical energy grows only by the work external forces do on it."""
+        mechanical energy grows only by the work external forces do on it.
+        ``region`` (j0, j1, i0, i1): of those rows and columns only (the
+        links to the nodes around them left out)."""
         m, s = self.model, self.state
-        return mechanical_energy(m.const, m.kv_l, m.kphia_l, m.preload_l, m.normal, m.capacity,
-                                 s.u, s.vel, s.S, s.H, s.E, s.px, s.py, s.hx, s.hy,
-                                 m.dims == 3, m.gravity)
+        if region is None:
+            return mechanical_energy(m.const, m.kv_l, m.kphia_l, m.preload_l, m.normal,
+                                     m.capacity, s.u, s.vel, s.S, s.H, s.E, s.px, s.py, s.hx,
+                                     s.hy, m.dims == 3, m.gravity)
+        j0, j1, i0, i1 = region
+        r = (slice(j0, j1), slice(i0, i1))
+        v2 = lambda a: a[(slice(None),) + r]               # noqa: E731
+        v3 = lambda a: a[(slice(None), slice(None)) + r]   # noqa: E731
+        return mechanical_energy(m.const, m.kv_l, m.kphia_l, m.preload_l, v2(m.normal),
+                                 v2(m.capacity), v3(s.u), v3(s.vel), v2(s.S), v2(s.H), v2(s.E),
+                                 v2(s.px), v2(s.py), v2(s.hx), v2(s.hy), m.dims == 3, m.gravity)

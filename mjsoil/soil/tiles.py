@@ -52,9 +52,114 @@ ZLIB_LEVEL = 1
 _CARPET_PLANES = (("f_ext", 0.0, True), ("k", 0.0, True), ("n", 0.0, False),
                   ("c", 0.0, False), ("pen", 0.0, False), ("vn", 0.0, False),
                   ("f", 0.0, False))
+#: window arrays whose values are rewritten before they are read (dbest:
+#: the contact search's marks) or stay pristine (bias: the refinement's
+#: weight, off with tiles): laid pristine, not moved
+_UNMOVED = ("dbest", "bias")
 #: the model's arrays laid from the terrain (moved with the window, laid anew
 #: where tiles enter it)
 _MODEL_PLANES = ("rest_z", "substratum", "normal", "capacity", "floor")
+
+
+@njit
+def _move(a, dj, di, fill, refill):
+    """``a[:, j, i] = a[:, j + dj, i + di]`` in place, in one pass (rows and
+    columns walked so that nothing is read after it was overwritten); the
+    nodes left with nothing to take become ``fill`` where ``refill``."""
+    k, ny, nx = a.shape
+    c0 = max(-di, 0); c1 = nx - max(di, 0)        # columns that take a value
+    for q in range(k):
+        for jj in range(ny):
+            j = jj if dj >= 0 else ny - 1 - jj
+            js = j + dj
+            if 0 <= js < ny:
+                if di >= 0:
+                    for i in range(c0, c1):
+                        a[q, j, i] = a[q, js, i + di]
+                else:
+                    for i in range(c1 - 1, c0 - 1, -1):
+                        a[q, j, i] = a[q, js, i + di]
+                if refill:
+                    for i in range(0, c0):
+                        a[q, j, i] = fill
+                    for i in range(c1, nx):
+                        a[q, j, i] = fill
+            elif refill:
+                for i in range(nx):
+                    a[q, j, i] = fill
+
+
+@njit
+def _touched(a, r0, c0, t, fill, mask):
+    """Marks in ``mask`` (t, t) the nodes of the tile at window row ``r0``,
+    column ``c0`` whose value in ``a`` (k, ny, nx) is not ``fill``; returns
+    how many of the tile's values are not."""
+    n = 0
+    for q in range(a.shape[0]):
+        for j in range(t):
+            for i in range(t):
+                nz = a[q, r0 + j, c0 + i] != fill
+                mask[j, i] |= nz
+                n += nz
+    return n
+
+
+@njit
+def _touched_block(a, r0, c0, t, fill, mask, cnt):
+    """Marks in ``mask`` (rows, cols) the nodes of the window block from row
+    ``r0``, column ``c0`` whose value in ``a`` (k, ny, nx) is not ``fill``;
+    ``cnt`` (tile rows, tile cols) += 1 for each tile with any."""
+    nr, nc = cnt.shape
+    for q in range(a.shape[0]):
+        for tr in range(nr):
+            for tc in range(nc):
+                anyv = False
+                for j in range(tr * t, tr * t + t):
+                    for i in range(tc * t, tc * t + t):
+                        nz = a[q, r0 + j, c0 + i] != fill
+                        mask[j, i] |= nz
+                        anyv |= nz
+                cnt[tr, tc] += anyv
+
+
+@njit
+def _tile_energies(c, kv_l, kphia_l, preload_l, nrm, cap, u, vel, S, H, E, px, py, hx, hy,
+                   g, r0, c0, t, touched, out):
+    """``out[a, b]``: the mechanical energy [J] of the tile at window row
+    ``r0 + a t``, column ``c0 + b t`` on its own, where ``touched[a, b]``."""
+    for a in range(out.shape[0]):
+        for b in range(out.shape[1]):
+            if not touched[a, b]:
+                continue
+            j0 = r0 + a * t; j1 = j0 + t; i0 = c0 + b * t; i1 = i0 + t
+            out[a, b] = _carpet.mechanical_energy(
+                c, kv_l, kphia_l, preload_l, nrm[:, j0:j1, i0:i1], cap[:, j0:j1, i0:i1],
+                u[:, :, j0:j1, i0:i1], vel[:, :, j0:j1, i0:i1], S[:, j0:j1, i0:i1],
+                H[:, j0:j1, i0:i1], E[:, j0:j1, i0:i1], px[:, j0:j1, i0:i1],
+                py[:, j0:j1, i0:i1], hx[:, j0:j1, i0:i1], hy[:, j0:j1, i0:i1], True, g)
+
+
+def strips(dj, di, shape, leaving):
+    """The window's part that a shift by (``dj``, ``di``) nodes takes out
+    (``leaving``: in the old window's rows and columns) or brings in (in the
+    new one's), as blocks ((j0, j1), (i0, i1)): the rows across the whole
+    width, then the columns of the other rows."""
+    ny, nx = shape
+    if abs(dj) >= ny or abs(di) >= nx:
+        return [((0, ny), (0, nx))]
+    if leaving:
+        rj = (0, dj) if dj > 0 else (ny + dj, ny)
+        ci = (0, di) if di > 0 else (nx + di, nx)
+    else:
+        rj = (ny - dj, ny) if dj > 0 else (0, -dj)
+        ci = (nx - di, nx) if di > 0 else (0, -di)
+    out = []
+    if dj:
+        out.append((rj, (0, nx)))
+    if di:
+        rest = (rj[1], ny) if rj[0] == 0 and dj else ((0, rj[0]) if dj else (0, ny))
+        out.append((rest, ci))
+    return out
 
 
 @njit
@@ -102,6 +207,8 @@ class TileStore:
         #: (rows, columns) the window moved by at its last shift [nodes]
         self.last_shift = (0, 0)
         self.shifts = 0
+        self.last_energy = (0.0, 0.0)
+        self._energy_in = 0.0
         #: thread CPU time [s] spent shifting (saving, moving, loading)
         self.shift_time = 0.0
         self._s_index = [k for k, p in enumerate(self.planes) if p[0] == "S"][0]
@@ -133,28 +240,58 @@ class TileStore:
         return (self.extent[0] + self.cell * i, self.extent[2] + self.cell * j)
 
     # -- records -----------------------------------------------------------
-    def _save(self, tj, ti) -> None:
-        """Record tile (tj, ti) of the window (or drop its record where it is
-        pristine again)."""
+    def _save_block(self, rows, cols) -> float:
+        """Record the tiles of window rows ``rows``, columns ``cols`` (whole
+        tiles), dropping the records of those pristine again; returns the
+        mechanical energy [J] of the tiles recorded (each on its own)."""
+        t = self.tile
+        (r0, r1), (c0, c1) = rows, cols
+        nr, nc = (r1 - r0) // t, (c1 - c0) // t
+        if nr <= 0 or nc <= 0:
+            return 0.0
+        mask = np.zeros((r1 - r0, c1 - c0), np.bool_)
+        cnt = np.zeros((nr, nc), np.int64)
+        present = []                # (plane index, per-tile counts of non-pristine values)
+        for k, p in enumerate(self.planes):
+            if p[3]:
+                cnt[...] = 0
+                _touched_block(p[1], r0, c0, t, p[2], mask, cnt)
+                if cnt.any():
+                    present.append((k, cnt.copy()))
+        touched = mask.reshape(nr, t, nc, t).any(axis=(1, 3))
+        en = np.zeros((nr, nc))
+        if touched.any():
+            m, st = self.carpet.model, self.carpet.state
+            _tile_energies(m.const, m.kv_l, m.kphia_l, m.preload_l, m.normal, m.capacity, st.u,
+                           st.vel, st.S, st.H, st.E, st.px, st.py, st.hx, st.hy, m.gravity,
+                           r0, c0, t, touched, en)
+        for a in range(nr):
+            for b in range(nc):
+                key = ((self.origin[0] + r0) // t + a, (self.origin[1] + c0) // t + b)
+                self.records.pop(key, None)
+                if touched[a, b]:
+                    self._record(key, r0 + a * t, c0 + b * t,
+                                 mask[a * t:(a + 1) * t, b * t:(b + 1) * t],
+                                 [k for k, c in present if c[a, b] > 0], float(en[a, b]))
+        return float(en.sum())
+
+    def _save(self, tj, ti) -> float:
+        """Record tile (tj, ti) of the window (see :meth:`_save_block`)."""
         t = self.tile
         r0 = tj * t - self.origin[0]
         c0 = ti * t - self.origin[1]
+        return self._save_block((r0, r0 + t), (c0, c0 + t))
+
+    def _record(self, key, r0, c0, touched, kept, energy) -> None:
+        """The record of the tile at window row ``r0``, column ``c0``: its
+        ``touched`` nodes (t, t), the values there of the planes ``kept``
+        (those not pristine at all of them), its mechanical ``energy`` [J]."""
+        t = self.tile
         sl = (slice(None), slice(r0, r0 + t), slice(c0, c0 + t))
-        kept = [(k, p[1][sl], p[2]) for k, p in enumerate(self.planes) if p[3]]
-        touched = np.zeros((t, t), bool)
-        for _, b, fill in kept:
-            touched |= (b != fill).any(axis=0)
         n = int(touched.sum())
-        self.records.pop((tj, ti), None)
-        if n == 0:
-            return
         present = 0
         chunks = []
-        vals = {}
-        for k, b, fill in kept:
-            v_ = b[:, touched]
-            if np.any(v_ != fill):
-                vals[k] = v_
+        vals = {k: self.planes[k][1][sl][:, touched] for k in kept}
         hs, sk = self._h_index, self._s_index
         if hs in vals and sk in vals:
             c = self.carpet.model.const
@@ -165,15 +302,42 @@ class TileStore:
                               np.ascontiguousarray(vals[hs]).ravel().view(np.uint8)):
                 del vals[hs]            # derivable from S, bit for bit
                 present |= 1 << 62
+        low = []
         for k, v_ in vals.items():
             present |= 1 << k
             a = np.ascontiguousarray(v_)
             isz = a.dtype.itemsize
-            # byte-shuffled: the high bytes of neighbouring values agree
-            chunks.append(a.view(np.uint8).reshape(a.shape[0], n, isz).transpose(0, 2, 1)
-                          .tobytes())
-        self.records[(tj, ti)] = (np.packbits(touched).tobytes(), present,
-                                  zlib.compress(b"".join(chunks), ZLIB_LEVEL))
+            # byte-shuffled: the high bytes of neighbouring values agree and
+            # deflate; the low half (mantissa noise, ~0.85 of a byte each
+            # deflated) is kept as it is, for half the deflating time
+            b = a.view(np.uint8).reshape(a.shape[0], n, isz).transpose(0, 2, 1)
+            low.append(b[:, :isz // 2].tobytes())
+            chunks.append(b[:, isz // 2:].tobytes())
+        self.records[key] = (np.packbits(touched).tobytes(), present, b"".join(low),
+                             zlib.compress(b"".join(chunks), ZLIB_LEVEL), energy)
+
+    def _values(self, rec):
+        """The touched mask (t, t) of a record, and its planes' values at
+        the touched nodes: [(plane index, (k, n) array)]."""
+        mask, present, low, high, _ = rec
+        t = self.tile
+        touched = np.unpackbits(np.frombuffer(mask, np.uint8))[:t * t].reshape(t, t).astype(bool)
+        n = int(touched.sum())
+        high = zlib.decompress(high)
+        out = []
+        pl = ph = 0
+        for k, (name, view, fill, stored) in enumerate(self.planes):
+            if not (present >> k) & 1:
+                continue
+            kk, isz = view.shape[0], view.dtype.itemsize
+            h = isz // 2
+            lo_ = np.frombuffer(low, np.uint8, kk * h * n, pl).reshape(kk, h, n)
+            hi_ = np.frombuffer(high, np.uint8, kk * (isz - h) * n, ph).reshape(kk, isz - h, n)
+            pl += kk * h * n
+            ph += kk * (isz - h) * n
+            b = np.concatenate([lo_, hi_], axis=1).transpose(0, 2, 1).copy()
+            out.append((k, b.view(view.dtype).reshape(kk, n)))
+        return touched, out
 
     def _load(self, tj, ti) -> None:
         """Tile (tj, ti) of the window from its record (its arrays already
@@ -181,24 +345,15 @@ class TileStore:
         rec = self.records.pop((tj, ti), None)
         if rec is None:
             return
-        mask, present, data = rec
         t = self.tile
-        touched = np.unpackbits(np.frombuffer(mask, np.uint8))[:t * t].reshape(t, t).astype(bool)
+        present = rec[1]
+        touched, vals = self._values(rec)
         n = int(touched.sum())
-        raw = zlib.decompress(data)
+        self._energy_in += rec[4]
         r0 = tj * t - self.origin[0]
         c0 = ti * t - self.origin[1]
-        pos = 0
-        for k, (name, view, fill, stored) in enumerate(self.planes):
-            if not (present >> k) & 1:
-                continue
-            kk = view.shape[0]
-            isz = view.dtype.itemsize
-            nb = kk * n * isz
-            a = (np.frombuffer(raw, np.uint8, nb, pos).reshape(kk, isz, n).transpose(0, 2, 1)
-                 .copy().view(view.dtype).reshape(kk, n))
-            pos += nb
-            view[:, r0:r0 + t, c0:c0 + t][:, touched] = a
+        for k, a in vals:
+            self.planes[k][1][:, r0:r0 + t, c0:c0 + t][:, touched] = a
         if (present >> 62) & 1:
             c = self.carpet.model.const
             S = self.planes[self._s_index][1][:, r0:r0 + t, c0:c0 + t]
@@ -227,10 +382,7 @@ class TileStore:
     def save_all(self) -> None:
         """Record every tile of the window too (the window keeps its state):
         for measuring what the whole soil would take in the store."""
-        rows, cols = self.tile_range()
-        for tj in rows:
-            for ti in cols:
-                self._save(tj, ti)
+        self._save_block((0, self.shape[0]), (0, self.shape[1]))
 
     # -- the window's motion ----------------------------------------------
     def _lay(self, rows, cols, origin) -> bool:
@@ -268,10 +420,17 @@ class TileStore:
             for a in arrs:
                 a.setflags(write=False)
 
-    def shift(self, dtj: int, dti: int) -> None:
+    def shift(self, dtj: int, dti: int, live=None) -> None:
         """Move the window by ``dtj`` tile rows and ``dti`` tile columns
         (within the grid): leaving tiles saved, the rest moved, entering
-        tiles laid from the terrain and loaded from their records."""
+        tiles laid from the terrain and loaded from their records.
+
+        ``live`` (j0, j1, i0, i1): the window box outside which the stale
+        contact arrays (not stored) are not read before they are written
+        (the footprints: a mass out of them has no contact): only it moves
+        of those (None: they move whole). :attr:`last_energy` (out, in):
+        the mechanical energy [J] of the tiles that left and entered (each
+        tile on its own)."""
         t0 = time.thread_time()
         t = self.tile
         ny, nx = self.shape
@@ -283,29 +442,30 @@ class TileStore:
                              f"{new} outside [0, {self.grid[0] - ny}] x [0, {self.grid[1] - nx}]")
         orow, ocol = self.tile_range(old)
         nrow, ncol = self.tile_range(new)
-        for tj in orow:
-            for ti in ocol:
-                if tj not in nrow or ti not in ncol:
-                    self._save(tj, ti)
+        e_out = sum(self._save_block(r, c) for r, c in strips(dj, di, self.shape, True))
+        self._energy_in = 0.0
         m = self.carpet.model
         # what stays in the window moves: new[j] = old[j + dj]
-        src_j = slice(max(dj, 0), ny + min(dj, 0)); dst_j = slice(max(-dj, 0), ny + min(-dj, 0))
-        src_i = slice(max(di, 0), nx + min(di, 0)); dst_i = slice(max(-di, 0), nx + min(-di, 0))
+        dst_j = slice(max(-dj, 0), ny + min(-dj, 0))
+        dst_i = slice(max(-di, 0), nx + min(-di, 0))
         keep = abs(dj) < ny and abs(di) < nx
         for a in (getattr(m, n) for n in _MODEL_PLANES):
             a.setflags(write=True)
         try:
-            moving = [(p[1], p[2]) for p in self.planes]
-            moving += [(getattr(m, n).reshape((-1, ny, nx)), None) for n in _MODEL_PLANES]
-            for view, fill in moving:
-                if keep:
-                    view[:, dst_j, dst_i] = view[:, src_j, src_i].copy()
-                if fill is not None:
-                    if not keep:
-                        view[...] = fill
-                    else:
-                        view[:, :dst_j.start] = fill; view[:, dst_j.stop:] = fill
-                        view[:, :, :dst_i.start] = fill; view[:, :, dst_i.stop:] = fill
+            stale = [p for p in self.planes if not p[3] and p[0] not in _UNMOVED]
+            moving = [(p[1], p[2], True) for p in self.planes if p[3] or
+                      (live is None and p[0] not in _UNMOVED)]
+            # (the model's entering nodes are laid from the terrain below)
+            moving += [(getattr(m, n).reshape((-1, ny, nx)), 0.0, False) for n in _MODEL_PLANES]
+            for view, fill, refill in moving:
+                _move(view, dj, di, view.dtype.type(fill), refill)
+            if live is not None and live[1] > live[0] and live[3] > live[2]:
+                j0, j1, i0, i1 = live
+                if not (0 <= j0 - dj and j1 - dj <= ny and 0 <= i0 - di and i1 - di <= nx):
+                    raise ValueError(f"shift: the live box {live} leaves the window")
+                for p in stale:
+                    blk = p[1][:, j0:j1, i0:i1].copy()
+                    p[1][:, j0 - dj:j1 - dj, i0 - di:i1 - di] = blk
         finally:
             for a in (getattr(m, n) for n in _MODEL_PLANES):
                 a.setflags(write=False)
@@ -324,6 +484,7 @@ class TileStore:
                 if tj not in orow or ti not in ocol:
                     self._load(tj, ti)
         self.last_shift = (dj, di)
+        self.last_energy = (e_out, self._energy_in)
         self.shifts += 1
         self.shift_time += time.thread_time() - t0
 
@@ -398,19 +559,11 @@ class TileStore:
         rec = self.records.get((tj, ti))
         if rec is None:
             return out
-        mask, present, data = rec
-        touched = np.unpackbits(np.frombuffer(mask, np.uint8))[:t * t].reshape(t, t).astype(bool)
+        present = rec[1]
+        touched, vals = self._values(rec)
         n = int(touched.sum())
-        raw = zlib.decompress(data)
-        pos = 0
-        for k, (name, view, fill, stored) in enumerate(self.planes):
-            if not (present >> k) & 1:
-                continue
-            kk, isz = view.shape[0], view.dtype.itemsize
-            a = (np.frombuffer(raw, np.uint8, kk * n * isz, pos).reshape(kk, isz, n)
-                 .transpose(0, 2, 1).copy().view(view.dtype).reshape(kk, n))
-            pos += kk * n * isz
-            out[name][:, touched] = a
+        for k, a in vals:
+            out[self.planes[k][0]][:, touched] = a
         if (present >> 62) & 1:
             c = self.carpet.model.const
             s_ = out["S"][:, touched].astype(np.float64).ravel()
