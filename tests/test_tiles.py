@@ -136,6 +136,31 @@ def test_height_on_window_stored_and_untouched_tiles(runs):
     assert (sd.height(x, y)[stored] < -0.005).any()
 
 
+def test_render_height_field_on_tiles(runs):
+    """The rendered height field of a tiled soil, laid over stored tiles,
+    the window and untouched ones: the dense soil's heights there."""
+    import dataclasses
+    from mjsoil.tools import render
+    (_, _, sd), (_, _, stl), _ = runs
+    lay = dataclasses.replace(render.layout_for(sd.carpet.model, max_samples=120),
+                              x0=EXT[0], x1=EXT[1], y0=EXT[2], y1=EXT[3])
+    model = mujoco.MjModel.from_xml_string(render.scene_xml(rovers.load_xml("rover4"), lay))
+    z = render.update_hfield(model, stl)
+    ref = render.update_hfield(model, sd)
+    h = render._hfield_id(model, render.HFIELD)
+    g = render._hfield_geom(model, h)
+    (hx, hy), (cx, cy) = model.hfield_size[h, :2], model.geom_pos[g, :2]
+    xs = np.linspace(cx - hx, cx + hx, int(model.hfield_ncol[h]))
+    ys = np.linspace(cy - hy, cy + hy, int(model.hfield_nrow[h]))
+    assert np.array_equal(z, sd.height(*np.meshgrid(xs, ys)))
+    # the dense field is resampled from the surface nodes, taking the grid's
+    # edge value past it; the height query clamps 1e-6 of a cell inside it
+    surf = sd.carpet.surface()
+    step = max(np.abs(np.diff(surf, axis=0)).max(), np.abs(np.diff(surf, axis=1)).max())
+    assert np.abs(z - ref).max() <= 1e-6 * step + 1e-15
+    assert (z < -0.005).any()                              # the rut is drawn
+
+
 def test_height_on_a_sloped_tiled_carpet():
     """Untouched and shifted tiles of a rolling terrain: the static arrays
     laid per tile are the dense grid's, bit for bit (normals from central

@@ -44,9 +44,13 @@ from . import carpet as _carpet
 
 #: nodes along a tile's side
 TILE = 32
-#: zlib level of the records (1: fastest; 6 gives ~3 % smaller records for
-#: 3x the time, bench/bench_terrain_size.py)
+#: zlib level of the records (1: the fastest)
 ZLIB_LEVEL = 1
+#: the lowest bytes of each stored value kept raw, not deflated: 4 deflates
+#: half the bytes (the shift's deflating time -2.5 ms of ~20) for 83 instead
+#: of 70 B per touched node (the 1 km drive of bench/bench_terrain_size.py);
+#: 0: all deflated, the smaller store
+RAW_BYTES = 0
 #: the carpet's own arrays, and what a pristine soil holds in them: stored
 #: in the records (True) or stale where they matter not (False, see above)
 _CARPET_PLANES = (("f_ext", 0.0, True), ("k", 0.0, True), ("n", 0.0, False),
@@ -113,13 +117,18 @@ def _touched_block(a, r0, c0, t, fill, mask, cnt):
     for q in range(a.shape[0]):
         for tr in range(nr):
             for tc in range(nc):
-                anyv = False
+                # a count first (a reduction that vectorises): most tiles
+                # leaving the window are pristine, and need no mask
+                nz = 0
                 for j in range(tr * t, tr * t + t):
                     for i in range(tc * t, tc * t + t):
-                        nz = a[q, r0 + j, c0 + i] != fill
-                        mask[j, i] |= nz
-                        anyv |= nz
-                cnt[tr, tc] += anyv
+                        nz += a[q, r0 + j, c0 + i] != fill
+                if nz == 0:
+                    continue
+                cnt[tr, tc] += 1
+                for j in range(tr * t, tr * t + t):
+                    for i in range(tc * t, tc * t + t):
+                        mask[j, i] |= a[q, r0 + j, c0 + i] != fill
 
 
 @njit
@@ -308,11 +317,10 @@ class TileStore:
             a = np.ascontiguousarray(v_)
             isz = a.dtype.itemsize
             # byte-shuffled: the high bytes of neighbouring values agree and
-            # deflate; the low half (mantissa noise, ~0.85 of a byte each
-            # deflated) is kept as it is, for half the deflating time
+            # deflate; the RAW_BYTES lowest (mantissa noise) may be kept raw
             b = a.view(np.uint8).reshape(a.shape[0], n, isz).transpose(0, 2, 1)
-            low.append(b[:, :isz // 2].tobytes())
-            chunks.append(b[:, isz // 2:].tobytes())
+            low.append(b[:, :RAW_BYTES].tobytes())
+            chunks.append(b[:, RAW_BYTES:].tobytes())
         self.records[key] = (np.packbits(touched).tobytes(), present, b"".join(low),
                              zlib.compress(b"".join(chunks), ZLIB_LEVEL), energy)
 
@@ -330,7 +338,7 @@ class TileStore:
             if not (present >> k) & 1:
                 continue
             kk, isz = view.shape[0], view.dtype.itemsize
-            h = isz // 2
+            h = RAW_BYTES
             lo_ = np.frombuffer(low, np.uint8, kk * h * n, pl).reshape(kk, h, n)
             hi_ = np.frombuffer(high, np.uint8, kk * (isz - h) * n, ph).reshape(kk, isz - h, n)
             pl += kk * h * n

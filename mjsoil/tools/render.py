@@ -350,7 +350,8 @@ def update_hfield(model, carpet, renderer=None, hfield=HFIELD) -> np.ndarray:
     refinement surface when it is on). The surface is resampled bilinearly onto the
     height-field grid (the geom's placement gives the world coordinates; a
     2D chain is replicated across its strip) and normalised to the field's
-    height range, true to scale. With a ``renderer``, the field is uploaded
+    height range, true to scale (a tiled soil, ``storage="tiled"``: its
+    height anywhere, not only in its window). With a ``renderer``, the field is uploaded
     to its context too: pass one only when a frame is about to be drawn.
     Returns the (nrow, ncol) world heights written [m]."""
     hid = _hfield_id(model, hfield)
@@ -358,8 +359,13 @@ def update_hfield(model, carpet, renderer=None, hfield=HFIELD) -> np.ndarray:
     nrow, ncol = int(model.hfield_nrow[hid]), int(model.hfield_ncol[hid])
     hx, hy = (float(a) for a in model.hfield_size[hid, :2])
     cx, cy, cz = (float(a) for a in model.geom_pos[g])
-    z = resample(*_source(carpet), np.linspace(cx - hx, cx + hx, ncol),
-                 np.linspace(cy - hy, cy + hy, nrow))
+    xs, ys = np.linspace(cx - hx, cx + hx, ncol), np.linspace(cy - hy, cy + hy, nrow)
+    if getattr(carpet, "tiles", None) is not None:
+        # a tiled soil: its dense window is only part of it; its height
+        # query reads the window, the stored tiles and the untouched terrain
+        z = carpet.height(*np.meshgrid(xs, ys))
+    else:
+        z = resample(*_source(carpet), xs, ys)
     _write(model, hid, z, cz)
     if renderer is not None:
         upload_hfield(model, renderer, hid)
