@@ -28,6 +28,17 @@ excavation, the tension offsets of a dry soil), the hardening variable
 ``H`` where it is exactly ``H(S)`` (checked bit for bit at saving), and the
 contact arrays that a released contact leaves stale and nothing reads while
 its stiffness is 0 (normal, viscosity, penetration, normal speed, force).
+
+Limits: 3D only; no refinement surface, bulldozing or ``snapshot()`` (their
+arrays do not follow the window: ``attach`` refuses them with
+``storage="tiled"``); the window's guard assumes a body moves less than 2
+cells per physics step (20 m/s at 2 cm and 2 ms); the bodies must stay
+within the window less its guards (else a clear SoilDivergenceError); code
+that caches the window's grid (the env's ``physics.py`` does at reset)
+sees the window, not the terrain (the env's soils are small: dense).
+The energy balance of the coupler counts the soil that leaves and enters
+the window tile by tile (the elastic energy of the links across tile edges
+at rest, micro-joules, is left out).
 """
 from __future__ import annotations
 
