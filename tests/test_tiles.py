@@ -26,6 +26,10 @@ def _drive(storage, seconds, *, shift_at=None, shift=(0, 1), terrain="flat"):
     d = mujoco.MjData(m)
     soil = attach(m, d, preset="dry_sand", terrain=terrain, cell=CELL, extent=EXT,
                   storage=storage)
+    if soil.tiles is not None:
+        # every save at a shift checks that each tile the steps never marked
+        # (and so neither scanned nor moved) is pristine, in every array
+        soil.tiles.check_marks = True
     ctl = controllers.ConstantDrive(1.0)
     n = int(round(seconds / m.opt.timestep)) // 10
     for k in range(n):

@@ -603,7 +603,9 @@ I_SUB, I_MARGIN, I_CHAIN, I_BIAS, I_NRECT, I_HAVE, I_MMAX, I_BULL = 0, 1, 2, 3, 
 #: domains must keep within (rows j0 >= I_WJ0, j1 <= I_WJ1, columns alike)
 #: before the window shifts (see _near_window_edge)
 I_TILED, I_WJ0, I_WJ1, I_WI0, I_WI1 = 8, 9, 10, 11, 12
-N_IPAR = 13
+#: a tiled soil's tile side [nodes] (marks of the tiles the steps write, see _mark_tiles)
+I_TILE = 13
+N_IPAR = 14
 #: why a run of steps stopped early (NEED_SHIFT: a tiled soil's window must
 #: move before the next step)
 OK, SOIL_DIVERGED, MUJOCO_BAD, SOIL_GAVE_ENERGY, NEED_SHIFT = 0, 1, 2, 3, 4
@@ -625,6 +627,32 @@ def _near_window_edge(grect, rects, ipar):
                 or rects[r, 2] < ipar[I_WI0] or rects[r, 3] > ipar[I_WI1]):
             return True
     return False
+
+
+@njit(forceinline=True)
+def _mark_boxes(boxes, n, t, marks):
+    """``marks[a, b] = 1`` for the tiles of side ``t`` that the first ``n``
+    non-empty ``boxes`` (rows j0:j1, columns i0:i1) reach."""
+    nr, nc = marks.shape
+    for g in range(n):
+        if boxes[g, 1] > boxes[g, 0] and boxes[g, 3] > boxes[g, 2]:
+            for a in range(max(boxes[g, 0] // t, 0), min((boxes[g, 1] - 1) // t + 1, nr)):
+                for b in range(max(boxes[g, 2] // t, 0), min((boxes[g, 3] - 1) // t + 1, nc)):
+                    marks[a, b] = 1
+
+
+@njit(forceinline=True)
+def _mark_tiles(grect, gold, rects, ipar, marks):
+    """Marks the window's tiles a step may write (``marks[tile row, tile
+    column] = 1``): its footprints ``grect`` and the last step's ``gold``
+    (the contacts), its active domains (the first ``ipar[I_NRECT]`` of
+    ``rects``: the carpet). A tile never marked holds pristine soil: a
+    window shift neither scans nor moves it
+    (:meth:`mjsoil.soil.tiles.TileStore.shift`)."""
+    t = ipar[I_TILE]
+    _mark_boxes(grect, grect.shape[0], t, marks)
+    _mark_boxes(gold, gold.shape[0], t, marks)
+    _mark_boxes(rects, ipar[I_NRECT], t, marks)
 
 
 # _soil_step and _run allocate nothing: they only borrow arrays that the
@@ -801,6 +829,8 @@ def _run(n, do_step1, do_step2, step1, step2, mptr, dptr, clock, ts,
             status, done, detail = SOIL_GAVE_ENERGY, k, 0
             break
         bad = _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts)
+        if ipar[I_TILED]:
+            _mark_tiles(work[0], work[1], work[2], ipar, work[22])
         # (added here, not in _soil_step: its code, and so its bits, stay as they were)
         for q in range(sb.shape[0]):
             for a in range(6):
@@ -1124,16 +1154,22 @@ class SoilCoupling:
                      data.actuator_velocity)
         #: the user's own xfrc_applied of the soil bodies as a step() call began
         self._user_xfrc = np.zeros((len(self._soil_bodies), 6))
+        ts_ = carpet.tiles
+        #: a tiled soil's marks of the window's tiles the steps wrote (uint8,
+        #: tile rows x tile columns; see _mark_tiles); a placeholder when dense
+        self._tile_marks = (np.zeros((1, 1), np.uint8) if ts_ is None else
+                            np.zeros((ts_.shape[0] // ts_.tile, ts_.shape[1] // ts_.tile),
+                                     np.uint8))
         self._work = (self.grect, self._gold, self.rects, self.dbest, self.cgeom, self.st,
                       self.ft, self.bias, self.wrench_body, self.wrench_geom, self.soil_force,
                       carpet.world_force, self._twist, self._last_wrench, self._body_work,
                       self._warn_seen, self._wsum, self._cbox, self._act_work, self._gdom,
-                      self._sub, self._rock_force)
+                      self._sub, self._rock_force, self._tile_marks)
         self._par = np.array([dt, cm.cell_area, self.kn, self.cn_visc, self.kt, self.ct_visc,
                               self.mu, self.zmax_soil, self.work_limit, WAKE_SPEED,
                               self.adhesion, float(self._sub.max())])
         self._ipar = np.array([self.substeps, self.margin[0], cm.dims == 2,
-                               refinement is not None, 0, 0, self.margin[1], 0, 0, 0, 0, 0, 0],
+                               refinement is not None, 0, 0, self.margin[1], 0, 0, 0, 0, 0, 0, 0],
                               dtype=np.int64)
         assert len(self._ipar) == N_IPAR
         self.tiles = carpet.tiles
@@ -1388,6 +1424,8 @@ class SoilCoupling:
         #: edge that can move, kept by shifting the window
         self.window_guard = self.margin[1] + reach + 2
         self._ipar[I_TILED] = 1
+        self._ipar[I_TILE] = t.tile
+        t.use_marks(self._tile_marks)
         self._window_changed()
 
     def _window_changed(self):

@@ -120,14 +120,17 @@ def _touched(a, r0, c0, t, fill, mask):
 
 
 @njit
-def _touched_block(a, r0, c0, t, fill, mask, cnt):
+def _touched_block(a, r0, c0, t, fill, mask, cnt, sel):
     """Marks in ``mask`` (rows, cols) the nodes of the window block from row
     ``r0``, column ``c0`` whose value in ``a`` (k, ny, nx) is not ``fill``;
-    ``cnt`` (tile rows, tile cols) += 1 for each tile with any."""
+    ``cnt`` (tile rows, tile cols) += 1 for each tile with any; only the
+    tiles where ``sel`` (tile rows, tile cols) (the others are pristine)."""
     nr, nc = cnt.shape
     for q in range(a.shape[0]):
         for tr in range(nr):
             for tc in range(nc):
+                if not sel[tr, tc]:
+                    continue
                 # a count first (a reduction that vectorises): most tiles
                 # leaving the window are pristine, and need no mask
                 nz = 0
@@ -140,6 +143,32 @@ def _touched_block(a, r0, c0, t, fill, mask, cnt):
                 for j in range(tr * t, tr * t + t):
                     for i in range(tc * t, tc * t + t):
                         mask[j, i] |= a[q, r0 + j, c0 + i] != fill
+
+
+@njit
+def _move_tiles(a, dtj, dti, t, fill, marks):
+    """``a[:, j, i] = a[:, j + dtj t, i + dti t]`` in place, tile by tile,
+    for the tiles of ``a`` (k, ny, nx) that change: a tile marked in
+    ``marks`` (ny / t, nx / t; those not marked hold ``fill`` at every node)
+    is copied, an unmarked one laid ``fill`` where the tile it replaces is
+    marked (tiles walked as :func:`_move` walks nodes)."""
+    k, ny, nx = a.shape
+    nr, nc = marks.shape
+    for q in range(k):
+        for rr in range(nr):
+            r = rr if dtj >= 0 else nr - 1 - rr
+            rs = r + dtj
+            for cc in range(nc):
+                c = cc if dti >= 0 else nc - 1 - cc
+                cs = c + dti
+                if 0 <= rs < nr and 0 <= cs < nc and marks[rs, cs]:
+                    for j in range(t):
+                        for i in range(t):
+                            a[q, r * t + j, c * t + i] = a[q, rs * t + j, cs * t + i]
+                elif marks[r, c]:
+                    for j in range(t):
+                        for i in range(t):
+                            a[q, r * t + j, c * t + i] = fill
 
 
 @njit
@@ -231,6 +260,12 @@ class TileStore:
         self._energy_in = 0.0
         #: thread CPU time [s] spent shifting (saving, moving, loading)
         self.shift_time = 0.0
+        #: the window's tiles that may differ from pristine (uint8, tile rows x
+        #: tile columns; marked by the owner's steps, see :meth:`use_marks`),
+        #: or None: every tile scanned and moved at a shift
+        self.marks = None
+        #: verify at each save that every tile not marked is pristine (slow: tests)
+        self.check_marks = False
         self._s_index = [k for k, p in enumerate(self.planes) if p[0] == "S"][0]
         self._h_index = [k for k, p in enumerate(self.planes) if p[0] == "H"][0]
         carpet.tiles = self
@@ -248,6 +283,28 @@ class TileStore:
             raise ValueError(f"{name}: not contiguous, cannot be moved in place")
         self.planes.append((name, view, fill, bool(stored)))
 
+    def use_marks(self, marks) -> None:
+        """The owner marks in ``marks`` (uint8, (ny / tile, nx / tile)) each
+        window tile its steps write (the coupler does in its compiled step,
+        from its footprints and domains): the tiles never marked hold
+        pristine soil, and a shift skips them (no scan, no move). Whoever
+        writes the window's arrays elsewhere (``f_ext`` by hand, say) marks
+        those tiles too, or their soil is lost when they leave the window."""
+        want = (self.shape[0] // self.tile, self.shape[1] // self.tile)
+        if marks.shape != want or marks.dtype != np.uint8:
+            raise ValueError(f"marks: shape {marks.shape}, dtype {marks.dtype}; the window "
+                             f"needs {want}, uint8")
+        # what the window holds now: a tile not pristine somewhere is marked
+        t = self.tile
+        cnt = np.zeros(want, np.int64)
+        mask = np.zeros(self.shape, np.bool_)
+        sel = np.ones(want, np.bool_)
+        for p in self.planes:
+            if p[0] not in _UNMOVED:
+                _touched_block(p[1], 0, 0, t, p[2], mask, cnt, sel)
+        marks[...] = cnt > 0
+        self.marks = marks
+
     def tile_range(self, origin=None):
         """(tile rows, tile columns) of the window at ``origin`` (default its own)."""
         oj, oi = self.origin if origin is None else origin
@@ -260,22 +317,46 @@ class TileStore:
         return (self.extent[0] + self.cell * i, self.extent[2] + self.cell * j)
 
     # -- records -----------------------------------------------------------
-    def _save_block(self, rows, cols) -> float:
+    def _save_block(self, rows, cols, scan_all=False) -> float:
         """Record the tiles of window rows ``rows``, columns ``cols`` (whole
         tiles), dropping the records of those pristine again; returns the
-        mechanical energy [J] of the tiles recorded (each on its own)."""
+        mechanical energy [J] of the tiles recorded (each on its own). Only
+        the tiles the steps marked are read (:meth:`use_marks`; ``scan_all``
+        or no marks: every tile), the others are pristine."""
         t = self.tile
         (r0, r1), (c0, c1) = rows, cols
         nr, nc = (r1 - r0) // t, (c1 - c0) // t
         if nr <= 0 or nc <= 0:
             return 0.0
+        if self.marks is None or scan_all:
+            sel = np.ones((nr, nc), np.bool_)
+        else:
+            sel = self.marks[r0 // t:r0 // t + nr, c0 // t:c0 // t + nc] != 0
+            if self.check_marks:
+                full = np.ones((nr, nc), np.bool_)
+                chk = np.zeros((r1 - r0, c1 - c0), np.bool_)
+                cn = np.zeros((nr, nc), np.int64)
+                for p in self.planes:
+                    if p[0] not in _UNMOVED:
+                        _touched_block(p[1], r0, c0, t, p[2], chk, cn, full)
+                bad = (cn > 0) & ~sel
+                if bad.any():
+                    a, b = np.argwhere(bad)[0]
+                    raise RuntimeError(f"tile ({a}, {b}) of block {rows} x {cols} holds soil "
+                                       f"that differs from pristine but was never marked")
+            if not sel.any():
+                for a in range(nr):
+                    for b in range(nc):
+                        self.records.pop(((self.origin[0] + r0) // t + a,
+                                          (self.origin[1] + c0) // t + b), None)
+                return 0.0
         mask = np.zeros((r1 - r0, c1 - c0), np.bool_)
         cnt = np.zeros((nr, nc), np.int64)
         present = []                # (plane index, per-tile counts of non-pristine values)
         for k, p in enumerate(self.planes):
             if p[3]:
                 cnt[...] = 0
-                _touched_block(p[1], r0, c0, t, p[2], mask, cnt)
+                _touched_block(p[1], r0, c0, t, p[2], mask, cnt, sel)
                 if cnt.any():
                     present.append((k, cnt.copy()))
         touched = mask.reshape(nr, t, nc, t).any(axis=(1, 3))
@@ -371,6 +452,8 @@ class TileStore:
         self._energy_in += rec[4]
         r0 = tj * t - self.origin[0]
         c0 = ti * t - self.origin[1]
+        if self.marks is not None:
+            self.marks[r0 // t, c0 // t] = 1
         for k, a in vals:
             self.planes[k][1][:, r0:r0 + t, c0:c0 + t][:, touched] = a
         if (present >> 62) & 1:
@@ -401,7 +484,7 @@ class TileStore:
     def save_all(self) -> None:
         """Record every tile of the window too (the window keeps its state):
         for measuring what the whole soil would take in the store."""
-        self._save_block((0, self.shape[0]), (0, self.shape[1]))
+        self._save_block((0, self.shape[0]), (0, self.shape[1]), scan_all=True)
 
     # -- the window's motion ----------------------------------------------
     def _lay(self, rows, cols, origin) -> bool:
@@ -451,6 +534,7 @@ class TileStore:
         the mechanical energy [J] of the tiles that left and entered (each
         tile on its own)."""
         t0 = time.thread_time()
+        dtj, dti = int(dtj), int(dti)
         t = self.tile
         ny, nx = self.shape
         dj, di = int(dtj) * t, int(dti) * t
@@ -471,9 +555,28 @@ class TileStore:
         for a in (getattr(m, n) for n in _MODEL_PLANES):
             a.setflags(write=True)
         try:
-            stale = [p for p in self.planes if not p[3] and p[0] not in _UNMOVED]
-            moving = [(p[1], p[2], True) for p in self.planes if p[3] or
-                      (live is None and p[0] not in _UNMOVED)]
+            mk = self.marks
+            if mk is not None:
+                # the marked tiles only (the others pristine): the stale
+                # contact arrays too (they stay pristine where not marked)
+                for p in self.planes:
+                    if p[0] not in _UNMOVED:
+                        _move_tiles(p[1], dtj, dti, t, p[1].dtype.type(p[2]), mk)
+                old_mk = mk.copy()
+                mk[...] = 0
+                nr, nc = mk.shape
+                rs = slice(max(-dtj, 0), nr + min(-dtj, 0))
+                cs = slice(max(-dti, 0), nc + min(-dti, 0))
+                if keep:
+                    mk[rs, cs] = old_mk[max(dtj, 0):nr + min(dtj, 0),
+                                        max(dti, 0):nc + min(dti, 0)]
+                live = None
+                stale = []
+                moving = []
+            else:
+                stale = [p for p in self.planes if not p[3] and p[0] not in _UNMOVED]
+                moving = [(p[1], p[2], True) for p in self.planes if p[3] or
+                          (live is None and p[0] not in _UNMOVED)]
             # (the model's entering nodes are laid from the terrain below)
             moving += [(getattr(m, n).reshape((-1, ny, nx)), 0.0, False) for n in _MODEL_PLANES]
             for view, fill, refill in moving:
@@ -514,6 +617,8 @@ class TileStore:
         ny, nx = self.shape
         for _, view, fill, _ in self.planes:
             view[...] = fill
+        if self.marks is not None:
+            self.marks[...] = 0
         self.last_shift = (self.origin0[0] - self.origin[0], self.origin0[1] - self.origin[1])
         self.origin = self.origin0
         self._set_model(self.origin, [(0, ny)], [(0, nx)])
