@@ -90,7 +90,7 @@ def main():
           f"{'us/step':>8} {'soil us':>8} {'x10m':>6} {'shifts':>6} {'shift ms':>8}")
     base = None
     keep = None
-    for side, storage in cases:
+    def timed(side, storage):
         best = None
         for _ in range(a.repeat):
             m, d, soil, ta = scene(side, storage)
@@ -98,7 +98,10 @@ def main():
             cpu, s_soil, n = drive(m, d, soil, a.seconds, ctl)
             if best is None or cpu < best[0]:
                 best = (cpu, s_soil, n, ta, m, d, soil)
-        cpu, s_soil, n, ta, m, d, soil = best
+        return best
+
+    for side, storage in cases:
+        cpu, s_soil, n, ta, m, d, soil = timed(side, storage)
         per = cpu / n * 1e6
         base = per if base is None else base
         t = soil.tiles
@@ -145,6 +148,16 @@ def main():
           f"({cpu_all / base / n_all * 1e6:.2f} x the 10 m terrain's), simulated "
           f"{n_all * m.opt.timestep:.0f} s in {time.perf_counter() - t_wall:.0f} s wall, "
           f"rover at x = {d.qpos[0]:.1f} m, y = {d.qpos[1]:.2f} m")
+    drive_cpu = sum(t.shift_parts.values())
+    print("shifts: " + ", ".join(f"{k} {v / t.shifts * 1e3:.2f}" for k, v in
+                                 t.shift_parts.items()) + f" ms CPU per shift ({t.shifts} "
+          f"shifts, one per {n_all / max(t.shifts, 1):.0f} steps); without them "
+          f"{(cpu_all - drive_cpu) / n_all * 1e6:.1f} us/step")
+    # the shared machine's load drifts: the 10 m terrain again, after the drive
+    cpu2, _, n2, *_ = timed(10.0, "auto")
+    base2 = cpu2 / n2 * 1e6
+    print(f"10 m terrain again after the drive: {base2:.1f} us/step (before: {base:.1f}); "
+          f"the drive {cpu_all / n_all * 1e6 / base2:.2f} x this one")
     c0 = time.thread_time()
     t.save_all()
     dt_save = time.thread_time() - c0

@@ -57,11 +57,11 @@ from . import carpet as _carpet
 TILE = 32
 #: zlib level of the records (1: the fastest)
 ZLIB_LEVEL = 1
-#: the lowest bytes of each stored value kept raw, not deflated: 4 deflates
-#: half the bytes (the shift's deflating time -2.5 ms of ~20) for 83 instead
-#: of 70 B per touched node (the 1 km drive of bench/bench_terrain_size.py);
-#: 0: all deflated, the smaller store
-RAW_BYTES = 0
+#: the lowest bytes of each stored value kept raw, not deflated (mantissa
+#: noise, that deflates little): 2 cuts a shift's saving time 8.0 -> 5.4 ms
+#: for 67 instead of 62 B per touched node (4: 4.9 ms, 72 B; a 1 km drive's
+#: first 12 shifts after 6 s, rover4); 0: all deflated, the smaller store
+RAW_BYTES = 2
 #: the carpet's own arrays, and what a pristine soil holds in them: stored
 #: in the records (True) or stale where they matter not (False, see above)
 _CARPET_PLANES = (("f_ext", 0.0, True), ("k", 0.0, True), ("n", 0.0, False),
@@ -260,6 +260,9 @@ class TileStore:
         self._energy_in = 0.0
         #: thread CPU time [s] spent shifting (saving, moving, loading)
         self.shift_time = 0.0
+        #: the same by part [s]: save (scan, deflate), move, lay (entering
+        #: tiles from the terrain), load (records into the window)
+        self.shift_parts = dict(save=0.0, move=0.0, lay=0.0, load=0.0)
         #: the window's tiles that may differ from pristine (uint8, tile rows x
         #: tile columns; marked by the owner's steps, see :meth:`use_marks`),
         #: or None: every tile scanned and moved at a shift
@@ -527,10 +530,12 @@ class TileStore:
         (within the grid): leaving tiles saved, the rest moved, entering
         tiles laid from the terrain and loaded from their records.
 
-        ``live`` (j0, j1, i0, i1): the window box outside which the stale
-        contact arrays (not stored) are not read before they are written
-        (the footprints: a mass out of them has no contact): only it moves
-        of those (None: they move whole). :attr:`last_energy` (out, in):
+        With the owner's marks (:meth:`use_marks`) only the marked tiles
+        are scanned, saved and moved, every array alike (``live`` unused).
+        Without: ``live`` (j0, j1, i0, i1): the window box outside which the
+        stale contact arrays (not stored) are not read before they are
+        written (the footprints: a mass out of them has no contact): only
+        it moves of those (None: they move whole). :attr:`last_energy` (out, in):
         the mechanical energy [J] of the tiles that left and entered (each
         tile on its own)."""
         t0 = time.thread_time()
@@ -546,6 +551,7 @@ class TileStore:
         orow, ocol = self.tile_range(old)
         nrow, ncol = self.tile_range(new)
         e_out = sum(self._save_block(r, c) for r, c in strips(dj, di, self.shape, True))
+        t1 = time.thread_time()
         self._energy_in = 0.0
         m = self.carpet.model
         # what stays in the window moves: new[j] = old[j + dj]
@@ -592,6 +598,7 @@ class TileStore:
             for a in (getattr(m, n) for n in _MODEL_PLANES):
                 a.setflags(write=False)
         self.origin = new
+        t2 = time.thread_time()
         # the entering nodes: the rows that came in (all columns), then the
         # columns that came in (the other rows)
         if keep:
@@ -601,10 +608,14 @@ class TileStore:
             self._set_model(new, [er, rest], [(0, nx), ec])
         else:
             self._set_model(new, [(0, ny)], [(0, nx)])
+        t3 = time.thread_time()
         for tj in nrow:
             for ti in ncol:
                 if tj not in orow or ti not in ocol:
                     self._load(tj, ti)
+        t4 = time.thread_time()
+        for k, a, b in (("save", t0, t1), ("move", t1, t2), ("lay", t2, t3), ("load", t3, t4)):
+            self.shift_parts[k] += b - a
         self.last_shift = (dj, di)
         self.last_energy = (e_out, self._energy_in)
         self.shifts += 1
