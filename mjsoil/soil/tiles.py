@@ -17,6 +17,10 @@ pristine). Every array the window holds moves: the carpet's state, its
 external forces and contact arrays, and the arrays its owner registered
 (the coupler's contact memory, :meth:`TileStore.register`); the owner moves
 its own index-based state (domains, boxes) by :attr:`TileStore.last_shift`.
+The owner's compiled step marks the tiles it writes (the coupler: its
+footprints and active domains, :meth:`TileStore.use_marks`): a tile never
+marked holds pristine soil, and a shift neither scans, saves nor moves it
+(only the rut's tiles cost a shift anything but the terrain's laying).
 Since a shift moves values and never computes any, a run with shifts gives
 the same bits as the dense grid on the same scene (tests/test_tiles.py).
 
