@@ -681,8 +681,60 @@ A_WORK, A_MUJOCO, A_CONTACT, A_CARPET, A_STEPS, A_MOTOR, A_REFINE = 0, 1, 2, 3, 
 N_ACC = 7
 P_DT, P_AREA, P_KN, P_CN, P_KT, P_CT, P_MU, P_ZMAX, P_WLIM, P_WAKE, P_ADH, P_SUBTOP = range(12)
 I_SUB, I_MARGIN, I_CHAIN, I_BIAS, I_NRECT, I_HAVE, I_MMAX, I_BULL = 0, 1, 2, 3, 4, 5, 6, 7
-#: why a run of steps stopped early
-OK, SOIL_DIVERGED, MUJOCO_BAD, SOIL_GAVE_ENERGY = 0, 1, 2, 3
+#: a tiled soil's window (1 = tiled), and the bounds its footprints and
+#: domains must keep within (rows j0 >= I_WJ0, j1 <= I_WJ1, columns alike)
+#: before the window shifts (see _near_window_edge)
+I_TILED, I_WJ0, I_WJ1, I_WI0, I_WI1 = 8, 9, 10, 11, 12
+#: a tiled soil's tile side [nodes] (marks of the tiles the steps write, see _mark_tiles)
+I_TILE = 13
+N_IPAR = 14
+#: why a run of steps stopped early (NEED_SHIFT: a tiled soil's window must
+#: move before the next step)
+OK, SOIL_DIVERGED, MUJOCO_BAD, SOIL_GAVE_ENERGY, NEED_SHIFT = 0, 1, 2, 3, 4
+
+
+@njit(forceinline=True)
+def _near_window_edge(grect, rects, ipar):
+    """Whether a footprint ``grect`` or an active domain (the first
+    ``ipar[I_NRECT]`` of ``rects``) reaches past the guard bounds of a tiled
+    soil's window (``ipar[I_WJ0:I_WI1 + 1]``): the window must shift before
+    the next step (a window edge that is the grid's own never asks)."""
+    for g in range(grect.shape[0]):
+        if grect[g, 1] > grect[g, 0] and grect[g, 3] > grect[g, 2]:
+            if (grect[g, 0] < ipar[I_WJ0] or grect[g, 1] > ipar[I_WJ1]
+                    or grect[g, 2] < ipar[I_WI0] or grect[g, 3] > ipar[I_WI1]):
+                return True
+    for r in range(ipar[I_NRECT]):
+        if (rects[r, 0] < ipar[I_WJ0] or rects[r, 1] > ipar[I_WJ1]
+                or rects[r, 2] < ipar[I_WI0] or rects[r, 3] > ipar[I_WI1]):
+            return True
+    return False
+
+
+@njit(forceinline=True)
+def _mark_boxes(boxes, n, t, marks):
+    """``marks[a, b] = 1`` for the tiles of side ``t`` that the first ``n``
+    non-empty ``boxes`` (rows j0:j1, columns i0:i1) reach."""
+    nr, nc = marks.shape
+    for g in range(n):
+        if boxes[g, 1] > boxes[g, 0] and boxes[g, 3] > boxes[g, 2]:
+            for a in range(max(boxes[g, 0] // t, 0), min((boxes[g, 1] - 1) // t + 1, nr)):
+                for b in range(max(boxes[g, 2] // t, 0), min((boxes[g, 3] - 1) // t + 1, nc)):
+                    marks[a, b] = 1
+
+
+@njit(forceinline=True)
+def _mark_tiles(grect, gold, rects, ipar, marks):
+    """Marks the window's tiles a step may write (``marks[tile row, tile
+    column] = 1``): its footprints ``grect`` and the last step's ``gold``
+    (the contacts), its active domains (the first ``ipar[I_NRECT]`` of
+    ``rects``: the carpet). A tile never marked holds pristine soil: a
+    window shift neither scans nor moves it
+    (:meth:`mjsoil.soil.tiles.TileStore.shift`)."""
+    t = ipar[I_TILE]
+    _mark_boxes(grect, grect.shape[0], t, marks)
+    _mark_boxes(gold, gold.shape[0], t, marks)
+    _mark_boxes(rects, ipar[I_NRECT], t, marks)
 
 
 # _soil_step and _run allocate nothing: they only borrow arrays that the
@@ -902,6 +954,8 @@ def _run(n, do_step1, do_step2, step1, step2, mptr, dptr, clock, ts,
             status, done, detail = SOIL_GAVE_ENERGY, k, 0
             break
         bad = _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts)
+        if ipar[I_TILED]:
+            _mark_tiles(work[0], work[1], work[2], ipar, work[26])
         # (added here, not in _soil_step: its code, and so its bits, stay as they were)
         for q in range(sb.shape[0]):
             for a in range(6):
@@ -922,6 +976,9 @@ def _run(n, do_step1, do_step2, step1, step2, mptr, dptr, clock, ts,
             w = _after_step2(mjd, work, par, acc)
             if w >= 0:
                 status, done, detail = MUJOCO_BAD, k + 1, w
+                break
+            if ipar[I_TILED] and _near_window_edge(work[0], work[2], ipar):
+                status, done, detail = NEED_SHIFT, k + 1, 0
                 break
     if do_step2 or status != OK:
         for q in range(sb.shape[0]):
@@ -1161,6 +1218,15 @@ def _bounding_radius(gtype, size):
     return max(r, h, c)                      # ellipsoid
 
 
+#: ``storage="auto"`` tiles a grid of more surface nodes than this: 2^20
+#: (20 m x 20 m at 2 cm) takes ~0.4 GB and ~1 s to attach dense, and its
+#: rows are far apart in memory (each row of a domain on other pages); a
+#: tiled window around a small vehicle is ~10^5 nodes whatever the terrain
+#: (bench/bench_terrain_size.py)
+TILED_ABOVE = 1 << 20
+#: a tiled window's room for travel on each side before it shifts [tiles]
+WINDOW_TRAVEL = 2
+
 #: memory [bytes] a :class:`SoilCoupling` adds per surface node of its
 #: carpet: cgeom (int64), st (3), ft (3), dbest, bias (rest_top is a view of
 #: the top layer's rest heights)
@@ -1261,17 +1327,28 @@ class SoilCoupling:
                      data.actuator_velocity)
         #: the user's own xfrc_applied of the soil bodies as a step() call began
         self._user_xfrc = np.zeros((len(self._soil_bodies), 6))
+        ts_ = carpet.tiles
+        #: a tiled soil's marks of the window's tiles the steps wrote (uint8,
+        #: tile rows x tile columns; see _mark_tiles); a placeholder when dense
+        self._tile_marks = (np.zeros((1, 1), np.uint8) if ts_ is None else
+                            np.zeros((ts_.shape[0] // ts_.tile, ts_.shape[1] // ts_.tile),
+                                     np.uint8))
         self._work = (self.grect, self._gold, self.rects, self.dbest, self.cgeom, self.st,
                       self.ft, self.bias, self.wrench_body, self.wrench_geom, self.soil_force,
                       carpet.world_force, self._twist, self._last_wrench, self._body_work,
                       self._warn_seen, self._wsum, self._cbox, self._act_work, self._gdom,
                       self._sub, self._rock_force, self.gmob, self._bcnt,
-                      np.zeros((ng, 9)), self.awake)
+                      np.zeros((ng, 9)), self.awake, self._tile_marks)
         self._par = np.array([dt, cm.cell_area, self.kn, self.cn_visc, self.kt, self.ct_visc,
                               self.mu, self.zmax_soil, self.work_limit, WAKE_SPEED,
                               self.adhesion, float(self._sub.max())])
         self._ipar = np.array([self.substeps, self.margin[0], cm.dims == 2,
-                               refinement is not None, 0, 0, self.margin[1], 0], dtype=np.int64)
+                               refinement is not None, 0, 0, self.margin[1], 0, 0, 0, 0, 0, 0, 0],
+                              dtype=np.int64)
+        assert len(self._ipar) == N_IPAR
+        self.tiles = carpet.tiles
+        if self.tiles is not None:
+            self._init_tiles()
         # bulldozing (off: placeholders of the same types, the same compiled step)
         bp = _bulldozing.params_from(bulldozing)
         #: the :class:`mjsoil.soil.bulldozing.Bulldozing` state, or None (off)
@@ -1387,6 +1464,13 @@ class SoilCoupling:
         else:
             status, done, detail = self._entry(n, do1, do2, self._args)
         self.carpet.state.time += done * self._dt
+        while status == NEED_SHIFT:
+            self._shift_window()
+            n -= done
+            if n <= 0:
+                return
+            status, done, detail = self._entry(n, do1, do2, self._args)
+            self.carpet.state.time += done * self._dt
         if status != OK:
             self._raise(status, detail)
 
@@ -1420,6 +1504,8 @@ class SoilCoupling:
         w = _after_step2(self._mjd, self._work, self._par, self._acc)
         if w >= 0:
             self._raise(MUJOCO_BAD, w)
+        if self.tiles is not None and _near_window_edge(self.grect, self.rects, self._ipar):
+            self._shift_window()
 
     def after_step2(self) -> None:
         """The step's bookkeeping once the caller's own ``mj_step2`` is done
@@ -1518,6 +1604,154 @@ class SoilCoupling:
     def _sync_warnings(self):
         self._warn_seen[:] = self.data.warning.number
 
+    # -- the tiled soil's window ----------------------------------------
+    def _init_tiles(self):
+        """A tiled soil: the coupler's per-node arrays move with the window
+        (the contact memory is stored with the tiles; ``dbest`` is rewritten
+        before it is read, ``bias`` is the refinement's, off here), and its
+        guard keeps every footprint and domain :attr:`window_guard` cells
+        from a window edge that can move (the rest of the grid beyond it)."""
+        t = self.tiles
+        cm = self.carpet.model
+        if not (np.shares_memory(self.rest_top, cm.rest_z) and np.shares_memory(self._sub,
+                                                                               cm.substratum)):
+            raise RuntimeError("tiled soil: rest_top and the substratum must be the model's")
+        t.register("cgeom", self.cgeom, -1, True)
+        t.register("st", self.st, 0.0, True)
+        t.register("ft", self.ft, 0.0, True)
+        t.register("dbest", self.dbest, 0.0, False)
+        t.register("bias", self.bias, 0.0, False)
+        # a domain grows at most margin[1] cells past its contact box, which
+        # lies in the footprint; the footprint's first box (before its cut to
+        # the bounding sphere, _footprints) is at most the bounding radius
+        # wider; 2 cells for the motion of one step
+        reach = int(math.ceil(float(self.grb.max()) / cm.dx))
+        #: [cells] the least distance of a footprint or domain to a window
+        #: edge that can move, kept by shifting the window
+        self.window_guard = self.margin[1] + reach + 2
+        self._ipar[I_TILED] = 1
+        self._ipar[I_TILE] = t.tile
+        t.use_marks(self._tile_marks)
+        self._window_changed()
+
+    def _window_changed(self):
+        """The window's guard bounds and its culling heights, after a shift."""
+        t = self.tiles
+        g = self.window_guard
+        ny, nx = t.shape
+        oj, oi = t.origin
+        self._ipar[I_WJ0] = g if oj > 0 else -1
+        self._ipar[I_WJ1] = ny - g if oj + ny < t.grid[0] else ny + 1
+        self._ipar[I_WI0] = g if oi > 0 else -1
+        self._ipar[I_WI1] = nx - g if oi + nx < t.grid[1] else nx + 1
+        self.zmax_soil = float(self.rest_top.max()) + 0.05
+        self._par[P_ZMAX] = self.zmax_soil
+        self._par[P_SUBTOP] = float(self._sub.max())
+
+    def shift_window(self, dtj: int, dti: int) -> None:
+        """Move a tiled soil's window by ``dtj`` tile rows and ``dti`` tile
+        columns now (it follows the bodies by itself; this forces a shift,
+        e.g. to test that one changes nothing). Refused where a footprint
+        or domain would come within :attr:`window_guard` cells of a window
+        edge that can move."""
+        if self.tiles is None:
+            raise ValueError("shift_window: this soil is dense (storage='dense'), it has no window")
+        t = self.tiles
+        ny, nx = t.shape
+        dj, di = int(dtj) * t.tile, int(dti) * t.tile
+        boxes = [b for b in self.grect if b[1] > b[0] and b[3] > b[2]]
+        boxes += [b for b in self.rects[:self.nrect]]
+        g = self.window_guard
+        for b in boxes:
+            if (b[0] - dj < g and t.origin[0] + dj > 0 or b[1] - dj > ny - g
+                    and t.origin[0] + dj + ny < t.grid[0] or b[2] - di < g
+                    and t.origin[1] + di > 0 or b[3] - di > nx - g
+                    and t.origin[1] + di + nx < t.grid[1]):
+                raise ValueError(f"shift_window({dtj}, {dti}): the bodies' soil (window rows "
+                                 f"{b[0]}:{b[1]}, columns {b[2]}:{b[3]}) would come within "
+                                 f"{g} cells of the window's edge")
+        self._shift_by(int(dtj), int(dti))
+
+    def _shift_by(self, dtj, dti):
+        """Shift by whole tiles, with the index-based state; the energy
+        balance rebased by the energy of the soil that left the window and
+        of the soil that entered it (at rest, tile by tile: the links across
+        tile edges left out, elastic energies of links at rest, far below
+        :attr:`work_limit`)."""
+        t = self.tiles
+        dj, di = int(dtj) * t.tile, int(dti) * t.tile
+        g = self.grect
+        live = (g[:, 1] > g[:, 0]) & (g[:, 3] > g[:, 2])
+        box = ((int(g[live, 0].min()), int(g[live, 1].max()), int(g[live, 2].min()),
+                int(g[live, 3].max())) if live.any() else (0, 0, 0, 0))
+        t.shift(dtj, dti, live=box)
+        self._move_indices(dj, di)
+        e_out, e_in = t.last_energy
+        self._soil_e0 += e_in - e_out
+        self._window_changed()
+
+    def _shift_window(self):
+        """Move a tiled soil's window by whole tiles along an axis where the
+        footprints or domains reached its guard, as far as the guard allows
+        (the bodies go on that way: the whole window ahead of them, the
+        fewest shifts), and every index-based state with it: footprints,
+        domains, contact boxes (values, not recomputed: the same bits as a
+        dense grid). The soil's energy balance is rebased: the energy of the
+        soil that left and entered the window (at rest) is not the bodies'."""
+        t = self.tiles
+        tile = t.tile
+        ny, nx = t.shape
+        boxes = [b for b in self.grect if b[1] > b[0] and b[3] > b[2]]
+        boxes += [b for b in self.rects[:self.nrect]]
+        if not boxes:
+            return
+        bb = np.array(boxes)
+        g = self.window_guard
+        oj, oi = t.origin
+        shift = []
+        for lo, hi, o, n, gn, axis in ((bb[:, 0].min(), bb[:, 1].max(), oj, ny, t.grid[0], "y"),
+                                       (bb[:, 2].min(), bb[:, 3].max(), oi, nx, t.grid[1], "x")):
+            # the tiles it may move by: the boxes keep the guard from every
+            # edge that can move on (not the grid's own), centred as well as
+            # that allows
+            want = int(round((0.5 * (lo + hi) - n / 2) / tile))
+            span = n // tile + 2
+            ok = [k for k in range(max(want - span, -(o // tile)),
+                                   min(want + span, (gn - n - o) // tile) + 1)
+                  if (o + k * tile == 0 or lo - k * tile >= g)
+                  and (o + k * tile + n == gn or hi - k * tile <= n - g)]
+            if not ok:
+                raise SoilDivergenceError(
+                    f"the bodies' soil spans window cells {lo}:{hi} along {axis} at t = "
+                    f"{self.data.time:.3f} s, more than the tiled window of {n} cells can "
+                    f"follow (guard {g} cells each side): attach with storage='dense', or a "
+                    f"model whose soil geoms stay within {(n - 2 * g - tile) * t.cell:.3g} m")
+            if hi > n - g and o + n < gn:
+                # the bodies near the far edge (going on that way): as far as
+                # the guard lets them, the window's whole length ahead
+                shift.append(max(ok))
+            elif lo < g and o > 0:
+                shift.append(min(ok))
+            else:
+                shift.append(0 if 0 in ok else min(ok, key=lambda k: abs(k - want)))
+        dtj, dti = shift
+        if dtj == 0 and dti == 0:
+            return
+        self._shift_by(dtj, dti)
+
+    def _move_indices(self, dj, di):
+        """Index-based state (window rows and columns) after the window moved
+        by ``dj`` rows, ``di`` columns: footprints, domains, contact boxes."""
+        d = np.array([dj, dj, di, di], dtype=np.int64)
+        for arr in (self.grect, self._gold, self.rects):
+            live = (arr[:, 1] > arr[:, 0]) & (arr[:, 3] > arr[:, 2])
+            arr[live] -= d
+        live = (self._cbox[:, 1] > self._cbox[:, 0]) & (self._cbox[:, 3] > self._cbox[:, 2])
+        self._cbox[live] -= d
+        live = (self._gdom[:, 1] > self._gdom[:, 0]) & (self._gdom[:, 3] > self._gdom[:, 2])
+        self._gdom[np.ix_(live, [0, 1, 2, 3])] -= d
+        self._gdom[np.ix_(live, [8, 9, 10, 11])] -= d
+
     # -- state -----------------------------------------------------------
     def reset(self) -> None:
         """Pristine soil, no contact memory, energy and work counters at
@@ -1525,6 +1759,9 @@ class SoilCoupling:
         the caller's)."""
         self.carpet.reset()
         self._mobility_stale = True        # masses or pose may change before the next step
+        if self.tiles is not None:
+            self._ipar[I_TILED] = 1
+            self._window_changed()
         self.cgeom[:] = -1
         self.st[:] = 0.0
         self.ft[:] = 0.0
@@ -1677,7 +1914,7 @@ def attach(model, data, preset=None, terrain=None, *, kind="carpet", grain_radiu
            width=None, geoms=None, group=None, layers=1, contact_stiffness=None,
            margin_cells=None, dtype=np.float64, refinement=None,
            bulldozing=None, accuracy=None, grains=None, grain_preset=None,
-           grain_top=None) -> SoilCoupling:
+           grain_top=None, storage="auto") -> SoilCoupling:
     """Lay a soil under a MuJoCo model and couple them.
 
     Settings may come from the MJCF (``<custom>`` fields ``mjsoil/preset``,
@@ -1712,6 +1949,15 @@ def attach(model, data, preset=None, terrain=None, *, kind="carpet", grain_radiu
     the angle of repose (the soil's friction angle); the displaced volume is
     kept. See :mod:`mjsoil.soil.bulldozing` for the formulas. Totals in
     ``soil.bulldozing`` (None when off).
+
+    ``storage``: ``"dense"`` (the whole grid in memory), ``"tiled"`` (a
+    dense window of whole tiles around the bodies that follows them, the
+    rest of the soil stored per tile where it was touched and laid from the
+    terrain where not: :mod:`mjsoil.soil.tiles`; 3D only, without
+    refinement or bulldozing; the grid covers the extent rounded up to
+    whole tiles) or ``"auto"`` (default): tiled where the dense grid would
+    have more than :data:`TILED_ABOVE` surface nodes and tiling is possible,
+    else dense. The choice is in ``soil.report["storage"]``.
 
     Gravity (``model.opt.gravity``) must point along -z: the soil's weight,
     its Mohr-Coulomb normal load and the carpet's anchors act along -z. A
@@ -1752,13 +1998,17 @@ def attach(model, data, preset=None, terrain=None, *, kind="carpet", grain_radiu
         if refinement:
             raise ValueError("refinement with grains=: the refinement surface is not laid "
                              "over a grain patch; use one or the other")
+        if storage == "tiled":
+            raise ValueError("storage = 'tiled' with grains=: the patch is joined to one dense "
+                             "carpet grid; use storage='dense' (or 'auto')")
         from .hybrid import attach_hybrid            # carpet + grain patch (issue #13.5)
 
         def carpet_for(terr):
             return attach(model, data, preset, terr, cell=cell, extent=extent, dims=dims,
                           width=width, geoms=geoms, group=group, layers=layers,
                           contact_stiffness=contact_stiffness, margin_cells=margin_cells,
-                          dtype=dtype, bulldozing=bulldozing, accuracy=accuracy)
+                          dtype=dtype, bulldozing=bulldozing, accuracy=accuracy,
+                          storage="dense")             # the patch's hooks index one dense grid
         return attach_hybrid(model, data, grains, carpet_for, terrain=terrain, cell=cell,
                              grain_preset=grain_preset, grain_radius=grain_radius, depth=depth,
                              dims=dims, grain_top=grain_top)
@@ -1828,15 +2078,52 @@ def attach(model, data, preset=None, terrain=None, *, kind="carpet", grain_radiu
         raise ValueError(f"the soil extent {extent} does not lie under the model's soil geoms "
                          f"(their x range {gx[:, 0].min():.3f}..{gx[:, 0].max():.3f} m, "
                          f"y range {gx[:, 1].min():.3f}..{gx[:, 1].max():.3f} m)")
-    carpet = Carpet(params, terrain, extent=ext, cell=cell, dims=dims,
-                    width=width if width is not None else 0.5, layers=layers,
-                    gravity=-gvec[2], dtype=dtype, extra_per_cell=BYTES_PER_CELL,
-                    what="soil grid under the model")
+    if storage not in ("auto", "dense", "tiled"):
+        raise ValueError(f"storage = {storage!r} is invalid: valid values are 'auto', 'dense', "
+                         f"'tiled'")
+    can_tile = dims == 3 and not refinement and not bulldozing_params
+    if storage == "tiled" and not can_tile:
+        raise ValueError(f"storage = 'tiled' needs dims = 3 (got {dims}) and neither refinement "
+                         f"(got {refinement!r}) nor bulldozing (got {bulldozing!r}): their "
+                         f"arrays do not follow the window; use storage='dense'")
+    if storage == "auto":
+        cell_ = v.positive("cell", cell, "m")
+        nodes = (math.ceil((ext[1] - ext[0]) / cell_) + 1) * (
+            math.ceil((ext[3] - ext[2]) / cell_) + 1 if dims == 3 else 1)
+        storage = "tiled" if can_tile and nodes > TILED_ABOVE else "dense"
+    if storage == "tiled":
+        from ..soil import tiles as _tiles
+        rb = model.geom_rbound[ids]
+        focus = (float((gx[:, 0] - rb).min()), float((gx[:, 0] + rb).max()),
+                 float((gx[:, 1] - rb).min()), float((gx[:, 1] + rb).max()))
+        # a square window (the bodies may turn): their span plus the guard
+        # (see SoilCoupling._init_tiles) and WINDOW_TRAVEL of travel on
+        # each side before it shifts
+        span = max(focus[1] - focus[0], focus[3] - focus[2])
+        cx, cy = 0.5 * (focus[0] + focus[1]), 0.5 * (focus[2] + focus[3])
+        focus = (cx - span / 2, cx + span / 2, cy - span / 2, cy + span / 2)
+        lo, hi = _margins(MARGIN_CELLS if margin_cells is None else margin_cells)
+        guard = (hi + math.ceil(float(rb.max()) / float(cell)) + 2) * float(cell)
+        carpet = _tiles.tiled_carpet(params, terrain, extent=ext, cell=cell, focus=focus,
+                                     reach=guard + WINDOW_TRAVEL * _tiles.TILE * float(cell),
+                                     layers=layers, gravity=-gvec[2], dtype=dtype,
+                                     extra_per_cell=BYTES_PER_CELL,
+                                     what="soil window under the model")
+    else:
+        carpet = Carpet(params, terrain, extent=ext, cell=cell, dims=dims,
+                        width=width if width is not None else 0.5, layers=layers,
+                        gravity=-gvec[2], dtype=dtype, extra_per_cell=BYTES_PER_CELL,
+                        what="soil grid under the model")
     # the soil is the ground: world planes and height fields stop colliding
     disabled = disable_floors(model)
     report = dict(preset=params.name, terrain=terrain.name, cell=cell, dims=dims,
                   extent=carpet.model.extent, grid=(carpet.model.ny, carpet.model.nx),
-                  soil_geoms=len(ids), floor_disabled=disabled)
+                  soil_geoms=len(ids), floor_disabled=disabled, storage=storage)
+    if carpet.tiles is not None:
+        tl = carpet.tiles
+        report.update(grid=tl.grid, extent=(ext[0], ext[0] + cell * (tl.grid[1] - 1), ext[2],
+                                            ext[2] + cell * (tl.grid[0] - 1)),
+                      tiles=dict(tile=tl.tile, window=tl.shape, window_origin=tl.origin))
     refine = None
     if refinement:
         from ..surface.refinement import RefinementSurface
