@@ -90,13 +90,14 @@ CONTACT_ADHESION_RATIO = 1.0
 #: border speed of 2 cm/s makes a stalled spinning wheel dig 2.2x deeper
 #: (see WAKE_SPEED)
 MARGIN_CELLS = (2, 8)
-#: [m/s] a mass slower than this counts as at rest at a domain's border
-#: (the soil springing back behind a rolling wheel at a few mm/s does not
-#: widen it). bench/bench_domains.py, same-run A/B against 5 mm/s: see the
-#: commit that set it; rover4 at full torque against a wall for 30 s digs
-#: 68.4 mm against 68.8 (margin 1..8 and 2 cm/s together: 151 mm, an outlier
-#: against 63.5-68.8 mm for 1..8 or 2 cm/s alone)
-WAKE_SPEED = 0.02
+#: [m/s] a mass slower than this counts as at rest at a domain's border.
+#: 2 cm/s was measured 5-10 % cheaper per step on cars (bench/bench_domains.py)
+#: with their distance and sinkage unchanged, but a slowly loaded small foot
+#: on fine cells (a 1.5 cm sphere at 20 N on 2.5 mm cells, tests/test_feet.py)
+#: then sank 38.4 mm against Bekker's 30.6: the soil around it moves at
+#: mm/s to cm/s while the load comes on and was put to sleep too early, so
+#: the border threshold stays at 5 mm/s
+WAKE_SPEED = 0.005
 #: [s] of simulated time between two checks of the soil's own energy balance
 #: (its mechanical energy against the bodies' work on it): a runaway of the
 #: soil grows over seconds, and a check costs ~1 ms per 54 000 masses (rover4's
