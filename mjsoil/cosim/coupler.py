@@ -547,6 +547,14 @@ def _domains(cbox, gdom, vel, mmin, mmax, wake, ny, nx, rects):
         for a in range(4):
             rects[n, a] = gdom[g, a]
         n += 1
+    return _merge_rects(rects, n)
+
+
+@njit(forceinline=True)
+def _merge_rects(rects, n):
+    """Merge the overlapping ones of the ``n`` rectangles ``rects`` (rows
+    j0:j1, columns i0:i1) into their bounding boxes, until none overlap
+    (a mass is integrated once per substep); returns the new count."""
     merged = True
     while merged:
         merged = False
@@ -579,23 +587,7 @@ def _add_awake(awake, rects, n):
         for c in range(4):
             rects[n, c] = awake[q, c]
         n += 1
-        merged = True
-        while merged:
-            merged = False
-            for a in range(n):
-                for b in range(a + 1, n):
-                    if (rects[a, 0] < rects[b, 1] and rects[b, 0] < rects[a, 1]
-                            and rects[a, 2] < rects[b, 3] and rects[b, 2] < rects[a, 3]):
-                        for c in range(2):
-                            rects[a, 2 * c] = min(rects[a, 2 * c], rects[b, 2 * c])
-                            rects[a, 2 * c + 1] = max(rects[a, 2 * c + 1], rects[b, 2 * c + 1])
-                        for c in range(4):
-                            rects[b, c] = rects[n - 1, c]
-                        n -= 1
-                        merged = True
-                        break
-                if merged:
-                    break
+        n = _merge_rects(rects, n)
     return n
 
 
