@@ -1753,7 +1753,6 @@ class SoilCoupling:
         self.carpet.reset()
         self._mobility_stale = True        # masses or pose may change before the next step
         if self.tiles is not None:
-            self._ipar[I_TILED] = 1
             self._window_changed()
         self.cgeom[:] = -1
         self.st[:] = 0.0

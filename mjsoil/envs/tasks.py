@@ -75,7 +75,7 @@ def _flat(x_start: float) -> _terrain.Terrain:
 
 
 def _climb_step(x_start: float) -> _terrain.Terrain:
-    return _terrain.step(x0=x_start + 1.0, rise=0.12, width=0.10, depth=0.3)
+    return _terrain.climb_step(x_start)
 
 
 #: climb_soft: the loose-sand depth [m] of the firm ground, of the soft band
@@ -98,7 +98,7 @@ def _climb_soft(x_start: float) -> _terrain.Terrain:
     before the ramp's middle to SOFT_BAND_PAST m past it (a drift of loose
     sand banked against a ledge), blended over SOFT_BLEND m (C1)."""
     x0 = x_start + 1.0
-    base = _terrain.step(x0=x0, rise=0.12, width=0.10, depth=SOFT_FIRM_DEPTH)
+    base = _terrain.climb_step(x_start, depth=SOFT_FIRM_DEPTH)
     lo, hi, w = x0 - SOFT_BAND_BEHIND, x0 + SOFT_BAND_PAST, SOFT_BLEND
 
     def depth(x, y):

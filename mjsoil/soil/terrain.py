@@ -238,6 +238,14 @@ def step(x0=1.0, rise=0.1, width=0.0, azimuth_deg=0.0, height=0.0, depth=0.3) ->
                                        "azimuth_deg": float(azimuth_deg), "height": h})
 
 
+def climb_step(x_start=0.0, depth=0.3) -> Terrain:
+    """The climbing scene's soil step (the env's ``climb`` tasks, the
+    speed-against-error sweep): 0.12 m high, a 0.10 m C1 ramp centred 1.0 m
+    ahead of ``x_start`` [m], ``depth`` [m] of soil (a number or a
+    function of x, y [m])."""
+    return step(x0=x_start + 1.0, rise=0.12, width=0.10, depth=depth)
+
+
 def ridges(wavelength=0.5, amplitude=0.05, azimuth_deg=0.0, height=0.0, depth=0.3) -> Terrain:
     """Sinusoidal ridges across the direction of travel (azimuth [deg]): crests at
     multiples of ``wavelength`` [m] along it, ``amplitude`` [m] (crest to trough 2x)."""

@@ -11,7 +11,7 @@ Four scenes, each a real MuJoCo model through :func:`mjsoil.attach`:
             Metrics: distance, mean wheel slip, rut depth under the wheels,
             rut profile across the track.
 ``climb``   marsokhod at full throttle over the 12 cm soil step of the env's
-            ``climb`` task (:func:`mjsoil.envs.tasks._climb_step`), 8 s
+            ``climb`` task (:func:`mjsoil.soil.terrain.climb_step`), 8 s
             (quick 4 s). Metrics: distance, time to reach the task's goal
             (2 m ahead; success = reached).
 ``paper``   the paper's refined scene (bench/bench_paper_scene.py: rover4 on
@@ -58,6 +58,7 @@ import numpy as np
 
 from ..cosim import accuracy as _acc
 from ..cosim.coupler import MARGIN_CELLS, attach
+from ..soil import terrain as _terrain
 from ..soil.carpet import SoilDivergenceError
 from ..vehicles import rovers
 from ..vehicles.controllers import make
@@ -290,7 +291,7 @@ def scene_climb(s: Setting, quick=False):
     seconds = 4.0 if quick else 8.0
     m, d, soil, info, x0, dist, slip, t_goal, sim, clock = _rover_run(
         "marsokhod", s, seconds, 1.0, lambda x0: (x0 - 1.0, x0 + 3.5, -0.6, 0.6),
-        terrain=_climb_step, goal_dx=goal)
+        terrain=_terrain.climb_step, goal_dx=goal)
     car = soil.carpet
     met = dict(distance=dist)
     if math.isfinite(t_goal):
@@ -303,15 +304,9 @@ def scene_climb(s: Setting, quick=False):
                 substeps=soil.substeps, dt=float(m.opt.timestep))
 
 
-#: the env's ``climb`` task (mjsoil/envs/tasks.py ``_climb_step`` and its
-#: goal; tools may not import envs, so its numbers are repeated here):
-#: a 12 cm soil step, 10 cm C1 ramp, 1 m ahead of the start, soil 0.3 m deep
+#: [m] the env's ``climb`` task's goal past the start (its step is
+#: :func:`mjsoil.soil.terrain.climb_step`; tools may not import envs)
 CLIMB_GOAL = 2.0
-
-
-def _climb_step(x_start: float):
-    from ..soil import terrain as _terrain
-    return _terrain.step(x0=x_start + 1.0, rise=0.12, width=0.10, depth=0.3)
 
 
 #: the paper scene's soil (bench/bench_paper_scene.py: rows under the wheels)

@@ -34,6 +34,7 @@ from .. import terramechanics as T
 from ..cosim.coupler import attach
 from ..soil import presets as _presets
 from ..soil.bulldozing import compaction_capacity
+from ..vehicles import rovers
 from .result import Check, Curve
 
 #: rig: wheel radius, half width [m], carriage mass [kg], MuJoCo step [s]
@@ -49,29 +50,13 @@ DISPLACE, MAX_SINKAGE = 0.015, 0.25
 
 
 def rig_xml(radius=RADIUS, half_width=HALF_WIDTH, load=LOAD, timestep=DT) -> str:
-    """MJCF of the towed-wheel rig: carriage (``load`` kg) on slide-x (velocity
-    servo ``tow``, gain 2e4 N s/m) and slide-z, a free 2 kg cylinder wheel of
-    ``radius`` and ``half_width`` [m] on a hinge (the only geom that touches
-    the soil)."""
-    return f"""
-<mujoco model="towed_wheel">
-  <option timestep="{timestep}" integrator="implicitfast"/>
-  <worldbody>
-    <body name="carriage" pos="0 0 {radius + 0.002}">
-      <joint name="rig_x" type="slide" axis="1 0 0"/>
-      <joint name="rig_z" type="slide" axis="0 0 1"/>
-      <geom type="box" size=".05 .05 .05" mass="{load}" contype="0" conaffinity="0" group="3"/>
-      <body name="wheel">
-        <joint name="spin" type="hinge" axis="0 1 0" damping="0.01"/>
-        <geom name="wheel_geom" type="cylinder" zaxis="0 1 0" size="{radius} {half_width}"
-              mass="{WHEEL_MASS}"/>
-      </body>
-    </body>
-  </worldbody>
-  <actuator>
-    <velocity name="tow" joint="rig_x" kv="20000" forcerange="-5000 5000"/>
-  </actuator>
-</mujoco>"""
+    """MJCF of the towed-wheel rig (:func:`mjsoil.vehicles.rovers.wheel_rig_xml`
+    towed): carriage (``load`` kg) on slide-x (velocity servo ``tow``, gain
+    2e4 N s/m) and slide-z, a free 2 kg cylinder wheel of ``radius`` and
+    ``half_width`` [m] on a hinge (the only geom that touches the soil)."""
+    return rovers.wheel_rig_xml(radius, half_width, carriage_mass=load, wheel_mass=WHEEL_MASS,
+                                timestep=timestep, tow_kv=20000.0, tow_force_limit=5000.0,
+                                spin_damping=0.01)
 
 
 def towed_wheel(preset="dry_sand", *, bulldozing=False, distance=0.6, cell=0.02,

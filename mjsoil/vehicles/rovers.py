@@ -577,16 +577,27 @@ def lowest_point(model: mujoco.MjModel, data: mujoco.MjData, geom_ids: Iterable[
 
 def wheel_rig_xml(radius: float = 0.5, half_width: float = 0.2, carriage_mass: float = 449.5,
                   wheel_mass: float = 50.0, kv: float = 20000.0, force_limit: float = 20000.0,
-                  timestep: float = 0.002, slide_x: bool = True) -> str:
+                  timestep: float = 0.002, slide_x: bool = True, tow_kv: float | None = None,
+                  tow_force_limit: float = 5000.0, spin_damping: float = 0.0) -> str:
     """MJCF of a single rigid wheel test rig (a bevameter-style single-wheel
     tester): a carriage of ``carriage_mass`` [kg] on slide-z (and, with
     ``slide_x``, slide-x) joints carries a cylinder wheel of ``radius`` and
     ``half_width`` [m], ``wheel_mass`` [kg], driven by a velocity servo
     (``ctrl[0]``: wheel speed [rad/s]; gain ``kv`` [N m s/rad], torque capped
-    at ``force_limit`` [N m]). The carriage's box is visual only: the wheel
-    alone touches the soil. The defaults are Chrono SCM's benchmark wheel
-    (0.5 m radius, 0.4 m wide, 4900 N total load)."""
+    at ``force_limit`` [N m]). With ``tow_kv`` [N s/m] the wheel is towed
+    instead: a velocity servo on slide-x (``ctrl[0]``: carriage speed [m/s],
+    force capped at ``tow_force_limit`` [N]) and a free wheel, its hinge
+    damped by ``spin_damping`` [N m s/rad]. The carriage's box is visual
+    only: the wheel alone touches the soil. The defaults are Chrono SCM's
+    benchmark wheel (0.5 m radius, 0.4 m wide, 4900 N total load)."""
+    if tow_kv is not None and not slide_x:
+        raise ValueError("tow_kv needs slide_x=True: the tow servo drives the slide-x joint")
     xj = '<joint name="rig_x" type="slide" axis="1 0 0"/>' if slide_x else ""
+    damp = f' damping="{spin_damping}"' if spin_damping else ""
+    servo = (f'<velocity name="tow" joint="rig_x" kv="{tow_kv}" '
+             f'forcerange="{-tow_force_limit} {tow_force_limit}"/>' if tow_kv is not None else
+             f'<velocity name="spin_v" joint="spin" kv="{kv}" '
+             f'forcerange="{-force_limit} {force_limit}"/>')
     return f"""
 <mujoco model="wheel_rig">
   <option timestep="{timestep}" integrator="implicitfast"/>
@@ -597,14 +608,14 @@ def wheel_rig_xml(radius: float = 0.5, half_width: float = 0.2, carriage_mass: f
       <geom type="box" size=".05 .05 .05" mass="{carriage_mass}" contype="0" conaffinity="0"
             group="3"/>
       <body name="wheel">
-        <joint name="spin" type="hinge" axis="0 1 0"/>
+        <joint name="spin" type="hinge" axis="0 1 0"{damp}/>
         <geom name="wheel_geom" type="cylinder" zaxis="0 1 0" size="{radius} {half_width}"
               mass="{wheel_mass}"/>
       </body>
     </body>
   </worldbody>
   <actuator>
-    <velocity name="spin_v" joint="spin" kv="{kv}" forcerange="{-force_limit} {force_limit}"/>
+    {servo}
   </actuator>
 </mujoco>"""
 
