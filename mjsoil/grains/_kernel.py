@@ -37,6 +37,11 @@ from ..soil.laws import piecewise_linear, threshold_collision
 OK = -1
 #: kernel return value asking the caller to rebuild the neighbour list
 REBUILD = -2
+#: integer type of the neighbour list's grain indices: unsigned, so that the
+#: compiled loops index the grains' arrays without numba's wraparound of
+#: negative indices (a compare and a select per access), and half the bytes
+#: of int64 (measured: the one-law pair pass 0.76 of its int64 time)
+PAIR_DTYPE = np.uint32
 
 
 @njit
@@ -273,7 +278,7 @@ BLOCK_SCRATCH = 9 * BLOCK
 
 @njit(inline="always")
 def _one_law_block(buf, collision, reach, kcol, zn, mu, gt, d0, d1, d2, d3, d4, d5,
-                   f0, f1, f2, f3, f4, f5, s0, s1, s2, s3, s4, s5):
+                   f0, f1, f2, f3, f4, f5, s0, s1, s2, s3, s4, s5, many):
     """The forces of one block of :data:`BLOCK` pairs under one law, from the
     separations ``buf[0:3 B]`` [m] and relative velocities ``buf[3 B:6 B]``
     [m/s] (x, y, z rows) into ``buf[6 B:9 B]`` [N] (the force on the first
@@ -282,10 +287,12 @@ def _one_law_block(buf, collision, reach, kcol, zn, mu, gt, d0, d1, d2, d3, d4, 
     [N/m] the slope of the segment that starts there. Every branch of
     :func:`_pair_loop` is a select here (the profile's segment picked by
     comparisons with the breakpoints), so LLVM vectorises the loop; and the
-    divider, the bottleneck, does two operations a pair instead of five: the
-    unit vector is the separation times ``1/dist`` and the profile a slope
-    times a distance. Same law as :func:`_pair_loop` to round-off (a few
-    ulp). A pair out of reach gets exactly zero."""
+    divider does two operations a pair instead of five: the unit vector is
+    the separation times ``1/dist`` and the profile a slope times a
+    distance. Same law as :func:`_pair_loop` to round-off (a few ulp). A
+    pair out of reach gets exactly zero. Without ``many`` the breakpoints
+    from ``d3`` on must equal ``reach`` (no pair in reach is beyond them):
+    their selects are left out."""
     for k in range(BLOCK):
         nx = buf[k]
         ny = buf[BLOCK + k]
@@ -315,18 +322,19 @@ def _one_law_block(buf, collision, reach, kcol, zn, mu, gt, d0, d1, d2, d3, d4, 
             a_d = d2 if c else a_d
             a_f = f2 if c else a_f
             a_s = s2 if c else a_s
-            c = dist >= d3
-            a_d = d3 if c else a_d
-            a_f = f3 if c else a_f
-            a_s = s3 if c else a_s
-            c = dist >= d4
-            a_d = d4 if c else a_d
-            a_f = f4 if c else a_f
-            a_s = s4 if c else a_s
-            c = dist >= d5
-            a_d = d5 if c else a_d
-            a_f = f5 if c else a_f
-            a_s = s5 if c else a_s
+            if many:
+                c = dist >= d3
+                a_d = d3 if c else a_d
+                a_f = f3 if c else a_f
+                a_s = s3 if c else a_s
+                c = dist >= d4
+                a_d = d4 if c else a_d
+                a_f = f4 if c else a_f
+                a_s = s4 if c else a_s
+                c = dist >= d5
+                a_d = d5 if c else a_d
+                a_f = f5 if c else a_f
+                a_s = s5 if c else a_s
             f = a_f + a_s * (dist - a_d) - zn * ddot
         vx -= ddot * nx
         vy -= ddot * ny
@@ -361,8 +369,36 @@ def pair_forces_one_law(pos, vel, pairs, npairs, law, prof_d, prof_f, kcol, zn, 
     grain sums its forces in the same order as :func:`pair_forces`). The
     pairs must be grouped by their first grain in increasing order, second
     grain above the first (as :func:`cell_pairs` lists them). The
-    profile must have 7 breakpoints (:data:`mjsoil.grains.params.N_BREAKPOINTS`)."""
-    dim = pos.shape[1]
+    profile must have 7 breakpoints (:data:`mjsoil.grains.params.N_BREAKPOINTS`).
+
+    The dimension and whether the profile has more than three segments
+    before the threshold (the two-minimum one; the others repeat the
+    threshold from the fourth breakpoint on, where no pair in reach gets)
+    are constants of the compiled loop, one copy each: the tests on them
+    fold away, as do the selects of the segments no pair reaches (the same
+    bits as testing them)."""
+    many = prof_d[0, 3] < prof_d[0, 6]
+    if pos.shape[1] == 3:
+        if many:
+            _one_law_pass(pos, vel, pairs, npairs, law, prof_d, prof_f, kcol, zn, mu, gt, buf,
+                          force, 3, True)
+        else:
+            _one_law_pass(pos, vel, pairs, npairs, law, prof_d, prof_f, kcol, zn, mu, gt, buf,
+                          force, 3, False)
+    else:
+        if many:
+            _one_law_pass(pos, vel, pairs, npairs, law, prof_d, prof_f, kcol, zn, mu, gt, buf,
+                          force, 2, True)
+        else:
+            _one_law_pass(pos, vel, pairs, npairs, law, prof_d, prof_f, kcol, zn, mu, gt, buf,
+                          force, 2, False)
+
+
+@njit(forceinline=True)
+def _one_law_pass(pos, vel, pairs, npairs, law, prof_d, prof_f, kcol, zn, mu, gt, buf, force,
+                  dim, many):
+    """The body of :func:`pair_forces_one_law` for ``dim`` and ``many``
+    given as constants (inlined into it by LLVM, which folds them)."""
     z_ = dim - 1
     d0, d1, d2, d3 = prof_d[0, 0], prof_d[0, 1], prof_d[0, 2], prof_d[0, 3]
     d4, d5, reach = prof_d[0, 4], prof_d[0, 5], prof_d[0, 6]
@@ -386,29 +422,29 @@ def pair_forces_one_law(pos, vel, pairs, npairs, law, prof_d, prof_f, kcol, zn, 
     az = force[ci, z_]
     for s in range(0, npairs, BLOCK):
         nb = min(BLOCK, npairs - s)
-        for k in range(BLOCK):
-            if k < nb:
-                i = pairs[s + k, 0]
-                j = pairs[s + k, 1]
-                if i != gi:
-                    gi = i
-                    px = pos[i, 0]
-                    py = pos[i, 1] if dim == 3 else 0.0
-                    pz = pos[i, z_]
-                    ux = vel[i, 0]
-                    uy = vel[i, 1] if dim == 3 else 0.0
-                    uz = vel[i, z_]
-                buf[k] = pos[j, 0] - px
-                buf[BLOCK + k] = pos[j, 1] - py if dim == 3 else 0.0
-                buf[2 * BLOCK + k] = pos[j, z_] - pz
-                buf[3 * BLOCK + k] = vel[j, 0] - ux
-                buf[4 * BLOCK + k] = vel[j, 1] - uy if dim == 3 else 0.0
-                buf[5 * BLOCK + k] = vel[j, z_] - uz
-            else:                             # padding: a pair out of reach
-                for r in range(6):
-                    buf[r * BLOCK + k] = 0.0
+        for k in range(nb):
+            i = pairs[s + k, 0]
+            j = pairs[s + k, 1]
+            if i != gi:
+                gi = i
+                px = pos[i, 0]
+                py = pos[i, 1] if dim == 3 else 0.0
+                pz = pos[i, z_]
+                ux = vel[i, 0]
+                uy = vel[i, 1] if dim == 3 else 0.0
+                uz = vel[i, z_]
+            buf[k] = pos[j, 0] - px
+            buf[BLOCK + k] = pos[j, 1] - py if dim == 3 else 0.0
+            buf[2 * BLOCK + k] = pos[j, z_] - pz
+            buf[3 * BLOCK + k] = vel[j, 0] - ux
+            buf[4 * BLOCK + k] = vel[j, 1] - uy if dim == 3 else 0.0
+            buf[5 * BLOCK + k] = vel[j, z_] - uz
+        for k in range(nb, BLOCK):            # padding: a pair out of reach
+            for r in range(6):
+                buf[r * BLOCK + k] = 0.0
         _one_law_block(buf, collision, reach, kcol[0], zn[0], mu[0], gt[0],
-                       d0, d1, d2, d3, d4, d5, f0, f1, f2, f3, f4, f5, s0, s1, s2, s3, s4, s5)
+                       d0, d1, d2, d3, d4, d5, f0, f1, f2, f3, f4, f5, s0, s1, s2, s3, s4, s5,
+                       many)
         for k in range(nb):
             i = pairs[s + k, 0]
             j = pairs[s + k, 1]

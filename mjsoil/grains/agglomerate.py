@@ -115,7 +115,7 @@ class Agglomerate:
 
         self._nxt = np.zeros(n, np.int64)
         self._head = np.zeros(1, np.int64)
-        self._pairs = np.zeros((max(16, 8 * n), 2), np.int64)
+        self._pairs = np.zeros((max(16, 8 * n), 2), K.PAIR_DTYPE)
         self._npairs = 0
         #: tangential stretch of each listed pair [m], and of each grain against each wall
         self._hist = np.zeros((self._pairs.shape[0], dim))
@@ -232,7 +232,7 @@ class Agglomerate:
             n = K.cell_pairs(pos, cutoff, self.lo, self.hi, self._head, self._nxt, self._pairs)
             if n <= self._pairs.shape[0]:
                 break
-            self._pairs = np.zeros((2 * n, 2), np.int64)
+            self._pairs = np.zeros((2 * n, 2), K.PAIR_DTYPE)
         self._npairs = n
 
     def rebuild(self) -> None:
@@ -259,8 +259,8 @@ class Agglomerate:
 
     @property
     def pairs(self) -> np.ndarray:
-        """Pairs ``(i, j)``, ``i < j``, of the neighbour list (a copy)."""
-        return self._pairs[:self._npairs].copy()
+        """Pairs ``(i, j)``, ``i < j``, of the neighbour list (a copy, int64)."""
+        return self._pairs[:self._npairs].astype(np.int64)
 
     # -- time stepping -----------------------------------------------------
     def stable_dt(self, extra_stiffness: float = 0.0) -> float:
@@ -326,7 +326,7 @@ class Agglomerate:
         self._whist[:] = whist
         self._pairs, self._npairs, self._hist = pairs.copy(), len(pairs), hist.copy()
         if len(pairs) == 0:
-            self._pairs = np.zeros((16, 2), np.int64)
+            self._pairs = np.zeros((16, 2), K.PAIR_DTYPE)
             self._hist = np.zeros((16, self.dims))
         self.rebuild()
 
