@@ -194,14 +194,14 @@ def _stick(kt, gt, mu, f, h, vx, vy, vz, nx, ny, nz, hist, p, dim):
     return ox, oy, oz
 
 
-@njit(inline="always")
+@njit(forceinline=True)
 def _pair_loop(pos, vel, typ, pairs, npairs, ptab, law, prof_d, prof_f, kcol, zn,
-               mu, gt, kt, hist, h, force):
-    """The body of :func:`pair_forces`, inlined into :func:`advance`. Each
+               mu, gt, kt, hist, h, force, dim):
+    """The body of :func:`pair_forces` for the dimension ``dim`` given as a
+    constant (inlined by LLVM, which folds the tests on it). Each
     pair's vectors are held in three scalars (y = 0 in 2D, which adds exact
     zeros and leaves the 2D arithmetic as it was), so nothing goes through
     memory but the grains' arrays."""
-    dim = pos.shape[1]
     z_ = dim - 1
     last = prof_d.shape[1] - 1
     for p in range(npairs):
@@ -267,8 +267,12 @@ def pair_forces(pos, vel, typ, pairs, npairs, ptab, law, prof_d, prof_f, kcol, z
     ``hist`` (>= npairs, dim) [m]: the tangential stretch of each pair, advanced
     by a step of ``h`` [s] where ``kt > 0``. ``dv``, ``nv``, ``tv`` (3,) are
     unused (kept for the callers)."""
-    _pair_loop(pos, vel, typ, pairs, npairs, ptab, law, prof_d, prof_f, kcol, zn,
-               mu, gt, kt, hist, h, force)
+    if pos.shape[1] == 3:
+        _pair_loop(pos, vel, typ, pairs, npairs, ptab, law, prof_d, prof_f, kcol, zn,
+                   mu, gt, kt, hist, h, force, 3)
+    else:
+        _pair_loop(pos, vel, typ, pairs, npairs, ptab, law, prof_d, prof_f, kcol, zn,
+                   mu, gt, kt, hist, h, force, 2)
 
 
 #: pairs per block of :func:`pair_forces_one_law` (its scratch is ``BLOCK_SCRATCH`` floats)
@@ -560,6 +564,33 @@ def wall_forces(pos, vel, rad, typ, lo, hi, kw, zw, muw, gtw, ktw, whist, h, for
                             reaction[b] -= fb
 
 
+@njit(forceinline=True)
+def _update(h, pos, vel, inv_mass, gravity, f_ext, ref_pos, hs2, v2max, force, dim):
+    """The symplectic-Euler update of every grain from ``force`` (:func:`advance`),
+    ``force`` set to the next substep's ``f_ext`` and weight in the same pass;
+    ``dim`` a constant (inlined by LLVM, the loop over the axes unrolled).
+    Returns the first grain faster than ``sqrt(v2max)`` or non-finite, else
+    :data:`REBUILD` if a grain is more than ``sqrt(hs2)`` from ``ref_pos``,
+    else :data:`OK`."""
+    moved = False
+    for i in range(pos.shape[0]):
+        v2 = 0.0
+        m2 = 0.0
+        for a in range(dim):
+            vel[i, a] += h * force[i, a] * inv_mass[i]
+            pos[i, a] += h * vel[i, a]
+            v2 += vel[i, a] * vel[i, a]
+            dx = pos[i, a] - ref_pos[i, a]
+            m2 += dx * dx
+            force[i, a] = f_ext[i, a]     # the next substep's, in the same pass
+        force[i, dim - 1] -= gravity / inv_mass[i]
+        if not v2 <= v2max:           # also catches nan
+            return i
+        if m2 > hs2:
+            moved = True
+    return REBUILD if moved else OK
+
+
 @njit(**NO_REFCOUNT)
 def advance(h, nsub, pos, vel, rad, inv_mass, typ, gravity, f_ext, pairs, npairs,
             ptab, law, prof_d, prof_f, kcol, zn, mu, gt, kt, hist, lo, hi, kw, zw, muw, gtw,
@@ -598,25 +629,12 @@ def advance(h, nsub, pos, vel, rad, inv_mass, typ, gravity, f_ext, pairs, npairs
                         mu, gt, kt, hist, h, force, buf, buf, buf)
         wall_forces(pos, vel, rad, typ, lo, hi, kw, zw, muw, gtw, ktw, whist, h, force,
                     reaction, wall_idx, n_wall)
-        moved = False
-        for i in range(n):
-            v2 = 0.0
-            m2 = 0.0
-            for a in range(dim):
-                vel[i, a] += h * force[i, a] * inv_mass[i]
-                pos[i, a] += h * vel[i, a]
-                v2 += vel[i, a] * vel[i, a]
-                dx = pos[i, a] - ref_pos[i, a]
-                m2 += dx * dx
-                force[i, a] = f_ext[i, a]     # the next substep's, in the same pass
-            force[i, dim - 1] -= gravity / inv_mass[i]
-            if not v2 <= v2max:           # also catches nan
-                done[0] += s + 1
-                return i
-            if m2 > hs2:
-                moved = True
-        if moved:
+        if dim == 3:
+            r = _update(h, pos, vel, inv_mass, gravity, f_ext, ref_pos, hs2, v2max, force, 3)
+        else:
+            r = _update(h, pos, vel, inv_mass, gravity, f_ext, ref_pos, hs2, v2max, force, 2)
+        if r != OK:
             done[0] += s + 1
-            return REBUILD
+            return r
     done[0] += nsub
     return OK
