@@ -5,15 +5,16 @@ in 3D at over 30 000 grains (issue #13's target: at most 60 ns per
 grain-step on one core; LAMMPS' GRANULAR package, Hooke with history, 33 600
 grains, ran at 89 ns on this machine), in 2D, and of the cohesionless
 ``sand``: time per grain per substep of :meth:`Agglomerate.step`
-(neighbour-list rebuilds included), the pairs per grain, the time to copy the
-state arrays (positions and velocities) once — the memory floor, a step must
-at least read and write them — and their ratio, all measured in the same run,
-best of several. Times are the CPU time of this thread
+(neighbour-list rebuilds included), the pairs per grain (listed, in reach of
+the law, in compression), the time to copy the state arrays (positions and
+velocities) once — the memory floor, a step must at least read and write
+them — and their ratio, all measured in the same run: the best (and the
+median) of many short steps, timed in turn with the parts below. Times are the CPU time of this thread
 (``time.thread_time``), so that other processes on a shared machine do not
 count; on a busy machine they still slow it (caches), so compare figures of
 one run.
 
-For the 3D agglomerate the parts are timed alone in the same run: the pair
+For the 3D agglomerate the parts are timed alone, interleaved with the steps: the pair
 forces through the general kernel (:func:`~mjsoil.grains._kernel.pair_forces`)
 and through the vectorised one-law kernel that the step uses for it
 (:func:`~mjsoil.grains._kernel.pair_forces_one_law`, the same bits), the
@@ -52,7 +53,25 @@ def _best(f, reps):
     return best
 
 
+def _interleaved(fns, reps):
+    """Best and median CPU time [s] of each of ``fns`` (a dict), timed in
+    turn ``reps`` times, so that the load of a shared machine falls alike on
+    all of them (their ratios are then of the same moments)."""
+    t = {k: [] for k in fns}
+    for _ in range(reps):
+        for k, f in fns.items():
+            t0 = time.thread_time()
+            f()
+            t[k].append(time.thread_time() - t0)
+    return {k: (min(v), float(np.median(v))) for k, v in t.items()}
+
+
 def bench(preset, dims, width, depth, reps, dt, parts=False):
+    """Time per grain-step of a settled bed: ``reps`` steps of ``dt`` [s]
+    (each ``sub`` substeps, rebuilds of the neighbour list included), best
+    and median; with ``parts``, the pair forces (general and one-law
+    kernels), the walls and one rebuild timed alone, interleaved with the
+    steps."""
     kinds, fr = get(preset)
     ext = (0.0, width) if dims == 2 else (0.0, width, 0.0, width)
     ag = Agglomerate.bed(kinds, fractions=fr, dims=dims, extent=ext, depth=depth, seed=0)
@@ -66,9 +85,22 @@ def bench(preset, dims, width, depth, reps, dt, parts=False):
         rebuilds[0] += 1
         rebuild()
     ag.rebuild = counted
-    t_step = _best(lambda: ag.step(dt), reps) / sub
+    fns = {"step": lambda: ag.step(dt)}
+    if parts:
+        f, s3 = np.zeros_like(ag.pos), np.zeros(3)
+        hist = np.zeros_like(ag._hist)
+        a = (ag.pos, ag.vel)
+        fns["general"] = lambda: K.pair_forces(*a, ag.typ, ag._pairs, ag._npairs, ag.ptab,
+                                               ag.law, ag.prof_d, ag.prof_f, ag.kcol, ag.zn,
+                                               ag.mu, ag.gt, ag.kt, hist, 1e-5, f, s3, s3, s3)
+        fns["one-law"] = lambda: K.pair_forces_one_law(*a, ag._pairs, ag._npairs, ag.law,
+                                                       ag.prof_d, ag.prof_f, ag.kcol, ag.zn,
+                                                       ag.mu, ag.gt, ag._buf, f)
+        fns["walls"] = lambda: K.wall_forces(*a, ag.rad, ag.typ, ag.lo, ag.hi, ag.kw, ag.zw,
+                                             ag.muw, ag.gtw, ag.ktw, ag._whist, 1e-5, f,
+                                             np.zeros(dims), ag._wall_idx, ag._n_wall)
+    t = _interleaved(fns, reps)
     steps = (reps + 1) * sub
-    ag.step(dt)
     del ag.rebuild
     pos, vel = ag.pos, ag.vel
     p2, v2 = pos.copy(), vel.copy()
@@ -76,36 +108,30 @@ def bench(preset, dims, width, depth, reps, dt, parts=False):
     def copy():
         np.copyto(p2, pos)
         np.copyto(v2, vel)
-    t_copy = _best(copy, 50)
-    ns = t_step / ag.n * 1e9
-    ns_copy = t_copy / ag.n * 1e9
-    print(f"{preset:15s} {dims}D {ag.n:6d} grains  {ag._npairs / ag.n:4.2f} pairs/grain  "
-          f"h = {ag.dt_stable * 0.9:.3g} s  step {ns:7.1f} ns/grain  copy {ns_copy:6.2f} ns/grain  "
-          f"ratio {ns / ns_copy:6.0f}  ({rebuilds[0]} rebuilds in {steps} steps)")
+    t["copy"] = (_best(copy, 50), 0.0)
+    if parts:
+        t["rebuild"] = (_best(ag.rebuild, 5), 0.0)
+    g = 1e9 / ag.n
+    ns, med = t["step"][0] / sub * g, t["step"][1] / sub * g
+    ns_copy = t["copy"][0] * g
+    p = ag._pairs[:ag._npairs]
+    d = np.linalg.norm(ag.pos[p[:, 1]] - ag.pos[p[:, 0]], axis=1)
+    q = ag.ptab[ag.typ[p[:, 0]], ag.typ[p[:, 1]]]
+    live = d < ag.prof_d[q, -1]
+    touch = d < ag.rad[p[:, 0]] + ag.rad[p[:, 1]]
+    print(f"{preset:15s} {dims}D {ag.n:6d} grains  pairs/grain {len(p) / ag.n:4.2f} listed, "
+          f"{live.sum() / ag.n:4.2f} in reach, {touch.sum() / ag.n:4.2f} compressed  "
+          f"h = {ag.dt_stable * 0.9:.3g} s  step {ns:6.1f} ns/grain (median {med:6.1f})  "
+          f"copy {ns_copy:5.2f} ns/grain  ratio {ns / ns_copy:4.0f}  "
+          f"({rebuilds[0]} rebuilds in {steps} steps)")
     if not parts:
         return ns
-    f, s3, n = np.zeros_like(ag.pos), np.zeros(3), 10
-    hist = np.zeros_like(ag._hist)
-    a = (ag.pos, ag.vel)
-    t_gen = _best(lambda: [K.pair_forces(*a, ag.typ, ag._pairs, ag._npairs, ag.ptab, ag.law,
-                                         ag.prof_d, ag.prof_f, ag.kcol, ag.zn, ag.mu, ag.gt,
-                                         ag.kt, hist, 1e-5, f, s3, s3, s3)
-                           for _ in range(n)], reps) / n
-    t_one = _best(lambda: [K.pair_forces_one_law(*a, ag._pairs, ag._npairs, ag.law, ag.prof_d,
-                                                 ag.prof_f, ag.kcol, ag.zn, ag.mu, ag.gt,
-                                                 ag._buf, f) for _ in range(n)], reps) / n
-    t_wall = _best(lambda: [K.wall_forces(*a, ag.rad, ag.typ, ag.lo, ag.hi, ag.kw, ag.zw,
-                                          ag.muw, ag.gtw, ag.ktw, ag._whist, 1e-5, f,
-                                          np.zeros(dims), ag._wall_idx, ag._n_wall)
-                            for _ in range(n)],
-                   reps) / n
-    t_reb = _best(ag.rebuild, reps)
-    g = 1e9 / ag.n
-    print(f"  parts alone: pair forces {t_gen * g:6.1f} ns/grain (general kernel), "
-          f"{t_one * g:6.1f} (one-law kernel, used by the step); walls {t_wall * g:5.1f} "
-          f"({ag._n_wall} grains near one); "
-          f"integration and the rest {ns - (t_one + t_wall) * g:5.1f}; "
-          f"one rebuild {t_reb * g:5.0f} ns/grain")
+    one, wall = t["one-law"][0] * g, t["walls"][0] * g
+    print(f"  parts alone (best of {reps}, interleaved with the steps): pair forces "
+          f"{t['general'][0] * g:6.1f} ns/grain (general kernel), {one:6.1f} (one-law kernel, "
+          f"used by the step); walls {wall:5.1f} ({ag._n_wall} grains near one); "
+          f"update and the rest {ns - one - wall:5.1f}; one rebuild {t['rebuild'][0] * g:5.0f} "
+          f"ns/grain")
     return ns
 
 
@@ -154,16 +180,16 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
-    reps = 3 if a.quick else 5
+    reps = 12 if a.quick else 30
     print("serial numba, one core; step = one symplectic-Euler substep incl. rebuilds; "
-          "CPU time of this thread, best of several")
-    ns = bench("agglomerate_2b", 3, 0.24, 0.03, reps, 2e-3, parts=True)
+          "CPU time of this thread, best of many interleaved samples")
+    ns = bench("agglomerate_2b", 3, 0.24, 0.03, reps, 5e-4, parts=True)
     print(f"  target (issue #13): <= 60 ns/grain-step at >= 30 000 grains in 3D "
           f"(LAMMPS GRANULAR: 89 ns on this machine): {'met' if ns <= 60 else 'not met'}")
-    bench("sand", 3, 0.12 if a.quick else 0.24, 0.03, reps, 2e-3)
-    bench("agglomerate_2b", 2, 0.3, 0.05, reps, 5e-3)
-    bench("sand", 2, 0.3, 0.05, reps, 5e-3)
-    bench_coupled(0.07 if a.quick else 0.12, reps)
+    bench("sand", 3, 0.12 if a.quick else 0.24, 0.03, reps, 5e-4)
+    bench("agglomerate_2b", 2, 0.3, 0.05, reps, 2e-3)
+    bench("sand", 2, 0.3, 0.05, reps, 2e-3)
+    bench_coupled(0.07 if a.quick else 0.12, 3 if a.quick else 5)
 
 
 if __name__ == "__main__":

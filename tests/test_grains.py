@@ -189,13 +189,40 @@ def test_one_law_kernel_equals_general_kernel(preset, dims):
 
 
 @pytest.mark.parametrize("dims", [2, 3])
-def test_cell_list_equals_brute_force(dims):
+@pytest.mark.parametrize("preset", ["agglomerate_2b", "agglomerate_3"])
+def test_one_law_step_equals_general_step(preset, dims):
+    """A whole step through the one-law pass (specialised per dimension and
+    profile length) and through the general one (taken when the profile has
+    one breakpoint more, the threshold repeated: the same law) agree to
+    round-off over 20 ms of a pour: pair forces, walls, update and rebuilds
+    (the grains fall about 2 mm; measured differences 1e-17 m, 3e-14 m/s)."""
+    kinds, fr = get(preset)
+    ext = (0.0, 0.05) if dims == 2 else (0.0, 0.03, 0.0, 0.03)
+    ags = [Agglomerate.bed(kinds, fractions=fr, dims=dims, extent=ext, depth=0.02, seed=1,
+                           lattice="cubic", spacing=1.15, jitter=0.45) for _ in range(2)]
+    general = ags[1]
+    general.prof_d = np.concatenate([general.prof_d, general.prof_d[:, -1:]], axis=1)
+    general.prof_f = np.concatenate([general.prof_f, general.prof_f[:, -1:]], axis=1)
+    start = ags[0].pos.copy()
+    for _ in range(20):
+        for ag in ags:
+            ag.step(1e-3)
+    assert np.abs(ags[0].pos - start).max() > 1e-3          # the bed moved
+    np.testing.assert_allclose(ags[0].pos, general.pos, rtol=0.0, atol=1e-14)
+    np.testing.assert_allclose(ags[0].vel, general.vel, rtol=0.0, atol=1e-11)
+    np.testing.assert_allclose(ags[0].wall_force, general.wall_force, rtol=1e-10)
+
+
+@pytest.mark.parametrize("dtype", [np.int64, K.PAIR_DTYPE])
+@pytest.mark.parametrize("dims", [2, 3])
+def test_cell_list_equals_brute_force(dims, dtype):
+    """Also in the agglomerate's own index type (unsigned 32-bit)."""
     n = 400
     pos = RNG.uniform(-0.01, 0.11, (n, dims))     # some grains outside the box
     lo, hi = np.zeros(dims), np.full(dims, 0.1)
     cutoff = 0.013
     head = np.zeros(10 ** dims, np.int64)
-    pairs = np.zeros((8 * n, 2), np.int64)
+    pairs = np.zeros((8 * n, 2), dtype)
     cnt = K.cell_pairs(pos, cutoff, lo, hi, head, np.zeros(n, np.int64), pairs)
     assert cnt <= len(pairs)
     i, j = np.triu_indices(n, 1)
@@ -204,7 +231,7 @@ def test_cell_list_equals_brute_force(dims):
     got = set(map(tuple, pairs[:cnt].tolist()))
     assert got == ref and cnt == len(ref) > 0
     # too small a buffer: the count says how many are needed, nothing is lost
-    small = np.zeros((3, 2), np.int64)
+    small = np.zeros((3, 2), dtype)
     assert K.cell_pairs(pos, cutoff, lo, hi, head, np.zeros(n, np.int64), small) == cnt
 
 
