@@ -490,7 +490,19 @@ def wall_forces(pos, vel, rad, typ, lo, hi, kw, zw, muw, gtw, ktw, whist, h, for
     increasing order) are visited: the others must touch no wall (and have
     no stretch against one); :meth:`Agglomerate.rebuild` lists the grains
     near a wall, the only ones that can touch one before the next rebuild."""
-    dim = pos.shape[1]
+    if pos.shape[1] == 3:
+        _wall_loop(pos, vel, rad, typ, lo, hi, kw, zw, muw, gtw, ktw, whist, h, force,
+                   reaction, idx, nidx, 3)
+    else:
+        _wall_loop(pos, vel, rad, typ, lo, hi, kw, zw, muw, gtw, ktw, whist, h, force,
+                   reaction, idx, nidx, 2)
+
+
+@njit(forceinline=True)
+def _wall_loop(pos, vel, rad, typ, lo, hi, kw, zw, muw, gtw, ktw, whist, h, force,
+               reaction, idx, nidx, dim):
+    """The body of :func:`wall_forces` for the dimension ``dim`` given as a
+    constant (inlined by LLVM, which unrolls the loops over the axes)."""
     for m in range(nidx):
         i = idx[m]
         t = typ[i]

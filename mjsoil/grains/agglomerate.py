@@ -121,7 +121,7 @@ class Agglomerate:
         self._hist = np.zeros((self._pairs.shape[0], dim))
         self._whist = np.zeros((n, 2 * dim, dim))
         #: the grains near a wall at the last rebuild (the walls' loop visits only them)
-        self._wall_idx = np.arange(n, dtype=np.int64)
+        self._wall_idx = np.arange(n, dtype=K.PAIR_DTYPE)
         self._n_wall = n
         self._check_overlap(pos)
         self.pos = pos.copy()
