@@ -40,7 +40,8 @@ REBUILD = -2
 #: integer type of the neighbour list's grain indices: unsigned, so that the
 #: compiled loops index the grains' arrays without numba's wraparound of
 #: negative indices (a compare and a select per access), and half the bytes
-#: of int64 (measured: the one-law pair pass 0.76 of its int64 time)
+#: of int64 (measured, same-run A/B: the one-law pair pass 0.87 of its time
+#: with int64 indices)
 PAIR_DTYPE = np.uint32
 
 
@@ -380,7 +381,9 @@ def pair_forces_one_law(pos, vel, pairs, npairs, law, prof_d, prof_f, kcol, zn, 
     threshold from the fourth breakpoint on, where no pair in reach gets)
     are constants of the compiled loop, one copy each: the tests on them
     fold away, as do the selects of the segments no pair reaches (the same
-    bits as testing them)."""
+    bits as testing them, but for a pair in reach whose distance rounds to
+    the threshold itself: it then takes the last segment's end, zero to
+    round-off, instead of the zero-length segment's exact zero)."""
     many = prof_d[0, 3] < prof_d[0, 6]
     if pos.shape[1] == 3:
         if many:
