@@ -362,3 +362,40 @@ def test_user_wrench_reads_back_when_a_step_fails(tmp_path, monkeypatch):
     with pytest.raises(SoilDivergenceError, match="MuJoCo state diverged"):
         soil.step(10)
     assert np.array_equal(d.xfrc_applied, user)
+
+
+@pytest.mark.parametrize("geom, centre, area", [
+    # a box 0.1 m x 0.06 m, its edges on node lines (11 x 7 nodes on or
+    # inside it) or midway between them (10 x 6)
+    ('<geom type="box" size="0.05 0.03 0.02"/>', (0.0, 0.0), 0.1 * 0.06),
+    ('<geom type="box" size="0.05 0.03 0.02"/>', (0.005, 0.005), 0.1 * 0.06),
+    # a wheel (axis along y) 0.1 m wide, its flat sides on node lines
+    ('<geom type="cylinder" size="0.25 0.05" euler="90 0 0"/>', (0.0, 0.0), None),
+])
+def test_a_body_pressed_in_stands_on_its_footprint(geom, centre, area):
+    """Pressed into the soil (box 1 mm, wheel 5 mm), a body stands on its
+    footprint's true number of nodes, all pressed by its bottom or tread:
+    of the nodes on its straight edges' node lines it keeps those of the
+    faces looking to -x and -y and leaves the others (the half-open rule),
+    instead of losing every such line to the side faces' sideways normals
+    (9 of 10 lines). Nodes in contact / (b L / A_cell), exact; the wheel's
+    10 lines of tread across every column it touches."""
+    zc = 0.25 - 0.005 if "cylinder" in geom else 0.02 - 0.001
+    xml = f"""<mujoco><option timestep="0.002"/><worldbody>
+      <body pos="{centre[0]} {centre[1]} {zc}"><joint type="slide" axis="0 0 1"/>
+        {geom}<inertial pos="0 0 0" mass="10" diaginertia="1 1 1"/></body>
+      </worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    soil = attach(m, d, preset="dry_sand", cell=0.01, extent=(-0.3, 0.3, -0.2, 0.2))
+    soil.step()
+    k = soil.carpet.contact["k"] / (soil.kn * soil.carpet.model.cell_area)
+    assert set(np.unique(k)) == {0.0, 1.0}
+    assert np.all(soil.carpet.contact["n"][2][k > 0] < -0.9)    # pressed down, none sideways
+    if area is not None:
+        assert k.sum() == pytest.approx(area / soil.carpet.model.cell_area, rel=1e-12)
+    else:
+        cols = k.sum(axis=0)                     # across the tread, per column along x
+        cols = cols[cols > 0]
+        assert len(cols) >= 7
+        assert np.all(cols == 10.0)

@@ -135,6 +135,7 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
     touched at the last substep and so far at this one; the trial force is
     divided by ``D = max(1, gmob N)`` (derivation in the loop)."""
     ng = gtype.shape[0]
+    on_tol = ON_FACE * math.sqrt(area)     # [m] a node this near a face plane is on it
     # the masses each body touches: last substep's count (or, at a first
     # touch, its footprint's cells: the most it can touch), this one's from 0
     for g in range(ng):
@@ -172,10 +173,15 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 lx = m0 * dx + m3 * dy + m6 * dz
                 ly = m1 * dx + m4 * dy + m7 * dz
                 lz = m2 * dx + m5 * dy + m8 * dz
+                if t == G.BOX or t == G.CYLINDER:
+                    lx, ly, lz = _snap(t, s0, s1, s2, lx, ly, lz, on_tol)
                 if _surely_outside(t, s0, s1, s2, lx, ly, lz):
                     continue                  # d > 0: no contact
                 # signed distance in the geom's frame, normal back to the world
                 d, l0, l1, l2 = G.sdf_local(t, s0, s1, s2, lx, ly, lz)
+                if d <= 0.0 and (t == G.BOX or t == G.CYLINDER):
+                    d, l0, l1, l2 = _pressed_face(t, s0, s1, s2, lx, ly, lz, d, l0, l1, l2,
+                                                  m0, m1, m2, m3, m4, m5, m6, m7, m8, on_tol)
                 if d < dbest[j, i]:
                     dbest[j, i] = d
                     ck[j, i] = g               # winner so far (decoded below)
@@ -288,6 +294,111 @@ def _surely_outside(t, s0, s1, s2, px, py, pz):
         vz = pz - min(max(pz, -s1), s1)
         return px * px + py * py + vz * vz > s0 * s0 * _OUT
     return False
+
+
+#: a node within this fraction of a cell of a box's or cylinder's face plane
+#: lies on it (see _pressed_face; node positions are exact to ~1e-16 m, and
+#: nothing pushes an edge node along the edge's normal before it is touched)
+ON_FACE = 1e-6
+
+
+@njit(inline="always")
+def _snap(t, s0, s1, s2, px, py, pz, tol):
+    """A local point within ``tol`` [m] outside a box's or cylinder's face
+    plane moved onto it (by at most ``tol``): a node on the plane is on it
+    whichever way its coordinates round (see :func:`_pressed_face`)."""
+    if t == G.BOX:
+        if s0 < abs(px) <= s0 + tol:
+            px = s0 if px > 0.0 else -s0
+        if s1 < abs(py) <= s1 + tol:
+            py = s1 if py > 0.0 else -s1
+        if s2 < abs(pz) <= s2 + tol:
+            pz = s2 if pz > 0.0 else -s2
+        return px, py, pz
+    if s1 < abs(pz) <= s1 + tol:
+        pz = s1 if pz > 0.0 else -s1
+    r2 = px * px + py * py
+    if s0 * s0 < r2 <= (s0 + tol) * (s0 + tol):
+        f = s0 / math.sqrt(r2)
+        px *= f; py *= f
+    return px, py, pz
+
+
+@njit(inline="always")
+def _owns(nx, ny):
+    """Whether a node on a face plane of outward world normal (nx, ny, .)
+    belongs to the body: the half-open rule, the face looking to -x (or,
+    square to x, to -y) takes its plane's nodes, the opposite one leaves
+    them (see :func:`_pressed_face`)."""
+    return nx < 0.0 or (nx == 0.0 and ny < 0.0)
+
+
+@njit(inline="always")
+def _pressed_face(t, s0, s1, s2, px, py, pz, d, l0, l1, l2, m0, m1, m2, m3, m4, m5, m6, m7,
+                  m8, tol):
+    """The face that carries a soil node inside (or on) a box or cylinder:
+    its depth [m] and local outward normal, ``(d, l0, l1, l2)``, from the
+    nearest face's (:func:`geometry.sdf_local`, ``d <= 0``); ``m0..m8`` the
+    geom's rotation (world = R local, row-major), ``tol`` [m] the distance
+    within which a node is on a face's plane.
+
+    A node stands for its cell's column of soil, and the body presses the
+    soil down through its lowest face (the one whose outward normal points
+    most downward: a box's bottom, a wheel's tread), which is also the
+    nearest face everywhere but within the contact's penetration
+    (sub-millimetre) of the others. A node *on* another face's plane (a
+    straight edge along a node line, common at round coordinates) is that
+    face's by a tie of the distance field, and was pushed sideways out of the
+    body with no load: the footprint lost the line (a 0.1 m strip at 1 cm
+    cells stood on 9 of its 10). Taken by the pressing face instead, the
+    line's whole columns go down with the body (a rigid indenter moves a
+    column, whatever its contact's area) and the footprint gains it (11 of
+    10). The grid's midpoint rule is exact in the mean only with half-open
+    intervals: of a face plane's nodes, the body keeps those of its faces
+    that look to -x (or, square to x, to -y) and leaves those of the
+    opposite faces, as a rasteriser's edge rule does. A strip or wheel on
+    node lines then stands on its true number of lines, as if its edges lay
+    midway (its footprint is the midway one moved by half a cell)."""
+    if t == G.BOX:
+        ax = s0 - abs(px); ay = s1 - abs(py); az = s2 - abs(pz)
+        sx = 1.0 if px >= 0.0 else -1.0
+        sy = 1.0 if py >= 0.0 else -1.0
+        sz = 1.0 if pz >= 0.0 else -1.0
+        # the world z of each face's outward normal (the face on the node's side)
+        zx = sx * m6; zy = sy * m7; zz = sz * m8
+        if zz <= zx and zz <= zy:
+            ap, q0, q1, q2 = az, 0.0, 0.0, sz
+            a1, a2 = ax, ay
+            o1 = _owns(sx * m0, sx * m3); o2 = _owns(sy * m1, sy * m4)
+        elif zy <= zx:
+            ap, q0, q1, q2 = ay, 0.0, sy, 0.0
+            a1, a2 = ax, az
+            o1 = _owns(sx * m0, sx * m3); o2 = _owns(sz * m2, sz * m5)
+        else:
+            ap, q0, q1, q2 = ax, sx, 0.0, 0.0
+            a1, a2 = ay, az
+            o1 = _owns(sy * m1, sy * m4); o2 = _owns(sz * m2, sz * m5)
+        if -d >= ap or ap <= tol:
+            return d, l0, l1, l2              # the nearest face presses (or none does)
+        if a1 < ap and not (a1 <= tol and o1):
+            return d, l0, l1, l2              # a nearer face the node is not on, or left
+        if a2 < ap and not (a2 <= tol and o2):
+            return d, l0, l1, l2
+        return -ap, q0, q1, q2
+    # cylinder: the cap on the node's side and the side surface
+    rho = math.sqrt(px * px + py * py)
+    ux, uy = (px / rho, py / rho) if rho > 0.0 else (1.0, 0.0)
+    sz = 1.0 if pz >= 0.0 else -1.0
+    ac = s1 - abs(pz); ar = s0 - rho
+    if sz * m8 <= ux * m6 + uy * m7:
+        ap, q0, q1, q2, ao = ac, 0.0, 0.0, sz, ar
+        oo = _owns(ux * m0 + uy * m1, ux * m3 + uy * m4)
+    else:
+        ap, q0, q1, q2, ao = ar, ux, uy, 0.0, ac
+        oo = _owns(sz * m2, sz * m5)
+    if -d >= ap or ap <= tol or ao > tol or not oo:
+        return d, l0, l1, l2
+    return -ap, q0, q1, q2
 
 
 @njit(forceinline=True, **_PIPELINE)

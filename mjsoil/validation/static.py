@@ -99,19 +99,17 @@ substratum, the rig in equilibrium.
 
 Straight edges are placed midway between node lines (the midpoint rule then
 gives the footprint its true area; discs off-centre). A straight edge *on* a
-node line loses that line: its nodes sit on the body's side face, whose contact
-normal is sideways, so they carry nothing (measured, dry sand: a 0.1 m strip
-sinks +11 % instead of +1 %, the 0.5 m wheel +9 % instead of +2 %; mud's 2D
-strip +36 % instead of 0 %). That is the contact law's (the normal at a box's
-or cylinder's edge), not the soil's; the groups "edges on node lines" measure
-it (a 0.1 m 2D strip at 1 cm cells, the 0.5 m x 0.2 m wheel at 2 cm cells,
-placed at the origin of a grid whose nodes lie on multiples of the cell).
+node line would put that line's nodes on the body's side face, whose contact
+normal is sideways; the contact gives them to the pressing face (bottom,
+tread) by a half-open rule (the faces looking to -x, -y keep their plane's
+nodes, the opposite ones leave them: `coupler._pressed_face`), so the
+footprint keeps its true number of lines (before, one line was lost: a 0.1 m
+2D strip sank +10 % on dry sand, +36 % on mud, the 0.5 m wheel +8 %). The
+groups "edges on node lines" check it (a 0.1 m 2D strip at 1 cm cells, the
+0.5 m x 0.2 m wheel at 2 cm cells, placed at the origin of a grid whose nodes
+lie on multiples of the cell).
 
-Known failures (not of this suite's making): the 3D strip carries only pi/4 of
-Bekker's k_c/b (the 3D edge links' yield is scaled by pi/4 for every link:
-right for a disc's staircase edge, weak for a grid-aligned one; the 2D strip
-is exact), which shows where k_c/b matters (clay, LETE sand, mud, whose n = 0.2
-turns 4 % of pressure into 20 % of sinkage); the soil at the border of the
+Known failures (not of this suite's making): the soil at the border of the
 adaptive active domain keeps moving at 4-17 mm/s under a settled wheel on the
 stiffer presets (zero with a fixed margin of 8 cells: the border flickers);
 mud's wheels sink 12-44 % less than the arc integral (clay's small ones up
@@ -134,10 +132,10 @@ def _presets_checked():
 def _offset(b, cell):
     """Centre [m] that puts both edges of a width ``b`` [m] midway between
     node lines (nodes on multiples of ``cell`` [m]): the grid's midpoint rule
-    then gives the footprint its true width. A straight edge exactly on a
-    node line loses that line: its nodes lie on the body's side face, whose
-    contact normal is sideways, and carry no load (a 0.1 m strip at 1 cm
-    cells then stands on 9 of its 10 node lines)."""
+    then gives the footprint its true width. (A straight edge exactly on a
+    node line keeps or leaves that line by the contact's half-open rule,
+    ``coupler._pressed_face``: the true width too; the groups "edges on node
+    lines" check it.)"""
     return cell * ((0.5 - 0.5 * b / cell) % 1.0)
 
 
