@@ -10,11 +10,8 @@ Cordis-Anima, with the anchor viscosities integrated implicitly):
 
 1. neighbour links of a row (x-links, and y-links to the next row):
    vertical elasto-plastic "edge shear" whose threshold hardens with the
-   compaction of its two ends (Bekker's ``k_c/b`` term) and which yields on
-   the length of the shear vector it forms with the links across it
-   (:func:`_edge`: the same yield per unit length of edge in every
-   direction), plus an in-plane elasto-plastic cohesion link; forces are
-   exactly opposite on the pair;
+   compaction of its two ends (Bekker's ``k_c/b`` term), plus an in-plane
+   elasto-plastic cohesion link; forces are exactly opposite on the pair;
 2. each node's link to its parent (the fixed anchor for layer 0, the node
    below otherwise): compression along the terrain normal with hardening and
    the substratum as the end of compaction; shear in the tangent plane,
@@ -128,66 +125,31 @@ def _clip(f, cap):
 
 
 @njit(fastmath=_FASTMATH, forceinline=True)
-def _edge(fe0, ex, eo, g, fcap):
-    """Vertical edge shear of a link of elastic offset ``ex`` [m] (force
-    ``fe0 = g ex``) where ``eo`` [m] is half the sum of the elastic offsets
-    of the links across it at its two ends: the shear across the edge is a
-    vector, (ex, eo) per cell, and it yields on its length,
-    ``g |(ex, eo)| = fcap`` (then the link carries ``fcap ex / |(ex, eo)|``,
-    its component). A straight edge along the grid is crossed by links of
-    one direction only (``eo = 0``): each carries the full yield. A 45 deg
-    edge is a staircase crossed by links of both directions, twice as many
-    per unit length, and each crossing link has two crossing links across
-    it at its ends (``eo = ex``): each carries 1/sqrt(2) of the yield. So the
-    edge's yield per unit length is about the same whatever its direction,
-    for a disc's staircase edge as for a strip's straight one (measured,
-    tests/test_carpet.py, 2 cm cells: the 3D strip within 0.22 % of the 2D
-    one, 3.4 % below it with the former uniform pi/4 scaling, which was 21 %
-    weak for straight edges; discs of 5 and 10 cm radius on LETE sand and
-    clay 0.9-1.7 % nearer Bekker than with it). The links across are taken
-    as they were at the step's start on both sides (no sweep direction: a
-    sphere pressed on a node stays on it). Returns the force and whether it
-    yields."""
-    s2 = fe0 * fe0 + (g * eo) * (g * eo)
-    yv = not (s2 <= fcap * fcap)
-    den = math.sqrt(ex * ex + eo * eo)
-    fv = fcap * (ex / den) if yv else fe0
-    y0 = not (abs(fe0) <= fcap)
-    alone = eo == 0.0
-    return (_clip(fe0, fcap) if alone else fv), (y0 if alone else yv)
-
-
-@njit(fastmath=_FASTMATH, forceinline=True)
-def _link(dz, p, ha, hb, dvz, dd, q, k, eo):
+def _link(dz, p, ha, hb, dvz, dd, q, k):
     """A neighbour link between two nodes, from their differences (second
     minus first) of ``uz`` (``dz``), ``vz`` and in-plane displacement, its
-    plastic offsets ``p`` and ``q``, its ends' hardening ``ha``, ``hb``,
-    and the mean elastic offset ``eo`` of the links across it at its ends
-    (:func:`_edge`): the vertical edge shear, capped by the harder end (plus
-    damping), and the in-plane cohesion force on the second node (their
-    opposite on the first), and how many of the two yield (0-2)."""
+    plastic offsets ``p`` and ``q``, and its ends' hardening ``ha``, ``hb``:
+    the vertical edge shear, capped by the harder end (plus damping), and
+    the in-plane cohesion force on the second node (their opposite on the
+    first), and how many of the two yield (0-2)."""
     g, capg, kp, hcap, cd = k
-    ex = dz - p
-    fe0 = g * ex
+    fe0 = g * (dz - p)
     fcap = capg * (ha if ha > hb else hb)
-    fe, ye = _edge(fe0, ex, eo, g, fcap)
     fp0 = kp * (dd - q)
-    nyield = ye + (not (abs(fp0) <= hcap))
-    return fe + cd * dvz, _clip(fp0, hcap), nyield
+    nyield = (not (abs(fe0) <= fcap)) + (not (abs(fp0) <= hcap))
+    return _clip(fe0, fcap) + cd * dvz, _clip(fp0, hcap), nyield
 
 
 @njit(fastmath=_FASTMATH, forceinline=True)
-def _link_offsets(dz, p, ha, hb, dd, q, k, inv_g, inv_kp, eo):
+def _link_offsets(dz, p, ha, hb, dd, q, k, inv_g, inv_kp):
     """The link's plastic offsets after the step: they follow the yielding
     parts (and a part of zero stiffness, which keeps none)."""
     g, capg, kp, hcap, cd = k
-    ex = dz - p
-    fe0 = g * ex
+    fe0 = g * (dz - p)
     fcap = capg * (ha if ha > hb else hb)
-    fe, ye = _edge(fe0, ex, eo, g, fcap)
     fp0 = kp * (dd - q)
-    if inv_g == 0.0 or ye:
-        p = dz - fe * inv_g
+    if inv_g == 0.0 or not (abs(fe0) <= fcap):
+        p = dz - _clip(fe0, fcap) * inv_g
     if inv_kp == 0.0 or not (abs(fp0) <= hcap):
         q = dd - _clip(fp0, hcap) * inv_kp
     return p, q
@@ -366,7 +328,7 @@ def carpet_region(h, cs, j0, j1, i0, i1, diag):
     surface's velocity along ``cn`` [m/s]. ``fc (ny, nx)`` receives the
     repulsive force [N] applied along ``cn`` (its opposite acts on the body).
     Work buffers (their contents on entry do not matter; they may be
-    larger): ``bufc (5, nl, nx)``, ``bufn (6, nl, nx)``, ``lf (5, nx+1)``.
+    larger): ``bufc, bufn (5, nl, nx)``, ``lf (2, nx+1)``.
     ``diag (3,)`` is added the total force [N] the fixed world (anchors,
     substratum, environment viscosity) exerted on the soil during the step,
     so that momentum can be balanced exactly.
@@ -438,28 +400,17 @@ def carpet_region(h, cs, j0, j1, i0, i1, diag):
         # bufc: forces on the row (planes 0-2), anchor damping factors (3, 4).
         # bufn: the y-links' reactions on the row, then on the next (1, 2); a
         # layer's parent-link reaction on the layer below (0, 3, 4), then the
-        # speeds (0); the y-links' elastic edge offsets at the step's start (5). lf: x-link forces, lf[:2, i+1] on link (i, i+1); their
-        # elastic edge offsets, of this row (2) and the next (3); the mean
-        # offset of the y-links at their ends (4)
-        for a in range(5):
-            for i in range(ui0, ui1 + _U1):
-                lf[a, i] = 0.0        # no link past the edges (nor any without x-links)
-        for a in (1, 2, 5):
+        # speeds (0). lf: x-link forces, lf[:, i+1] on link (i, i+1)
+        for i in range(ui0, ui1 + _U1):
+            lf[0, i] = 0.0            # no link past the edges (nor any without x-links)
+        for i in range(ui0, ui1 + _U1):
+            lf[1, i] = 0.0
+        for a in range(1, 3):
             for l in range(nl):
                 for i in range(ui0, ui1):
                     bufn[a, l, i] = 0.0   # nothing before the first row
         for j in range(j0, j1):
             ylinks = has_y and j + 1 < j1
-            # the y-links at this row's nodes (to the rows before and after,
-            # inside the domain): half their summed elastic offset orients the
-            # x-links (_edge)
-            # (those to the row before as they were at the start of the step,
-            # bufn[5], since that row has moved already: no sweep direction)
-            fdn = 1.0 if j > j0 else 0.0
-            fup = 1.0 if j + 1 < j1 else 0.0
-            jp = j + 1 if j + 1 < j1 else j
-            wo = 0.5
-            wo = wo if has_y else 0.0
             flat = True
             ncontact = 0
             nstale = 0
@@ -470,16 +421,10 @@ def carpet_region(h, cs, j0, j1, i0, i1, diag):
                 nyield = 0
                 if has_x and l == top:
                     for i in range(ui0, uix1):
-                        eo = wo * (fdn * (bufn[5, l, i] + bufn[5, l, i + _U1])
-                                   + fup * (uz[l, jp, i] - uz[l, j, i] - py[l, j, i]
-                                            + uz[l, jp, i + _U1] - uz[l, j, i + _U1]
-                                            - py[l, j, i + _U1]))
-                        dz = uz[l, j, i + _U1] - uz[l, j, i]
-                        fz, fx, n = _link(dz, px[l, j, i], H[l, j, i],
+                        fz, fx, n = _link(uz[l, j, i + _U1] - uz[l, j, i], px[l, j, i], H[l, j, i],
                                           H[l, j, i + _U1], vz[l, j, i + _U1] - vz[l, j, i],
-                                          ux[l, j, i + _U1] - ux[l, j, i], hx[l, j, i], xk, eo)
+                                          ux[l, j, i + _U1] - ux[l, j, i], hx[l, j, i], xk)
                         lf[0, i + _U1] = fz; lf[1, i + _U1] = fx
-                        lf[2, i + _U1] = dz - px[l, j, i]; lf[4, i + _U1] = eo
                         nyield += n
                         ncontact += ck[j, i] > 0.0
                         nstale += fc[j, i] != 0.0
@@ -487,16 +432,10 @@ def carpet_region(h, cs, j0, j1, i0, i1, diag):
                     nstale += fc[j, i1 - 1] != 0.0
                 elif has_x:
                     for i in range(ui0, uix1):
-                        eo = wo * (fdn * (bufn[5, l, i] + bufn[5, l, i + _U1])
-                                   + fup * (uz[l, jp, i] - uz[l, j, i] - py[l, j, i]
-                                            + uz[l, jp, i + _U1] - uz[l, j, i + _U1]
-                                            - py[l, j, i + _U1]))
-                        dz = uz[l, j, i + _U1] - uz[l, j, i]
-                        fz, fx, n = _link(dz, px[l, j, i], H[l, j, i],
+                        fz, fx, n = _link(uz[l, j, i + _U1] - uz[l, j, i], px[l, j, i], H[l, j, i],
                                           H[l, j, i + _U1], vz[l, j, i + _U1] - vz[l, j, i],
-                                          ux[l, j, i + _U1] - ux[l, j, i], hx[l, j, i], xk, eo)
+                                          ux[l, j, i + _U1] - ux[l, j, i], hx[l, j, i], xk)
                         lf[0, i + _U1] = fz; lf[1, i + _U1] = fx
-                        lf[2, i + _U1] = dz - px[l, j, i]; lf[4, i + _U1] = eo
                         nyield += n
                 elif l == top:
                     for i in range(ui0, ui1):
@@ -507,28 +446,16 @@ def carpet_region(h, cs, j0, j1, i0, i1, diag):
                         px[l, j, i], hx[l, j, i] = _link_offsets(
                             uz[l, j, i + _U1] - uz[l, j, i], px[l, j, i], H[l, j, i],
                             H[l, j, i + _U1], ux[l, j, i + _U1] - ux[l, j, i], hx[l, j, i], xk,
-                            inv_gx, inv_kpx, lf[4, i + _U1])
-                # the next row's x-links' elastic offsets, which orient the
-                # y-links with this row's (lf[2]); the ends' lf[2:4, i0], [i1] are 0
-                if has_x and ylinks:
-                    for i in range(ui0, uix1):
-                        lf[3, i + _U1] = (uz[l, j + 1, i + _U1] - uz[l, j + 1, i]
-                                          - px[l, j + 1, i])
+                            inv_gx, inv_kpx)
                 # --- y-links (j, j+1): the row's forces start from the reactions
                 # of the links to the row before; the links' own reactions wait
                 # in their place for the next row
                 nyield = 0
                 if ylinks:
                     for i in range(ui0, ui1):
-                        # the x-links at its two ends (rows j and j+1, columns
-                        # i-1..i and i..i+1, those inside the domain; _edge)
-                        eo = (lf[2, i] + lf[2, i + _U1] + lf[3, i] + lf[3, i + _U1]) * 0.5
-                        eo = eo if has_x else 0.0
-                        bufc[0, l, i] = eo        # (until the parent link sets it)
-                        bufn[5, l, i] = uz[l, j + 1, i] - uz[l, j, i] - py[l, j, i]
                         fz, fy, n = _link(uz[l, j + 1, i] - uz[l, j, i], py[l, j, i], H[l, j, i],
                                           H[l, j + 1, i], vz[l, j + 1, i] - vz[l, j, i],
-                                          uy[l, j + 1, i] - uy[l, j, i], hy[l, j, i], yk, eo)
+                                          uy[l, j + 1, i] - uy[l, j, i], hy[l, j, i], yk)
                         bufc[1, l, i] = bufn[1, l, i] + fy
                         bufc[2, l, i] = bufn[2, l, i] + fz
                         bufn[1, l, i] = -fy
@@ -542,8 +469,7 @@ def carpet_region(h, cs, j0, j1, i0, i1, diag):
                     for i in range(ui0, ui1):
                         py[l, j, i], hy[l, j, i] = _link_offsets(
                             uz[l, j + 1, i] - uz[l, j, i], py[l, j, i], H[l, j, i], H[l, j + 1, i],
-                            uy[l, j + 1, i] - uy[l, j, i], hy[l, j, i], yk, inv_gy, inv_kpy,
-                            bufc[0, l, i])
+                            uy[l, j + 1, i] - uy[l, j, i], hy[l, j, i], yk, inv_gy, inv_kpy)
                 # --- parent link (anchor for layer 0, node below otherwise), with
                 # the x-links gathered: the elastic ones here, the others marked.
                 # A surface mass resting on the rock under a body has the rock's

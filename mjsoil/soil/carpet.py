@@ -125,42 +125,6 @@ def _elastic(k, cap, d):
 
 
 @njit
-def _elastic_edge(k, cap, d, eo):
-    """Energy [J] of a vertical edge-shear link at elastic offset ``d`` [m],
-    the links across it at ``eo`` [m] (the kernel's ``_edge``): it yields on
-    the length of (d, eo), and carries its component."""
-    if k <= 0.0:
-        return 0.0
-    if eo == 0.0:
-        return _elastic(k, cap, d)
-    r = math.sqrt(d * d + eo * eo)
-    f = k * d if k * r <= cap else cap * d / r
-    return 0.5 * f * f / k
-
-
-@njit
-def _ey(u, py, l, j, i, ny):
-    """Summed elastic offset [m] of the y-links at node (l, j, i)."""
-    s = 0.0
-    if j > 0:
-        s += u[2, l, j, i] - u[2, l, j - 1, i] - py[l, j - 1, i]
-    if j + 1 < ny:
-        s += u[2, l, j + 1, i] - u[2, l, j, i] - py[l, j, i]
-    return s
-
-
-@njit
-def _ex(u, px, l, j, i, nx):
-    """Summed elastic offset [m] of the x-links at node (l, j, i)."""
-    s = 0.0
-    if i > 0:
-        s += u[2, l, j, i] - u[2, l, j, i - 1] - px[l, j, i - 1]
-    if i + 1 < nx:
-        s += u[2, l, j, i + 1] - u[2, l, j, i] - px[l, j, i]
-    return s
-
-
-@njit
 def mechanical_energy(c, kv_l, kphia_l, preload_l, nrm, cap, u, vel, S, H, E, px, py, hx, hy,
                       dims3, g):
     """Kinetic + elastic + potential energy [J] of a carpet's state (arrays
@@ -207,20 +171,14 @@ def mechanical_energy(c, kv_l, kphia_l, preload_l, nrm, cap, u, vel, S, H, E, px
                 el += _elastic(kh, capt, math.sqrt(tx * tx + ty * ty + tz * tz))
                 if i + 1 < nx:
                     hh = max(H[l, j, i], H[l, j, i + 1])
-                    eo = 0.0
-                    if dims3 and c[K.C_GY] > 0.0:
-                        eo = 0.5 * (_ey(u, py, l, j, i, ny) + _ey(u, py, l, j, i + 1, ny))
-                    el += _elastic_edge(c[K.C_GX], c[K.C_CAPX] * hh,
-                                        u[2, l, j, i + 1] - u[2, l, j, i] - px[l, j, i], eo)
+                    el += _elastic(c[K.C_GX], c[K.C_CAPX] * hh,
+                                   u[2, l, j, i + 1] - u[2, l, j, i] - px[l, j, i])
                     el += _elastic(c[K.C_KPX], c[K.C_HCAPX],
                                    u[0, l, j, i + 1] - u[0, l, j, i] - hx[l, j, i])
                 if dims3 and j + 1 < ny:
                     hh = max(H[l, j, i], H[l, j + 1, i])
-                    eo = 0.0
-                    if c[K.C_GX] > 0.0:
-                        eo = 0.5 * (_ex(u, px, l, j, i, nx) + _ex(u, px, l, j + 1, i, nx))
-                    el += _elastic_edge(c[K.C_GY], c[K.C_CAPY] * hh,
-                                        u[2, l, j + 1, i] - u[2, l, j, i] - py[l, j, i], eo)
+                    el += _elastic(c[K.C_GY], c[K.C_CAPY] * hh,
+                                   u[2, l, j + 1, i] - u[2, l, j, i] - py[l, j, i])
                     el += _elastic(c[K.C_KPY], c[K.C_HCAPY],
                                    u[1, l, j + 1, i] - u[1, l, j, i] - hy[l, j, i])
     return ke + el + pot
@@ -286,10 +244,10 @@ def carpet_bytes(nl: int, ny: int, nx: int, dtype=np.float64) -> int:
     # per surface node: the model's substratum and normal (3); f_ext (3);
     # the contact arrays n (3), k, c, pen, vn, f
     per_cell = (1 + 3 + 3 + 3 + 5) * 8
-    # per column: x and the kernel's row buffers ((5, nl), (6, nl)) and lf (5)
-    per_col = (1 + 11 * nl + 5) * 8
+    # per column: x and the kernel's row buffers (2 x (5, nl)) and lf (2)
+    per_col = (1 + 2 * 5 * nl + 2) * 8
     # y; lf's extra column; const; kv_l, kphia_l, preload_l; world_force
-    fixed = (ny + 5 + K.N_CONST + 3 * nl + 3) * 8
+    fixed = (ny + 2 + K.N_CONST + 3 * nl + 3) * 8
     return nl * ny * nx * per_mass + ny * nx * per_cell + nx * per_col + fixed
 
 
@@ -496,6 +454,7 @@ def build_model(params: SoilParams, terrain=None, *, extent=(-1.0, 1.0, -1.0, 1.
     else:
         kphia = p.p0 * area
         s0 = p.s0 / nl
+    iso = math.pi / 4 if dims == 3 else 1.0          # mean staircase/true edge length on a grid
     gxl = p.g_shear * dy / dx
     gyl = p.g_shear * dx / dy if dims == 3 else 0.0
     kpx = p.k_plane * dy / dx
@@ -510,11 +469,8 @@ def build_model(params: SoilParams, terrain=None, *, extent=(-1.0, 1.0, -1.0, 1.
     c[K.C_TENSA] = p.tension * area
     c[K.C_GX] = gxl
     c[K.C_GY] = gyl
-    # the edge links' yield, k_c z^n / 2 per unit length of edge: on a link
-    # across an edge along the grid, whole; the kernel shares it between the
-    # x- and y-links crossing an oblique edge (_edge)
-    c[K.C_CAPX] = 0.5 * p.k_c * dy
-    c[K.C_CAPY] = 0.5 * p.k_c * dx if dims == 3 else 0.0
+    c[K.C_CAPX] = iso * 0.5 * p.k_c * dy
+    c[K.C_CAPY] = iso * 0.5 * p.k_c * dx if dims == 3 else 0.0
     c[K.C_DX] = 2 * p.zeta_link * math.sqrt(gxl * mass)
     c[K.C_DY] = 2 * p.zeta_link * math.sqrt(gyl * mass)
     c[K.C_KPX] = kpx
@@ -579,8 +535,8 @@ class Carpet:
         self.contact = dict(n=np.zeros((3,) + shp), k=np.zeros(shp), c=np.zeros(shp),
                             pen=np.zeros(shp), vn=np.zeros(shp), f=np.zeros(shp))
         self._bufc = np.zeros((5, m.nl, m.nx))
-        self._bufn = np.zeros((6, m.nl, m.nx))
-        self._lf = np.zeros((5, m.nx + 1))
+        self._bufn = np.zeros((5, m.nl, m.nx))
+        self._lf = np.zeros((2, m.nx + 1))
         self._dt_stable = m.stable_dt()
 
     # -- time stepping ---------------------------------------------------

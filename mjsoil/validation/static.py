@@ -109,7 +109,11 @@ groups "edges on node lines" check it (a 0.1 m 2D strip at 1 cm cells, the
 0.5 m x 0.2 m wheel at 2 cm cells, placed at the origin of a grid whose nodes
 lie on multiples of the cell).
 
-Known failures (not of this suite's making): the soil at the border of the
+Known failures (not of this suite's making): the 3D strip carries only pi/4 of
+Bekker's k_c/b (the 3D edge links' yield is scaled by pi/4 for every link:
+right for a disc's staircase edge, weak for a grid-aligned one; the 2D strip
+is exact), which shows where k_c/b matters (clay, LETE sand, mud, whose n = 0.2
+turns 4 % of pressure into 20 % of sinkage); the soil at the border of the
 adaptive active domain keeps moving at 4-17 mm/s under a settled wheel on the
 stiffer presets (zero with a fixed margin of 8 cells: the border flickers);
 mud's wheels sink 12-44 % less than the arc integral (clay's small ones up
