@@ -257,6 +257,34 @@ def test_fast_rock_never_passes_through_the_substratum():
     assert d.qpos[2] - 0.05 > -0.3 - 0.005, f"rock bottom at z = {d.qpos[2] - 0.05:.2f} m"
 
 
+@pytest.mark.xfail(strict=True, reason=(
+    "a body inside the soil below its columns' surface masses touches nothing there (the "
+    "contact sees only the surface masses, the substratum only its own height): thrown "
+    "off a node, the rock is pushed sideways by the punched columns' inclined normals and "
+    "travels through the soil 0.18 m below the surface of the columns it overlaps (0.4 s: "
+    "28 cm sideways), then leaves the soil's extent and falls; on a node it stays put"))
+def test_fast_rock_off_a_node_stays_in_its_crater():
+    """The rock of the test above, thrown 7 mm and 3 mm off a node: it may
+    not pass under the surface of the columns it overlaps (their surface
+    no more than a cell above its top) nor leave its crater sideways."""
+    xml = """<mujoco><option timestep="0.002" integrator="implicitfast"/><worldbody>
+      <body name="rock" pos="0.007 0.003 0.3"><freejoint/>
+        <geom name="rock" type="sphere" size="0.05" mass="2"/></body></worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    soil = attach(m, d, preset="dry_sand", extent=(-0.5, 0.5, -0.5, 0.5))
+    d.qvel[2] = -15.0
+    car = soil.carpet
+    X, Y = np.meshgrid(car.model.x, car.model.y)
+    for _ in range(10):
+        soil.step(20)
+        over = np.hypot(X - d.qpos[0], Y - d.qpos[1]) < 0.05
+        assert over.any()
+        top = d.qpos[2] + 0.05
+        assert car.surface()[over].max() <= top + car.model.dx, "the rock passed under the soil"
+        assert np.hypot(d.qpos[0] - 0.007, d.qpos[1] - 0.003) < 0.05
+
+
 def test_soil_energy_check_raises_on_an_injected_energy_source():
     """The passive-soil check sees the soil's side too: rover4 parked on dry
     sand passes it (the soil holds less energy than the rover's weight did
