@@ -98,7 +98,11 @@ def test_cohesive_column_stands_below_and_collapses_above_its_threshold():
 # 3 mm over the highest grain under it with the speed of a fall from h
 # (H counts from the mean surface), on a poured 'sand' bed (see ball_drop)
 # 8 cm x 8 cm, about 3.4 cm deep; d, below the mean surface, at 0.12 s
-# after release.
+# after release. Why the depth goes as H^0.5-0.6 and not H^(1/3) (measured, see
+# the xfail's reason): these grains are soft for an impact (a contact lasts
+# 0.84 ms, 0.09-0.29 of the time the ball takes to cross a grain), so the bed
+# stops the ball as a linear spring would; stiffer grains jam this small,
+# few-grains-per-ball bed instead. Not the walls, floor or speed range.
 
 BALL_R = 0.012
 RHO_B = 7800.0
@@ -187,8 +191,13 @@ def test_ball_drop_stops_in_the_sand_at_the_impact_laws_depth():
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
-    "measured: d ~ H^0.58 on this pour (0.43 on another, spacing 1.25, stir 0.2 m/s), "
-    "not Uehara's H^(1/3) within 0.1 (docs/agglomerates.md, 'Granular behaviour')"))
+    "measured: d ~ H^0.58 on this pour (0.43 on another, spacing 1.25, stir 0.2 m/s; 0.56 on a "
+    "bed 1.5x wider and 1.6x deeper, so not the walls or floor), not Uehara's H^(1/3) within "
+    "0.1: the soft grains stop the ball like a linear spring (d = (2 m g H / kappa)^(1/2), one "
+    "kappa ~ 700 N/m fits all four drops within 0.7 mm) with little of the rigid grains' v^2 "
+    "drag; 10x stiffer grains hold the ball at <= 0.5 of the law's depth, the exponent "
+    "scattering 0.35-1.24 over pours with a ball 6 grains wide (docs/agglomerates.md, "
+    "'Why the exponent is 0.43-0.58')"))
 def test_ball_drop_depth_scales_as_ueharas_cube_root():
     rows, _ = _drops()
     H = np.array([r[1] for r in rows])

@@ -211,3 +211,44 @@ def test_bad_patch_options_are_refused():
         attach(model, data, extent=EXTENT, grains=BOX, dims=2)
     with pytest.raises(ValueError, match="grain_preset"):
         attach(model, data, extent=EXTENT, grain_preset="sand")           # no patch
+
+
+# --- the all-grain bank's depth (mjsoil.tools.bank) ----------------------------------
+
+def _newmark_corner(a, b, z):
+    """sigma_z / q under a corner of a uniformly loaded a x b rectangle at
+    depth z (Newmark 1935, the closed form of Boussinesq's integral)."""
+    m, n = a / z, b / z
+    s = m * m + n * n + 1.0
+    t = 2.0 * m * n * math.sqrt(s)
+    return (t / (s + m * m * n * n) * (s + 1.0) / s
+            + math.atan2(t, s - m * m * n * n)) / (4.0 * math.pi)
+
+
+@pytest.mark.parametrize("z", [0.02, 0.1, 0.3])
+def test_footing_stress_matches_newmarks_closed_form(z):
+    from mjsoil.tools.bank import footing_stress
+    L, B, q = 0.11, 0.2, 5000.0
+    # the centre of the rectangle is a corner of four quarters; a corner is one
+    centre = footing_stress(z, [[0.0, 0.0]], q, L, B, [[0.0, 0.0]], n=60)[0]
+    corner = footing_stress(z, [[0.0, 0.0]], q, L, B, [[L / 2, B / 2]], n=60)[0]
+    # midpoint rule on 60 x 60 cells: relative error ~ (cell / z)^2 / 24 < 2e-3
+    assert centre / q == pytest.approx(4.0 * _newmark_corner(L / 2, B / 2, z), rel=2e-3)
+    assert corner / q == pytest.approx(_newmark_corner(L, B, z), rel=2e-3)
+
+
+def test_feel_depth_is_where_the_rovers_stress_meets_the_ratio_of_the_overburden():
+    import mujoco
+    from mjsoil.tools import bank
+    from mjsoil.vehicles import rovers
+    info = rovers.info(mujoco.MjModel.from_xml_string(rovers.load_xml("marsokhod")))
+    z = bank.feel_depth(info, step=0.005)
+    L = math.sqrt(2 * info.wheel_radius * bank.FEEL_SINKAGE)
+    w = np.array(info.wheel_pos)[:, :2]
+    q = info.total_mass * G / 6 / (info.wheel_width * L)
+
+    def excess(d):      # the wheels' stress under the most loaded wheel over the criterion
+        return bank.footing_stress(d, w, q, L, info.wheel_width, w).max() \
+            - bank.FEEL_RATIO * 1590.0 * G * d
+
+    assert excess(z) <= 0.0 < excess(z - 0.005)

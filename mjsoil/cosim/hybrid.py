@@ -564,8 +564,13 @@ def attach_hybrid(model, data, region, carpet_for, *, terrain=None, cell=None,
     h = grain_substep(model.opt.timestep, ag, max(kinds[0].stiffness, floor_stiffness(
         kinds[0].stiffness, carpet.carpet.model)))[1]
     grains = GrainCoupling(model, data, ag, geoms=list(carpet.geom_ids), step_dt=h)
+    # the patch's solid fraction as laid: the grains' volume over the box's
+    # volume between the floor and the top
+    tz = top(xs, ys) if callable(top) else np.full(xs.shape, top)
+    bulk = float(np.mean(np.maximum(tz - lowered.surface(xs, ys), 0.0))) * (x1 - x0) * (y1 - y0)
+    phi = float((4.0 / 3.0 * math.pi * ag.rad ** 3).sum()) / bulk
     report = dict(carpet.report, kind="hybrid", grain_preset=gp, grain_radius=rad,
-                  grains=ag.n, patch=dict(box=[x0, x1, y0, y1],
+                  grains=ag.n, solid_fraction=phi, patch=dict(box=[x0, x1, y0, y1],
                                           top="terrain" if callable(top) else top, depth=depth))
     hyb = HybridCoupling(carpet, grains, report=report)
     hyb.settle(settle)

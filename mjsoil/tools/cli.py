@@ -35,7 +35,8 @@ Commands:
 ``bank``
     the marsokhod up a sand bank whose edge is an agglomerate patch (the
     hybrid soil, :mod:`mjsoil.tools.bank`), or all carpet, or all grains;
-    writes ``metrics.json``, ``bank.mp4`` and ``bank.png`` per variant.
+    writes ``metrics.json``, ``bank.mp4`` and ``bank.png`` per variant and
+    ``bank_table.md`` (the variants side by side).
 
 ``validate``
     the validation battery (:mod:`mjsoil.validation`): each suite run per
@@ -117,7 +118,7 @@ def _cmd_validate(args) -> int:
 def _cmd_bank(args) -> int:
     from . import bank
 
-    paths = []
+    paths, rows = [], []
     for variant in args.variant:
         out = pathlib.Path(args.out) / variant
         try:
@@ -137,7 +138,11 @@ def _cmd_bank(args) -> int:
                  else "") + (f"; ERROR {m['error']}" if m["error"] else ""))
         paths += [out / "metrics.json"] + ([out / "bank.mp4", out / "bank.png"]
                                            if not args.no_video else [])
-    _wrote(paths)
+        rows.append(m)
+    tab = pathlib.Path(args.out) / "bank_table.md"
+    tab.write_text(bank.table(rows))
+    print(bank.table(rows), end="")
+    _wrote(paths + [tab])
     return 0
 
 
@@ -481,7 +486,8 @@ def build_parser() -> argparse.ArgumentParser:
                         description="The marsokhod at full throttle up a 12 cm bank on the "
                                     "hybrid soil (carpet + an agglomerate patch at the bank's "
                                     "edge), all carpet or all grains; writes metrics.json, "
-                                    "bank.mp4 and bank.png into --out/VARIANT.")
+                                    "bank.mp4 and bank.png into --out/VARIANT and the "
+                                    "variants' table, bank_table.md, into --out.")
     bk.add_argument("--variant", nargs="+", default=["hybrid"],
                     choices=["hybrid", "carpet", "grains"], help="soil(s) (default hybrid)")
     bk.add_argument("--seconds", type=float, default=6.0, help="simulated time [s]")
