@@ -195,7 +195,8 @@ def test_ball_drop_stops_in_the_sand_at_the_impact_laws_depth():
     "bed 1.5x wider and 1.6x deeper, so not the walls or floor), not Uehara's H^(1/3) within "
     "0.1: the soft grains stop the ball like a linear spring (d = (2 m g H / kappa)^(1/2), one "
     "kappa ~ 700 N/m fits all four drops within 0.7 mm) with little of the rigid grains' v^2 "
-    "drag; a ball 9 grains wide instead of 6 gives 0.45; 10x stiffer grains hold the ball at "
+    "drag; a ball 9 grains wide instead of 6 gives 0.45, 12 wide 0.41 (still moving at 0.12 s); "
+    "10x stiffer grains hold the ball at "
     "0.03-0.62 of the law's depth, the exponent scattering 0.35-1.24 over pours "
     "(docs/agglomerates.md, 'Why the exponent is 0.43-0.58')"))
 def test_ball_drop_depth_scales_as_ueharas_cube_root():
