@@ -49,6 +49,7 @@ from . import _mjc
 from .._numba import NO_REFCOUNT, njit
 from ..soil.carpet import Carpet, SoilDivergenceError, SAFETY, carpet_region
 from ..soil import bulldozing as _bulldozing
+from ..soil import tiles as _tiles
 # the contact passes' arrays never overlap either: compiled like the carpet's
 # kernel, without run-time overlap checks
 from ._model import check_integrator, point_velocity  # noqa: F401 (re-exported)
@@ -678,7 +679,7 @@ I_SUB, I_MARGIN, I_CHAIN, I_BIAS, I_NRECT, I_HAVE, I_MMAX, I_BULL = 0, 1, 2, 3, 
 #: domains must keep within (rows j0 >= I_WJ0, j1 <= I_WJ1, columns alike)
 #: before the window shifts (see _near_window_edge)
 I_TILED, I_WJ0, I_WJ1, I_WI0, I_WI1 = 8, 9, 10, 11, 12
-#: a tiled soil's tile side [nodes] (marks of the tiles the steps write, see _mark_tiles)
+#: the side [nodes] of the tiles whose marks the steps write (see _mark_tiles)
 I_TILE = 13
 N_IPAR = 14
 #: why a run of steps stopped early (NEED_SHIFT: a tiled soil's window must
@@ -947,7 +948,7 @@ def _run(n, do_step1, do_step2, step1, step2, mptr, dptr, clock, ts,
             status, done, detail = SOIL_GAVE_ENERGY, k, 0
             break
         bad = _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts)
-        if ipar[I_TILED]:
+        if ipar[I_TILE] > 0:
             _mark_tiles(work[0], work[1], work[2], ipar, work[26])
         # (added here, not in _soil_step: its code, and so its bits, stay as they were)
         for q in range(sb.shape[0]):
@@ -1114,6 +1115,31 @@ def _run_packed(n, do_step1, do_step2, a):
      user, bull) = _fields(a)
     return _run(n, do_step1, do_step2, step1, step2, mptr, dptr, clock, ts, cs, x, y, rest_top,
                 geo, mjd, work, par, ipar, acc, user, bull)
+
+
+def _shift_energy_cache(cache, marks, dtj, dti):
+    """The tiles' energies [J] (:meth:`SoilCoupling._soil_energy`) after the
+    window moved by ``dtj`` tile rows, ``dti`` tile columns (``marks``
+    already moved): moved with it, 0 where tiles entered (their marks, where
+    loaded, say they are new); a tile whose sum reaches (its links at
+    ``i + 1``, ``j + 1``) into a tile that entered or past the window's new
+    edge is marked to be summed again."""
+    nr, nc = cache.shape
+    old = cache.copy()
+    cache[...] = 0.0
+    keep = abs(dtj) < nr and abs(dti) < nc
+    entered = np.ones((nr, nc), np.bool_)
+    if keep:
+        rs = slice(max(-dtj, 0), nr + min(-dtj, 0))
+        cs = slice(max(-dti, 0), nc + min(-dti, 0))
+        cache[rs, cs] = old[max(dtj, 0):nr + min(dtj, 0), max(dti, 0):nc + min(dti, 0)]
+        entered[rs, cs] = False
+    stale = np.zeros((nr, nc), np.bool_)
+    stale[:, -1] = True
+    stale[-1, :] = True
+    stale[:, :-1] |= entered[:, 1:]
+    stale[:-1, :] |= entered[1:, :]
+    marks[stale & (marks != 0)] = 1
 
 
 class Timers:
@@ -1321,11 +1347,19 @@ class SoilCoupling:
         #: the user's own xfrc_applied of the soil bodies as a step() call began
         self._user_xfrc = np.zeros((len(self._soil_bodies), 6))
         ts_ = carpet.tiles
-        #: a tiled soil's marks of the window's tiles the steps wrote (uint8,
-        #: tile rows x tile columns; see _mark_tiles); a placeholder when dense
-        self._tile_marks = (np.zeros((1, 1), np.uint8) if ts_ is None else
-                            np.zeros((ts_.shape[0] // ts_.tile, ts_.shape[1] // ts_.tile),
-                                     np.uint8))
+        #: the tiles (``_mark_tile`` nodes a side) the steps wrote (uint8, tile
+        #: rows x tile columns; see _mark_tiles): a tiled soil's window shifts
+        #: move only those, and the passive-soil check sums the soil's energy
+        #: over those only (the rest holds the zero state: a check costs the
+        #: soil touched, not the grid)
+        self._mark_tile = _tiles.TILE if ts_ is None else ts_.tile
+        self._tile_marks = np.zeros((-(-cm.ny // self._mark_tile), -(-cm.nx // self._mark_tile)),
+                                    np.uint8)
+        #: each tile's share of the soil's energy at the last check [J]
+        #: (:meth:`Carpet.mechanical_energy` with ``cache``)
+        self._energy_cache = np.zeros(self._tile_marks.shape)
+        if ts_ is None:
+            carpet.mark_nonzero(self._tile_marks, self._mark_tile)
         self._work = (self.grect, self._gold, self.rects, self.dbest, self.cgeom, self.st,
                       self.ft, self.bias, self.wrench_body, self.wrench_geom, self.soil_force,
                       carpet.world_force, self._twist, self._last_wrench, self._body_work,
@@ -1336,8 +1370,8 @@ class SoilCoupling:
                               self.mu, self.zmax_soil, self.work_limit, WAKE_SPEED,
                               self.adhesion, float(self._sub.max())])
         self._ipar = np.array([self.substeps, self.margin[0], cm.dims == 2,
-                               refinement is not None, 0, 0, self.margin[1], 0, 0, 0, 0, 0, 0, 0],
-                              dtype=np.int64)
+                               refinement is not None, 0, 0, self.margin[1], 0, 0, 0, 0, 0, 0,
+                               self._mark_tile], dtype=np.int64)
         assert len(self._ipar) == N_IPAR
         self.tiles = carpet.tiles
         if self.tiles is not None:
@@ -1360,7 +1394,7 @@ class SoilCoupling:
         self._check_every = max(1, int(round(ENERGY_CHECK_PERIOD / dt)))
         self._unchecked = 0
         self._work_at_check = 0.0      # soil_work at the last soil-side check [J]
-        self._soil_e0 = carpet.mechanical_energy()
+        self._soil_e0 = self._soil_energy()
         self._hint = (f"the soil forces reach the bodies explicitly, once per physics step: "
                       f"lower model.opt.timestep (now {dt} s) or the contact stiffness "
                       f"(contact_stiffness, now {self.kn:.3g} Pa/m)")
@@ -1397,13 +1431,34 @@ class SoilCoupling:
         # allowance since the last check (an impact, a plough): that is when
         # energy can appear in the soil, and a check then is one pass over
         # the soil per work_limit of energy handed over, not per step
-        if (self._unchecked >= self._check_every
-                or self._work_at_check - float(self._acc[A_WORK]) > self.work_limit):
+        # (a check sums again the tiles the steps wrote since the last one;
+        # the periodic one also looks for soil written elsewhere, a pass
+        # over the whole soil: a driving rover asks every ~0.2 s)
+        periodic = self._unchecked >= self._check_every
+        if periodic or self._work_at_check - float(self._acc[A_WORK]) > self.work_limit:
             self._unchecked = 0
             self._work_at_check = float(self._acc[A_WORK])
-            self.check_soil_energy()
+            self.check_soil_energy(full=periodic)
 
-    def check_soil_energy(self) -> None:
+    def _soil_energy(self, full=False) -> float:
+        """The soil's mechanical energy [J] (the window's, on a tiled soil),
+        summed tile by tile over the tiles marked (those the steps wrote,
+        and those whose state was not zero at the last reset; the others
+        hold the zero state, whose energy is 0), each tile's sum kept until
+        the steps write it again (:meth:`Carpet.mechanical_energy` with
+        ``marks`` and ``cache``): the whole soil's energy to round-off, for
+        a pass over the tiles written since the last call. ``full``: every
+        marked tile summed again, and first the tiles not marked whose state
+        is not zero (written by hand) marked (a pass over the whole soil)."""
+        car = self.carpet
+        if full:
+            mk = self._tile_marks
+            mk[mk != 0] = 1
+            car.mark_nonzero(mk, self._mark_tile)
+        return car.mechanical_energy(marks=self._tile_marks, tile=self._mark_tile,
+                                     cache=self._energy_cache)
+
+    def check_soil_energy(self, full: bool = True) -> None:
         """The passive-soil check on the soil's side: its mechanical energy
         (kinetic + elastic + potential, :meth:`Carpet.mechanical_energy`) can
         grow only by the work the bodies did on it (the soil's work on them
@@ -1411,11 +1466,15 @@ class SoilCoupling:
         bound), within :attr:`work_limit`. Run every ENERGY_CHECK_PERIOD
         of simulated time by :meth:`step`. Raises SoilDivergenceError naming
         what grew and where. With the refinement surface on, its weight on
-        the carpet also does work: not checked."""
+        the carpet also does work: not checked. The soil's energy is summed
+        again over the tiles the steps wrote since the last check only
+        (:meth:`_soil_energy`); ``full`` False: without looking for soil
+        written elsewhere (a pass over the whole soil), a check that costs
+        the soil the bodies moved, not the grid."""
         if self.refinement is not None:
             return
         car = self.carpet
-        gain = car.mechanical_energy() - self._soil_e0
+        gain = self._soil_energy(full) - self._soil_e0
         given = -self.soil_work
         if gain <= given + self.work_limit:
             return
@@ -1678,6 +1737,7 @@ class SoilCoupling:
         box = ((int(g[live, 0].min()), int(g[live, 1].max()), int(g[live, 2].min()),
                 int(g[live, 3].max())) if live.any() else (0, 0, 0, 0))
         t.shift(dtj, dti, live=box)
+        _shift_energy_cache(self._energy_cache, self._tile_marks, dtj, dti)
         self._move_indices(dj, di)
         e_out, e_in = t.last_energy
         self._soil_e0 += e_in - e_out
@@ -1769,7 +1829,10 @@ class SoilCoupling:
         self._act_work[:] = 0.0
         self._unchecked = 0
         self._work_at_check = 0.0
-        self._soil_e0 = self.carpet.mechanical_energy()
+        # (a carpet's pristine state need not be zero: the hybrid's settled one)
+        self._tile_marks[...] = 0
+        self._energy_cache[...] = 0.0
+        self._soil_e0 = self._soil_energy(full=True)
         self._sync_warnings()
         if self.refinement is not None:
             self.refinement.reset()

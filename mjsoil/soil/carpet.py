@@ -124,6 +124,52 @@ def _elastic(k, cap, d):
     return 0.5 * f * f / k
 
 
+@njit(forceinline=True)
+def _node_energy(c, kv, kphia, preload, nrm, cap, u, vel, S, H, E, px, py, hx, hy, dims3, mg,
+                 l, j, i, ke, el, pot):
+    """(ke, el, pot) plus node (layer ``l``, row ``j``, column ``i``)'s terms
+    of :func:`mechanical_energy`: its kinetic and potential energy, its
+    parent link's and the links to its neighbours at ``i + 1`` and ``j + 1``
+    (``kv``, ``kphia``, ``preload``: the layer's)."""
+    nl, ny, nx = S.shape
+    m = c[K.C_MASS]
+    kh = c[K.C_KH]
+    n0 = nrm[0, j, i]; n1 = nrm[1, j, i]; n2 = nrm[2, j, i]
+    vx = vel[0, l, j, i]; vy = vel[1, l, j, i]; vz = vel[2, l, j, i]
+    ke += 0.5 * m * (vx * vx + vy * vy + vz * vz)
+    rx = u[0, l, j, i]; ry = u[1, l, j, i]; rz = u[2, l, j, i]
+    # potential of the net constant force m g (n2 n - e_z)
+    pot -= mg * ((n2 * n0) * rx + (n2 * n1) * ry + (n2 * n2 - 1.0) * rz)
+    if l > 0:
+        rx -= u[0, l - 1, j, i]; ry -= u[1, l - 1, j, i]; rz -= u[2, l - 1, j, i]
+    w = -(rx * n0 + ry * n1 + rz * n2)
+    e = E[l, j, i]
+    fe = kv * (w - S[l, j, i] - e)
+    qc = kphia * H[l, j, i]
+    if fe > qc:
+        # compaction; past the capacity the substratum carries the rest
+        fe = kv * (w - cap[l, j, i]) if w - e - qc / kv >= cap[l, j, i] - e else qc
+    fe = max(fe, -c[K.C_TENSA])
+    el += 0.5 * fe * fe / kv
+    fn = preload * n2 + fe
+    tx = rx + w * n0; ty = ry + w * n1; tz = rz + w * n2
+    capt = c[K.C_COHA] + max(fn, 0.0) * c[K.C_TANPHI]
+    el += _elastic(kh, capt, math.sqrt(tx * tx + ty * ty + tz * tz))
+    if i + 1 < nx:
+        hh = max(H[l, j, i], H[l, j, i + 1])
+        el += _elastic(c[K.C_GX], c[K.C_CAPX] * hh,
+                       u[2, l, j, i + 1] - u[2, l, j, i] - px[l, j, i])
+        el += _elastic(c[K.C_KPX], c[K.C_HCAPX],
+                       u[0, l, j, i + 1] - u[0, l, j, i] - hx[l, j, i])
+    if dims3 and j + 1 < ny:
+        hh = max(H[l, j, i], H[l, j + 1, i])
+        el += _elastic(c[K.C_GY], c[K.C_CAPY] * hh,
+                       u[2, l, j + 1, i] - u[2, l, j, i] - py[l, j, i])
+        el += _elastic(c[K.C_KPY], c[K.C_HCAPY],
+                       u[1, l, j + 1, i] - u[1, l, j, i] - hy[l, j, i])
+    return ke, el, pot
+
+
 @njit
 def mechanical_energy(c, kv_l, kphia_l, preload_l, nrm, cap, u, vel, S, H, E, px, py, hx, hy,
                       dims3, g):
@@ -138,50 +184,90 @@ def mechanical_energy(c, kv_l, kphia_l, preload_l, nrm, cap, u, vel, S, H, E, px
     the preloads of its parent links, net ``m g (n_z n - e_z)`` (zero on
     flat ground, the downhill pull on a slope)."""
     nl, ny, nx = S.shape
-    m = c[K.C_MASS]
-    kh = c[K.C_KH]
-    mg = m * g
+    mg = c[K.C_MASS] * g
     ke = 0.0
     el = 0.0
     pot = 0.0
     for l in range(nl):
-        kv = kv_l[l]
         for j in range(ny):
             for i in range(nx):
-                n0 = nrm[0, j, i]; n1 = nrm[1, j, i]; n2 = nrm[2, j, i]
-                vx = vel[0, l, j, i]; vy = vel[1, l, j, i]; vz = vel[2, l, j, i]
-                ke += 0.5 * m * (vx * vx + vy * vy + vz * vz)
-                rx = u[0, l, j, i]; ry = u[1, l, j, i]; rz = u[2, l, j, i]
-                # potential of the net constant force m g (n2 n - e_z)
-                pot -= mg * ((n2 * n0) * rx + (n2 * n1) * ry + (n2 * n2 - 1.0) * rz)
-                if l > 0:
-                    rx -= u[0, l - 1, j, i]; ry -= u[1, l - 1, j, i]; rz -= u[2, l - 1, j, i]
-                w = -(rx * n0 + ry * n1 + rz * n2)
-                e = E[l, j, i]
-                fe = kv * (w - S[l, j, i] - e)
-                qc = kphia_l[l] * H[l, j, i]
-                if fe > qc:
-                    # compaction; past the capacity the substratum carries the rest
-                    fe = kv * (w - cap[l, j, i]) if w - e - qc / kv >= cap[l, j, i] - e else qc
-                fe = max(fe, -c[K.C_TENSA])
-                el += 0.5 * fe * fe / kv
-                fn = preload_l[l] * n2 + fe
-                tx = rx + w * n0; ty = ry + w * n1; tz = rz + w * n2
-                capt = c[K.C_COHA] + max(fn, 0.0) * c[K.C_TANPHI]
-                el += _elastic(kh, capt, math.sqrt(tx * tx + ty * ty + tz * tz))
-                if i + 1 < nx:
-                    hh = max(H[l, j, i], H[l, j, i + 1])
-                    el += _elastic(c[K.C_GX], c[K.C_CAPX] * hh,
-                                   u[2, l, j, i + 1] - u[2, l, j, i] - px[l, j, i])
-                    el += _elastic(c[K.C_KPX], c[K.C_HCAPX],
-                                   u[0, l, j, i + 1] - u[0, l, j, i] - hx[l, j, i])
-                if dims3 and j + 1 < ny:
-                    hh = max(H[l, j, i], H[l, j + 1, i])
-                    el += _elastic(c[K.C_GY], c[K.C_CAPY] * hh,
-                                   u[2, l, j + 1, i] - u[2, l, j, i] - py[l, j, i])
-                    el += _elastic(c[K.C_KPY], c[K.C_HCAPY],
-                                   u[1, l, j + 1, i] - u[1, l, j, i] - hy[l, j, i])
+                ke, el, pot = _node_energy(c, kv_l[l], kphia_l[l], preload_l[l], nrm, cap, u,
+                                           vel, S, H, E, px, py, hx, hy, dims3, mg, l, j, i,
+                                           ke, el, pot)
     return ke + el + pot
+
+
+#: the marks of :func:`mechanical_energy_tiles`: a tile never written (its
+#: state zero), written since the last sum (its energy to sum again), written
+#: before it (its energy kept)
+UNMARKED, MARK_NEW, MARK_SUMMED = 0, 1, 2
+
+
+@njit
+def mechanical_energy_tiles(c, kv_l, kphia_l, preload_l, nrm, cap, u, vel, S, H, E, px, py,
+                            hx, hy, dims3, g, marks, t, cache, fresh):
+    """:func:`mechanical_energy` tile by tile (``t`` x ``t`` nodes; the
+    grid's last tiles possibly cut), the tiles' own sums kept in ``cache``
+    (tile rows, tile columns) [J]: a tile's terms are its nodes' (their
+    links at ``i + 1``, ``j + 1`` included), summed again where the tile or
+    the tile right of it or below it is marked ``MARK_NEW`` in ``marks``
+    (uint8, tile rows x tile columns; every tile if ``fresh``), and kept
+    from the last sum elsewhere; ``MARK_NEW`` marks become ``MARK_SUMMED``
+    (not if ``fresh``). A tile ``UNMARKED`` holds the zero state (the marks'
+    contract), whose terms are exactly 0 unless a neighbour right or below
+    is marked: the same energy as the whole grid's, summed in another order
+    (round-off), for a pass over the tiles written since the last sum."""
+    nl, ny, nx = S.shape
+    nr, nc = marks.shape
+    mg = c[K.C_MASS] * g
+    for a in range(nr):
+        for b in range(nc):
+            m0 = marks[a, b]
+            mr = marks[a, b + 1] if b + 1 < nc else 0
+            md = marks[a + 1, b] if a + 1 < nr else 0
+            if fresh:
+                stale = m0 != UNMARKED or mr != UNMARKED or md != UNMARKED
+                if not stale:
+                    cache[a, b] = 0.0
+            else:
+                stale = m0 == MARK_NEW or mr == MARK_NEW or md == MARK_NEW
+            if not stale:
+                continue
+            ke = 0.0
+            el = 0.0
+            pot = 0.0
+            for l in range(nl):
+                for j in range(a * t, min(a * t + t, ny)):
+                    for i in range(b * t, min(b * t + t, nx)):
+                        ke, el, pot = _node_energy(c, kv_l[l], kphia_l[l], preload_l[l], nrm,
+                                                   cap, u, vel, S, H, E, px, py, hx, hy, dims3,
+                                                   mg, l, j, i, ke, el, pot)
+            cache[a, b] = ke + el + pot
+    total = 0.0
+    for a in range(nr):
+        for b in range(nc):
+            total += cache[a, b]
+            if not fresh and marks[a, b] == MARK_NEW:
+                marks[a, b] = MARK_SUMMED
+    return total
+
+
+@njit
+def _count_nonzero_tiles(a, t, marks, cnt):
+    """``cnt[a, b] +=`` the values of ``a`` (k, ny, nx) that are not 0 in
+    each tile (``t`` x ``t`` nodes) where ``marks`` is ``UNMARKED``."""
+    k, ny, nx = a.shape
+    nr, nc = marks.shape
+    for q in range(k):
+        for r in range(nr):
+            for b in range(nc):
+                if marks[r, b] != UNMARKED:
+                    continue
+                n = 0
+                for j in range(r * t, min(r * t + t, ny)):
+                    for i in range(b * t, min(b * t + t, nx)):
+                        n += a[q, j, i] != 0.0
+                cnt[r, b] += n
 
 
 class CarpetState:
@@ -671,16 +757,47 @@ class Carpet:
         """Total linear momentum of the soil masses [kg m/s]."""
         return self.model.node_mass * self.state.vel.reshape(3, -1).sum(axis=1)
 
+    def mark_nonzero(self, marks, tile=32) -> None:
+        """``marks[a, b] = MARK_NEW`` (uint8, tile rows x tile columns of
+        ``tile`` nodes) for each tile ``UNMARKED`` whose state is not 0
+        somewhere (a pass over the unmarked tiles; the marked ones left as
+        they are)."""
+        s = self.state
+        cnt = np.zeros(marks.shape, np.int64)
+        for name in s.FIELDS:
+            a = getattr(s, name)
+            _count_nonzero_tiles(a.reshape((-1,) + a.shape[-2:]), int(tile), marks, cnt)
+        marks[(cnt > 0) & (marks == UNMARKED)] = MARK_NEW
+
     def kinetic_energy(self) -> float:
         return 0.5 * self.model.node_mass * float((self.state.vel ** 2).sum())
 
-    def mechanical_energy(self, region=None) -> float:
+    def mechanical_energy(self, region=None, marks=None, tile=32, cache=None) -> float:
         """Kinetic + elastic + potential energy of the soil [J], from its
         rest state (0 there): see :func:`mechanical_energy`. A passive soil's
         mechanical energy grows only by the work external forces do on it.
         ``region`` (j0, j1, i0, i1): of those rows and columns only (the
-        links to the nodes around them left out)."""
+        links to the nodes around them left out). ``marks`` (uint8, tile
+        rows x tile columns of ``tile`` nodes): the tiles whose state may be
+        non-zero (:func:`mechanical_energy_tiles`; the others hold the zero
+        state): the whole soil's energy, a pass over those tiles only;
+        ``cache`` (float64, the marks' shape) [J]: the tiles' sums of the
+        last call, summed again only where marked ``MARK_NEW`` since (the
+        marks then become ``MARK_SUMMED``)."""
         m, s = self.model, self.state
+        if marks is not None:
+            if region is not None:
+                raise ValueError("mechanical_energy: give region or marks, not both")
+            fresh = cache is None
+            if fresh:
+                cache = np.zeros(marks.shape)
+            elif cache.shape != marks.shape or cache.dtype != np.float64:
+                raise ValueError(f"mechanical_energy: cache {cache.shape} {cache.dtype}, "
+                                 f"marks {marks.shape}: float64 of the marks' shape")
+            return mechanical_energy_tiles(m.const, m.kv_l, m.kphia_l, m.preload_l, m.normal,
+                                           m.capacity, s.u, s.vel, s.S, s.H, s.E, s.px, s.py,
+                                           s.hx, s.hy, m.dims == 3, m.gravity, marks, int(tile),
+                                           cache, fresh)
         if region is None:
             return mechanical_energy(m.const, m.kv_l, m.kphia_l, m.preload_l, m.normal,
                                      m.capacity, s.u, s.vel, s.S, s.H, s.E, s.px, s.py, s.hx,
