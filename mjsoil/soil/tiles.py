@@ -275,6 +275,12 @@ class TileStore:
         self.check_marks = False
         self._s_index = [k for k, p in enumerate(self.planes) if p[0] == "S"][0]
         self._h_index = [k for k, p in enumerate(self.planes) if p[0] == "H"][0]
+        #: (surface [m], depth [m]) where the terrain is one level, equally
+        #: deep, over the window (the same bits at every node of its model
+        #: arrays); a shift whose entering nodes sample the same moves and
+        #: lays none of the model's arrays; None: it does
+        self._uniform = self._uniform_over((0, self.shape[0]), (0, self.shape[1]),
+                                           self.origin, self._window_level())
         carpet.tiles = self
 
     # -- layout ------------------------------------------------------------
@@ -494,6 +500,39 @@ class TileStore:
         self._save_block((0, self.shape[0]), (0, self.shape[1]), scan_all=True)
 
     # -- the window's motion ----------------------------------------------
+    def _window_level(self):
+        """(surface, depth) [m] of the window's first node, if every model
+        array of the window holds one value per leading index (else None)."""
+        m = self.carpet.model
+        for name in _MODEL_PLANES:
+            a = getattr(m, name).reshape((-1,) + self.shape)
+            if not all(np.all(a[k] == a[k].flat[0]) for k in range(a.shape[0])):
+                return None
+        x, y = self.node_xy(np.array([self.origin[0]]), np.array([self.origin[1]]))
+        surf, depth = self.terrain.sample(x, y)
+        return float(np.asarray(surf, float).ravel()[0]), float(np.asarray(depth, float).ravel()[0])
+
+    def _uniform_over(self, rows, cols, origin, level):
+        """``level`` if the terrain samples it (surface, depth) [m] at every
+        node of window rows ``rows``, columns ``cols`` at ``origin``, and at
+        those one node around them (where :func:`~mjsoil.soil.carpet.lay_nodes`
+        reads it for the normals): the laid arrays there are the window's
+        own values, bit for bit. Else None."""
+        if level is None:
+            return None
+        (j0, j1), (i0, i1) = rows, cols
+        if j1 <= j0 or i1 <= i0:
+            return level
+        gj = np.arange(max(origin[0] + j0 - 1, 0), min(origin[0] + j1 + 1, self.grid[0]))
+        gi = np.arange(max(origin[1] + i0 - 1, 0), min(origin[1] + i1 + 1, self.grid[1]))
+        x, y = self.node_xy(gj[:, None], gi[None, :])
+        x, y = np.broadcast_arrays(x, y)
+        surf, depth = self.terrain.sample(x, y)
+        if np.all(np.asarray(surf, float) == level[0]) and np.all(np.asarray(depth, float)
+                                                                 == level[1]):
+            return level
+        return None
+
     def _lay(self, rows, cols, origin) -> bool:
         """Lay the model's arrays of window rows ``rows``, columns ``cols``
         (window indices) from the terrain; returns whether they are flat."""
@@ -509,7 +548,9 @@ class TileStore:
             getattr(m, name)[..., j0:j1, i0:i1] = lay[name]
         return lay["flat"]
 
-    def _set_model(self, origin, rows, cols) -> None:
+    def _set_model(self, origin, rows, cols, lay=True) -> None:
+        """The model's node coordinates at ``origin``, and its arrays of the
+        window blocks ``rows``, ``cols`` laid from the terrain (``lay``)."""
         m = self.carpet.model
         arrs = [getattr(m, n) for n in _MODEL_PLANES] + [m.x, m.y, m.const]
         for a in arrs:
@@ -520,7 +561,7 @@ class TileStore:
             m.x[:] = e[0] + self.cell * np.arange(origin[1], origin[1] + nx)
             m.y[:] = e[2] + self.cell * np.arange(origin[0], origin[0] + ny)
             flat = True
-            for r, c in zip(rows, cols):
+            for r, c in zip(rows if lay else (), cols):
                 flat &= self._lay(r, c, origin)
             if not flat:
                 # a window with slopes: the kernel reads the normals from now on
@@ -554,6 +595,13 @@ class TileStore:
                              f"{new} outside [0, {self.grid[0] - ny}] x [0, {self.grid[1] - nx}]")
         orow, ocol = self.tile_range(old)
         nrow, ncol = self.tile_range(new)
+        # one level, equally deep, where the nodes enter too: the model's
+        # arrays hold their values (nothing to move, nothing to lay)
+        uniform = self._uniform is not None and all(
+            self._uniform_over(r, c, new, self._uniform) is not None
+            for r, c in strips(dj, di, self.shape, False))
+        if not uniform:
+            self._uniform = None
         e_out = sum(self._save_block(r, c) for r, c in strips(dj, di, self.shape, True))
         t1 = time.thread_time()
         self._energy_in = 0.0
@@ -588,7 +636,9 @@ class TileStore:
                 moving = [(p[1], p[2], True) for p in self.planes if p[3] or
                           (live is None and p[0] not in _UNMOVED)]
             # (the model's entering nodes are laid from the terrain below)
-            moving += [(getattr(m, n).reshape((-1, ny, nx)), 0.0, False) for n in _MODEL_PLANES]
+            if not uniform:
+                moving += [(getattr(m, n).reshape((-1, ny, nx)), 0.0, False)
+                           for n in _MODEL_PLANES]
             for view, fill, refill in moving:
                 _move(view, dj, di, view.dtype.type(fill), refill)
             if live is not None and live[1] > live[0] and live[3] > live[2]:
@@ -609,9 +659,9 @@ class TileStore:
             er = (dst_j.stop, ny) if dj > 0 else (0, dst_j.start)
             ec = (dst_i.stop, nx) if di > 0 else (0, dst_i.start)
             rest = (dst_j.start, dst_j.stop)
-            self._set_model(new, [er, rest], [(0, nx), ec])
+            self._set_model(new, [er, rest], [(0, nx), ec], lay=not uniform)
         else:
-            self._set_model(new, [(0, ny)], [(0, nx)])
+            self._set_model(new, [(0, ny)], [(0, nx)], lay=not uniform)
         t3 = time.thread_time()
         for tj in nrow:
             for ti in ncol:
@@ -637,6 +687,7 @@ class TileStore:
         self.last_shift = (self.origin0[0] - self.origin[0], self.origin0[1] - self.origin[1])
         self.origin = self.origin0
         self._set_model(self.origin, [(0, ny)], [(0, nx)])
+        self._uniform = self._uniform_over((0, ny), (0, nx), self.origin, self._window_level())
 
     # -- queries -----------------------------------------------------------
     def height(self, x, y) -> np.ndarray:
