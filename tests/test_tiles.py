@@ -243,3 +243,46 @@ def test_storage_choice_and_bad_input():
     assert ny * nx < 1e6
     with pytest.raises(ValueError, match="too big"):
         attach(m, d, cell=CELL, extent=(-500.0, 500.0, -500.0, 500.0), storage="dense")
+
+
+def test_env_observation_on_a_tiled_soil_after_a_shift():
+    """The env on a tiled soil (100 m to the goal up a 3 deg slope at 1.5 cm:
+    1.4e6 surface nodes, tiled by ``auto``): once its window has moved with
+    the rover, the observation's height of the root over the rest surface
+    and its height scan read the terrain where the rover is, not where the
+    window was laid (the rest surface of a plane slope is the terrain's, to
+    round-off; the scan: the soil's surface, at or below the terrain's, the
+    terrain's own where untouched)."""
+    from mjsoil.envs.rover_env import LooseSoilRoverEnv
+    e = LooseSoilRoverEnv(task="traverse", terrain="slope:3", goal_distance=100.0, cell=0.015,
+                          height_scan=True, height_scan_size=9, settle_time=0.2)
+    try:
+        e.reset(seed=0)
+        ph = e.physics
+        soil = ph.soil
+        assert soil.report["storage"] == "tiled"
+        x_before = float(soil.carpet.model.x[0])
+        for _ in range(400):
+            obs, *_ = e.step(np.ones(e.action_space.shape))
+            if soil.tiles.shifts:
+                break
+        assert soil.tiles.shifts and soil.carpet.model.x[0] > x_before + 0.3
+        d, root = ph.data, ph.info.root_body_id
+        px, py, pz = d.xpos[root]
+        terr = soil.carpet.model.terrain
+        h = obs[e.observation_structure["height"]][0]
+        assert abs(h - (pz - float(terr.surface(px, py)))) < 1e-9
+        scan = obs[e.observation_structure["height_scan"]] + pz
+        u, v = e._observe._scan_uv
+        R = d.xmat[root]
+        yaw = np.arctan2(R[3], R[0])
+        xs = px + np.cos(yaw) * u - np.sin(yaw) * v
+        ys = py + np.sin(yaw) * u + np.cos(yaw) * v
+        ref = terr.surface(xs, ys)
+        assert np.all(scan <= ref + 1e-9) and np.all(scan > ref - 0.05)
+        # the scan's row farthest ahead (0.6 m): soil no wheel has reached
+        ahead = u == u.max()
+        assert np.all(np.abs(scan - ref)[ahead] < 1e-9)
+        assert (scan < ref - 0.005).any()                 # the ruts under and behind it
+    finally:
+        e.close()

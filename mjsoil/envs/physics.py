@@ -247,9 +247,19 @@ class RoverPhysics:
         self._gsel = np.nonzero(owner >= 0)[0]
         self._gsel_wheel = owner[self._gsel]
         cm = s.carpet.model
-        self.grid = (float(cm.x[0]), float(cm.dx), int(cm.nx), float(cm.y[0]),
-                     float(cm.dy), int(cm.ny))
         self.rest = np.ascontiguousarray(cm.rest_z[-1])
+        if not np.shares_memory(self.rest, cm.rest_z):
+            raise RuntimeError("the rest surface must be the carpet's own (a tiled soil's "
+                               "window moves it in place)")
+
+    @property
+    def grid(self):
+        """(x0, dx, nx, y0, dy, ny) of the soil's nodes (:attr:`rest` on them),
+        read each time: a tiled soil's window moves with the rover (its node
+        coordinates and :attr:`rest` change in place)."""
+        cm = self.soil.carpet.model
+        return (float(cm.x[0]), float(cm.dx), int(cm.nx), float(cm.y[0]), float(cm.dy),
+                int(cm.ny))
 
     # --------------------------------------------------------------- reset
     def reset(self, rng, *, soil=None, mass_scale=None, noise: float, settle_time: float):
