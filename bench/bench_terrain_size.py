@@ -15,13 +15,14 @@ storage ``auto``: dense, tiled, tiled), all three alive in one process:
    of warm-up (untimed), and start again near its end. The machine is
    shared and its load drifts: the pieces interleaved, a piece of the 1 km
    drive is compared with the 10 m pieces timed around it;
-   Over its first ~50 m the 1 km drive is also run in step with the same
-   drive on a dense 60 m x 4 m terrain (a piece of each in turn, the same
+   Over its first ``--same`` - 7 m the 1 km drive is also run in step with the same
+   drive on a dense terrain ``--same`` m long (default
+   120 m), 2 m wide (a piece of each in turn, the same
    place on the same drive: the rover's state changes along a drive, its
    active domains ~1/3 larger past x ~ 20 m, which a 10 m terrain never
    reaches): what the tiled storage itself costs;
 3. per ``--segment`` metres of the drive (default 50): the median cost per
-   step of its 1 km pieces and of the 60 m, 10 m and 80 m pieces timed among
+   step of its 1 km pieces and of the dense, 10 m and 80 m pieces timed among
    them, their ratios, the shifts and their share: a trend with distance
    shows;
 4. over the whole drive: the median and spread (quartiles, extremes) of the
@@ -112,6 +113,8 @@ def main():
     ap.add_argument("--segment", type=float, default=50.0, help="[m] per reported segment")
     ap.add_argument("--piece", type=int, default=2000, help="physics steps per timed piece")
     ap.add_argument("--dense", action="store_true", help="also attach the 80 m terrain dense")
+    ap.add_argument("--same", type=float, default=120.0,
+                    help="[m] length of the dense terrain (2 m wide) driven in step with the 1 km")
     a = ap.parse_args()
     if a.quick:
         a.distance, a.segment = 100.0, 25.0
@@ -139,12 +142,12 @@ def main():
               f"{s80.soil.report['grid'][1]:<7} {'-':>11} {s80.attach_s:>9.3f}")
         del s80
     ref, mid, big = sc[10.0], sc[80.0], sc[1000.0]
-    # the same drive on a dense 60 m x 4 m terrain, in step with the 1 km one
+    # the same drive on a dense terrain 2 m wide, in step with the 1 km one
     # over its first 35 m: the same rover state at the same place (the
     # rover's state changes along a drive: its domains grow ~1/3 past
     # x ~ 20 m, which no 10 m terrain reaches)
-    same = Scene(60.0, "dense", width=4.0)
-    print(f"{'60m x 4m':>9} {same.soil.report['storage']:>8} {same.soil.report['grid'][0]:>7}x"
+    same = Scene(a.same, "dense", width=2.0)
+    print(f"{a.same:>4.0f}m x 2m {same.soil.report['storage']:>8} {same.soil.report['grid'][0]:>7}x"
           f"{same.soil.report['grid'][1]:<7} {'-':>11} {same.attach_s:>9.3f}")
     pair_same = []
     room = 1.5 * a.piece * big.m.opt.timestep + 0.5     # [m] a piece needs ahead (< 1.5 m/s)
@@ -158,9 +161,9 @@ def main():
     print(f"\nthe drive on the 1 km terrain: {a.distance:.0f} m from x = {x0:.2f} m, per "
           f"{a.segment:.0f} m: median us/step of its pieces, of the 10 m and 80 m pieces "
           f"among them")
-    print(f"{'x from m':>9} {'to m':>7} {'pieces':>6} {'1 km':>7} {'60m d':>7} {'10 m':>7} "
-          f"{'80 m':>7} {'1km/60m':>7} {'1km/10m':>7} {'80m/10m':>7} {'shifts':>6} "
-          f"{'shift us/step':>13} {'records':>7} {'domain nodes 1km/60m/10m':>24}")
+    print(f"{'x from m':>9} {'to m':>7} {'pieces':>6} {'1 km':>7} {'dense':>7} {'10 m':>7} "
+          f"{'80 m':>7} {'1km/d':>7} {'1km/10m':>7} {'80m/10m':>7} {'shifts':>6} "
+          f"{'shift us/step':>13} {'records':>7} {'domain nodes 1km/dense/10m':>26}")
     seg_ratio, pair_ratio, seg_rows = [], [], []
     n_all = 0
     cpu_all = 0.0
@@ -206,13 +209,13 @@ def main():
           + ", ".join(f"{kk} {v / max(t.shifts, 1) * 1e3:.2f}" for kk, v in t.shift_parts.items())
           + " ms CPU per shift")
     print(f"\ncost per step [us], median (quartiles; extremes) over the pieces:")
-    for name, s in (("10 m", ref), ("80 m", mid), ("1 km", big), ("60 m dense", same)):
+    for name, s in (("10 m", ref), ("80 m", mid), ("1 km", big), ("dense", same)):
         m_, lo, hi, mn, mx = q(s.pieces)
         print(f"  {name:>10}: {m_:6.1f} ({lo:.1f}-{hi:.1f}; {mn:.1f}-{mx:.1f}), {len(s.pieces)} "
               f"pieces; active domains {np.mean(s.area):.0f} nodes per step on average")
     if pair_same:
         m_, lo, hi, mn, mx = q(pair_same)
-        print(f"1 km tiled / 60 m dense, the same drive in step (x < {same.side - 1.0 - room:.0f} m)"
+        print(f"1 km tiled / {a.same:.0f} m dense, the same drive in step (x < {same.side - 1.0 - room:.0f} m)"
               f", piece by piece: median {m_:.3f} (quartiles {lo:.3f}-{hi:.3f}; extremes "
               f"{mn:.3f}-{mx:.3f}) over {len(pair_same)} pairs")
     m_, lo, hi, mn, mx = q(seg_ratio)
