@@ -38,8 +38,17 @@ arrays do not follow the window: ``attach`` refuses them with
 ``storage="tiled"``); the window's guard assumes a body moves less than 2
 cells per physics step (20 m/s at 2 cm and 2 ms); the bodies must stay
 within the window less its guards (else a clear SoilDivergenceError); code
-that caches the window's grid (the env's ``physics.py`` does at reset)
-sees the window, not the terrain (the env's soils are small: dense).
+that keeps the window's node coordinates across steps sees where the window
+was (read them from the carpet's model each time, as the env's
+``RoverPhysics.grid`` does: its arrays change in place).
+
+A shift costs what the rut costs: the marked tiles leaving are saved, the
+marked ones staying moved; on one level, equally deep terrain (the entering
+nodes sample the window's own surface and depth) the model's arrays are
+neither moved nor laid (the same bits everywhere). rover4 at 0.8 m/s on
+dry sand at 2 cm: a shift per ~2060 steps, ~11 ms CPU under load, ~5 us
+a step, and the 1 km drive costs what the same drive on a dense grid does
+(bench/bench_terrain_size.py).
 The energy balance of the coupler counts the soil that leaves and enters
 the window tile by tile (the elastic energy of the links across tile edges
 at rest, micro-joules, is left out).
