@@ -40,6 +40,7 @@ caches the others evict): read the CPU ratio there.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import sys
@@ -50,6 +51,8 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 from mjsoil.cosim.coupler import attach  # noqa: E402
+from mjsoil.soil import _carpet_kernel as K  # noqa: E402
+from mjsoil.soil.carpet import SAFETY  # noqa: E402
 from mjsoil.vehicles import controllers  # noqa: E402
 
 #: the project's target and goal for soil/rigid (issue #12 item 4)
@@ -172,6 +175,84 @@ def _rover4(preset, seconds, every, repeat):
     return out
 
 
+def _stiffest(soil):
+    """What sets the soil's substeps: the highest of the carpet's squared
+    frequencies (anchor, neighbour links, vertical and in-plane) and the
+    explicit tangential contact spring's [rad^2/s^2], by name."""
+    cm = soil.carpet.model
+    c = cm.const
+    mass = c[K.C_MASS]
+    kvf = 1.0 if cm.nl == 1 else 4.0
+    w2 = {"anchor k_vert": kvf * cm.kv_l.max() / mass,
+          "edge links": (4 * c[K.C_GX] + 4 * c[K.C_GY]) / mass,
+          "anchor k_horiz": kvf * c[K.C_KH] / mass,
+          "in-plane links": (4 * c[K.C_KPX] + 4 * c[K.C_KPY]) / mass,
+          "tangential contact k_t": 4.0 * soil.kt * cm.cell_area / mass}
+    name = max(w2, key=w2.get)
+    return name, w2[name], cm.stable_dt()
+
+
+def breakdown(car, preset, cell, seconds=3.0, throttle=0.6, block=25, length=16.0, width=4.0):
+    """car's cost per physics step, split, in one process: soil and rigid
+    runs interleaved in blocks of ``block`` steps (``step(block)``), this
+    thread's CPU time per block; the soil run's in-kernel phase timers
+    (MuJoCo, contact, carpet: inside the compiled step, this thread's CPU
+    time too) and its active domains. The first third of the drive (the car
+    speeding up) is left out. Returns medians per physics step."""
+    m, d, soil = _scene(car, True, preset, cell, length, width)
+    # the phase timers read this thread's CPU time (each reading a system
+    # call, ~0.2 us: a few per step, counted in the phases they end)
+    soil._ts[2] = time.CLOCK_THREAD_CPUTIME_ID
+    m2, d2, _ = _scene(car, False, preset, cell, length, width)
+    n = int(round(seconds / m.opt.timestep)) // block
+    rows = []
+    for k in range(n):
+        d.ctrl[:] = throttle
+        a0 = soil.timers.as_dict()
+        c0 = time.thread_time()
+        soil.step(block)
+        c_soil = time.thread_time() - c0
+        a1 = soil.timers.as_dict()
+        d2.ctrl[:] = throttle
+        c0 = time.thread_time()
+        mujoco.mj_step(m2, d2, block)
+        c_rigid = time.thread_time() - c0
+        rect = soil.rects[:soil.nrect]
+        masses = int(((rect[:, 1] - rect[:, 0]) * (rect[:, 3] - rect[:, 2])).sum())
+        rows.append((c_soil / block, c_rigid / block,
+                     (a1["mujoco_s"] - a0["mujoco_s"]) / block,
+                     (a1["contact_s"] - a0["contact_s"]) / block,
+                     (a1["carpet_s"] - a0["carpet_s"]) / block,
+                     masses * soil.carpet.model.nl, int((soil.cgeom >= 0).sum()),
+                     int((rect[:, 1] - rect[:, 0]).sum()), soil.nrect))
+    r = np.median(np.array(rows[n // 3:], dtype=float), axis=0)
+    name, w2, dt_stable = _stiffest(soil)
+    return dict(cpu_soil=r[0], cpu_rigid=r[1], mujoco=r[2], contact=r[3], carpet=r[4],
+                masses=r[5], contact_masses=r[6], rows=r[7], nrect=r[8],
+                substeps=soil.substeps, stiffest=name, w2=w2, dt_stable=dt_stable,
+                dt=float(m.opt.timestep))
+
+
+def _breakdown_lines(car, b):
+    sub = b["substeps"]
+    mass_sub = b["masses"] * sub
+    print(f"   {car}: {1e6 * b['cpu_soil']:.1f} us CPU per physics step on the soil, "
+          f"{1e6 * b['cpu_rigid']:.1f} on the rigid plane: soil/rigid "
+          f"{b['cpu_soil'] / b['cpu_rigid']:.2f}")
+    print(f"      substeps {sub}: stability bound {1e3 * b['dt_stable']:.3f} ms (x SAFETY "
+          f"{SAFETY}) against the {1e3 * b['dt']:g} ms step, set by the {b['stiffest']} "
+          f"(omega {math.sqrt(b['w2']):.0f} rad/s)")
+    print(f"      masses integrated per substep {b['masses']:.0f} in {b['nrect']:.0f} domain(s), "
+          f"{b['rows']:.0f} rows; in contact {b['contact_masses']:.0f}")
+    print(f"      in-kernel (median block, thread CPU) per physics step: "
+          f"MuJoCo {1e6 * b['mujoco']:.1f} us, contact (poses, footprints, laws, domains, "
+          f"reactions) {1e6 * b['contact']:.1f} us, carpet {1e6 * b['carpet']:.1f} us = "
+          f"{1e9 * b['carpet'] / max(mass_sub, 1):.1f} ns per mass-substep "
+          f"({1e9 * b['carpet'] / max(b['rows'] * sub, 1):.0f} ns per row-substep); rest "
+          f"(the call, Python, energy checks) "
+          f"{1e6 * (b['cpu_soil'] - b['mujoco'] - b['contact'] - b['carpet']):.1f} us")
+
+
 def _line(name, r):
     t = r["timers"]
     n = t["steps"]
@@ -195,6 +276,8 @@ def main(argv=None):
     ap.add_argument("--no-rover4", action="store_true", help="skip rover4's figure")
     ap.add_argument("--every", default="1,10", help="controller periods [physics steps]")
     ap.add_argument("--cell", type=float, default=0.02, help="soil cell size [m] of the cars")
+    ap.add_argument("--breakdown", action="store_true",
+                    help="only each car's cost split (thread CPU, interleaved blocks)")
     a = ap.parse_args(argv)
     seconds = 3.0 if a.quick else 10.0
     cars = [c for c in a.cars.split(",") if c]
@@ -206,6 +289,12 @@ def main(argv=None):
         r, w, wb, tr, mc, mw, gear, damp = CARS[c]
         print(f"   {c}: wheels r {r} m, {w} m wide, wheelbase {wb} m, track {tr} m, "
               f"{mc + 4 * mw:.0f} kg, motors {gear} N m at ctrl 1, wheel damping {damp} N m s")
+    if a.breakdown:
+        print("\ncost per physics step, split (soil and rigid interleaved in blocks of 25 "
+              "steps, medians over the last two thirds of the drive)")
+        for c in cars:
+            _breakdown_lines(c, breakdown(c, a.preset, a.cell, seconds, a.throttle))
+        return 0
     for every in (int(e) for e in a.every.split(",")):
         rate = 1.0 / (every * 0.002)                # the cars' and rover4's 2 ms step
         print(f"\ncontroller at {rate:.0f} Hz (every {every} physics step(s)); per physics "

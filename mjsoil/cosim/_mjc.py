@@ -96,14 +96,18 @@ def call_clock(typingctx, fptr, clock_id, ts):
 
 @njit(forceinline=True)
 def now(clock, ts):
-    """Monotonic time [s]; ``clock`` the address of ``clock_gettime`` (0:
-    none, the time reads 0), ``ts`` an int64 (2,) scratch array."""
+    """Time [s] of the clock ``ts[2]`` (:func:`clock_buffer`: monotonic);
+    ``clock`` the address of ``clock_gettime`` (0: none, the time reads 0),
+    ``ts`` an int64 (3,) array: the timespec's scratch, then the clock id."""
     if clock == 0:
         return 0.0
-    if call_clock(clock, CLOCK_ID, ts.ctypes.data) != 0:
+    if call_clock(clock, ts[2], ts.ctypes.data) != 0:
         return 0.0
     return ts[0] + 1e-9 * ts[1]
 
 
-def clock_buffer() -> np.ndarray:
-    return np.zeros(2, dtype=np.int64)
+def clock_buffer(clock_id: int = CLOCK_ID) -> np.ndarray:
+    """The scratch of :func:`now`, reading clock ``clock_id`` (default
+    monotonic; ``time.CLOCK_THREAD_CPUTIME_ID``: this thread's CPU time, what
+    a benchmark on a shared machine reads, at ~0.1-0.3 us a reading)."""
+    return np.array([0, 0, clock_id], dtype=np.int64)
