@@ -36,6 +36,20 @@ caches the others evict): read the CPU ratio there.
 
     python bench/bench_car.py [--quick] [--repeat 3] [--preset dry_sand] [--cars car03,car045]
                               [--cell 0.02] [--every 1,10] [--no-rover4]
+    python bench/bench_car.py --breakdown [--quick] [--y-offset 0.01]
+
+``--breakdown`` splits each car's cost per physics step instead (soil and
+rigid interleaved in one process, this thread's CPU time): the substeps and
+the stiffness whose stability bound sets them, the masses integrated per
+substep and those in contact, MuJoCo / contact / carpet (ns per
+mass-substep and per row) / the rest.
+
+car03's wheel faces (y = ±0.52, ±0.68 m) lie exactly on node rows of the
+2 cm grid: a row of masses then touches each wheel's flat face along the
+whole chord, and the contact box (hence the domain) is 17 columns long
+instead of 9 (``--y-offset 0.01`` moves the grid half a cell: 1368 -> 835
+masses integrated, 0.78x the cost, and the car drives 2.02 m in 3 s instead
+of 1.92, sinkage 69.8 mm instead of 75.7).
 """
 from __future__ import annotations
 
@@ -100,14 +114,16 @@ def car_xml(radius, width, wheelbase, track, chassis_mass, wheel_mass, gear, dam
 </mujoco>"""
 
 
-def _scene(car, soil_on, preset, cell, length, width):
+def _scene(car, soil_on, preset, cell, length, width, y_offset=0.0):
     m = mujoco.MjModel.from_xml_string(car_xml(*CARS[car]))
     d = mujoco.MjData(m)
     soil = None
     if soil_on:
-        # the car starts 1 m from the soil's rear edge, centred across it
+        # the car starts 1 m from the soil's rear edge, centred across it (the
+        # grid moved by y_offset [m] across the car)
         soil = attach(m, d, preset=preset, cell=cell,
-                      extent=(-1.0 - 0.5 * CARS[car][2], length - 1.0, -width / 2, width / 2))
+                      extent=(-1.0 - 0.5 * CARS[car][2], length - 1.0, -width / 2 + y_offset,
+                              width / 2 + y_offset))
     return m, d, soil
 
 
@@ -192,14 +208,15 @@ def _stiffest(soil):
     return name, w2[name], cm.stable_dt()
 
 
-def breakdown(car, preset, cell, seconds=3.0, throttle=0.6, block=25, length=16.0, width=4.0):
+def breakdown(car, preset, cell, seconds=3.0, throttle=0.6, block=25, length=16.0, width=4.0,
+              y_offset=0.0):
     """car's cost per physics step, split, in one process: soil and rigid
     runs interleaved in blocks of ``block`` steps (``step(block)``), this
     thread's CPU time per block; the soil run's in-kernel phase timers
     (MuJoCo, contact, carpet: inside the compiled step, this thread's CPU
     time too) and its active domains. The first third of the drive (the car
     speeding up) is left out. Returns medians per physics step."""
-    m, d, soil = _scene(car, True, preset, cell, length, width)
+    m, d, soil = _scene(car, True, preset, cell, length, width, y_offset)
     # the phase timers read this thread's CPU time (each reading a system
     # call, ~0.2 us: a few per step, counted in the phases they end)
     soil._ts[2] = time.CLOCK_THREAD_CPUTIME_ID
@@ -228,7 +245,8 @@ def breakdown(car, preset, cell, seconds=3.0, throttle=0.6, block=25, length=16.
     r = np.median(np.array(rows[n // 3:], dtype=float), axis=0)
     name, w2, dt_stable = _stiffest(soil)
     return dict(cpu_soil=r[0], cpu_rigid=r[1], mujoco=r[2], contact=r[3], carpet=r[4],
-                masses=r[5], contact_masses=r[6], rows=r[7], nrect=r[8],
+                masses=r[5], contact_masses=r[6], rows=r[7], nrect=r[8], dist=float(d.qpos[0]),
+                sink=-float(soil.carpet.state.u[2, -1].min()),
                 substeps=soil.substeps, stiffest=name, w2=w2, dt_stable=dt_stable,
                 dt=float(m.opt.timestep))
 
@@ -238,7 +256,8 @@ def _breakdown_lines(car, b):
     mass_sub = b["masses"] * sub
     print(f"   {car}: {1e6 * b['cpu_soil']:.1f} us CPU per physics step on the soil, "
           f"{1e6 * b['cpu_rigid']:.1f} on the rigid plane: soil/rigid "
-          f"{b['cpu_soil'] / b['cpu_rigid']:.2f}")
+          f"{b['cpu_soil'] / b['cpu_rigid']:.2f}; drove {b['dist']:.3f} m, deepest mass "
+          f"{1e3 * b['sink']:.2f} mm")
     print(f"      substeps {sub}: stability bound {1e3 * b['dt_stable']:.3f} ms (x SAFETY "
           f"{SAFETY}) against the {1e3 * b['dt']:g} ms step, set by the {b['stiffest']} "
           f"(omega {math.sqrt(b['w2']):.0f} rad/s)")
@@ -278,6 +297,10 @@ def main(argv=None):
     ap.add_argument("--cell", type=float, default=0.02, help="soil cell size [m] of the cars")
     ap.add_argument("--breakdown", action="store_true",
                     help="only each car's cost split (thread CPU, interleaved blocks)")
+    ap.add_argument("--y-offset", type=float, default=0.0,
+                    help="[m] the breakdown's soil grid moved across the car: car03's wheel "
+                         "faces (y = +-0.52, +-0.68 m) lie on node rows of the 2 cm grid; "
+                         "0.01 moves them half a cell off")
     a = ap.parse_args(argv)
     seconds = 3.0 if a.quick else 10.0
     cars = [c for c in a.cars.split(",") if c]
@@ -293,7 +316,8 @@ def main(argv=None):
         print("\ncost per physics step, split (soil and rigid interleaved in blocks of 25 "
               "steps, medians over the last two thirds of the drive)")
         for c in cars:
-            _breakdown_lines(c, breakdown(c, a.preset, a.cell, seconds, a.throttle))
+            _breakdown_lines(c, breakdown(c, a.preset, a.cell, seconds, a.throttle,
+                                          y_offset=a.y_offset))
         return 0
     for every in (int(e) for e in a.every.split(",")):
         rate = 1.0 / (every * 0.002)                # the cars' and rover4's 2 ms step
