@@ -145,3 +145,56 @@ def test_bad_input_is_refused(value, match):
     d = mujoco.MjData(m)
     with pytest.raises(ValueError, match=match):
         attach(m, d, extent=(-0.4, 0.6, -0.3, 0.3), bulldozing=value)
+
+
+def _chain(band=0.02):
+    """A bare 2D dry-sand chain (1 cm cells) with the shear transport on."""
+    from mjsoil.soil.bulldozing import Bulldozing
+    from mjsoil.soil.carpet import Carpet
+    car = Carpet("dry_sand", extent=(0.0, 0.3), cell=0.01, dims=2, width=0.15)
+    bz = Bulldozing(car, BulldozingParams(displace=False, shear_transport=True, shear_band=band,
+                                          iterations=0))
+    return car, bz
+
+
+def test_shear_transport_carries_the_dragged_band_to_the_next_node():
+    """Nodes in contact dragged by du (away from their anchors) each pass the
+    height t_b |du| / dx to the neighbour on the side they moved to: along a
+    dragged run of nodes the inner nodes give what they get, the first loses
+    it and the node past the last gains it, exactly; volume is kept (sum of
+    E unchanged to round-off). Nothing moves for a node at rest, for one
+    springing back towards its anchor, or for one out of contact."""
+    band, du = 0.02, -1.0e-3
+    car, bz = _chain(band)
+    st, f = car.state, car.contact["f"]
+    dx = car.model.dx
+    f[0, 10:16] = 5.0                              # in contact
+    st.u[0, -1, 0, 10:16] = du                     # dragged rearward (-x) by 1 mm
+    st.u[0, -1, 0, 20:24] = du                     # moved too, but out of contact
+    bz.apply()
+    a = band * abs(du) / dx
+    e = st.E[-1, 0]
+    assert e[9] == pytest.approx(-a, rel=1e-12)    # gained (rest level raised)
+    assert e[15] == pytest.approx(a, rel=1e-12)    # lost
+    assert np.allclose(e[10:15], 0.0, atol=1e-15) and np.all(e[20:24] == 0.0)
+    assert abs(e.sum()) < 1e-15
+    assert bz.sheared_volume == pytest.approx(6 * a * car.model.cell_area, rel=1e-12)
+    before = e.copy()
+    bz.apply()                                     # no further motion: nothing
+    assert np.array_equal(st.E[-1, 0], before)
+    st.u[0, -1, 0, 10:16] = 0.5 * du               # springs back towards its anchor
+    bz.apply()
+    assert np.array_equal(st.E[-1, 0], before)
+
+
+def test_shear_transport_off_by_default_and_static_contact_moves_nothing():
+    """bulldozing=True keeps its behaviour (no shear band unless asked), and
+    a body pressing without dragging moves no soil sideways."""
+    assert BulldozingParams().shear_transport is False
+    car, bz = _chain()
+    car.contact["f"][0, 5:20] = 10.0
+    car.state.u[2, -1, 0, 5:20] = -0.01            # pressed down only
+    bz.apply()
+    assert np.all(car.state.E == 0.0)
+    with pytest.raises(ValueError, match="shear_band"):
+        BulldozingParams(shear_transport=True, shear_band=-0.01)

@@ -86,14 +86,29 @@ def test_driving_torque_follows_wong_reece(slip):
     _watch_soil(rig, o, slip)
 
 
-@pytest.mark.xfail(strict=True, reason="DP/W 0.044 / 0.189 against Wong-Reece -0.048 / 0.068 "
-                   "at slip 0.1 / 0.3: the soil's resistance follows the sinkage, 17-26 % below "
-                   "Wong-Reece's, and the pressure peaks under the axle, not ahead of it")
+@pytest.mark.xfail(strict=True, reason="DP/W 0.046 / 0.191 against Wong-Reece -0.048 / 0.068 "
+                   "at slip 0.1 / 0.3: the soil's pressure peaks under the axle (Bekker's "
+                   "distribution, see the next test), Wong-Reece's ahead of it at theta_m = "
+                   "(0.43 + 0.32 s) theta1, which at zero slip already sinks its wheel 28 % "
+                   "deeper than Bekker's (31.9 / 25.0 mm) and doubles the resistance's gap")
 @pytest.mark.parametrize("slip", [0.1, 0.3])
 def test_drawbar_pull_follows_wong_reece(slip):
     rig, o = _run(slip)
     assert o.drawbar_pull / rig.load == pytest.approx(_wr(rig, slip).drawbar_pull / rig.load,
                                                       abs=0.05)
+
+
+@pytest.mark.parametrize("slip", [0.1, 0.3])
+def test_drawbar_pull_follows_wong_reece_with_bekkers_distribution(slip):
+    """Wong-Reece's solver with the maximum normal stress at the bottom
+    (c1 = c2 = 0: Bekker's pressure over the whole front arc, the rolling
+    wheel the presets are calibrated to) is the same soil's reference
+    without the empirical forward peak; the simulated DP/W follows it
+    within the issue's ±0.05 (measured 0.022 / 0.021 above it at slip 0.1 /
+    0.3), so the gap to Wong-Reece is that peak's place, not the shear."""
+    rig, o = _run(slip)
+    ref = tm.wong_reece(rig.load, rig.diameter, rig.width, slip, BK, c1=0.0, c2=0.0)
+    assert o.drawbar_pull / rig.load == pytest.approx(ref.drawbar_pull / rig.load, abs=0.05)
 
 
 def test_drawbar_pull_changes_sign_from_skid_to_slip():

@@ -1352,7 +1352,7 @@ class SoilCoupling:
         else:
             e2 = np.zeros((0, 0))
             bull = (e2, e2, e2, e2, e2, np.zeros(_bulldozing.K.N_BPAR),
-                    np.zeros(_bulldozing.K.N_BACC), np.zeros(0))
+                    np.zeros(_bulldozing.K.N_BACC), np.zeros(0), e2, e2)
         self._args = _pack(_mjc.STEP1, _mjc.STEP2, model._address, data._address, _mjc.CLOCK,
                            self._ts, self._cs, cm.x, cm.y, self.rest_top, self._geo, self._mjd,
                            self._work, self._par, self._ipar, self._acc, self._user_xfrc, bull)

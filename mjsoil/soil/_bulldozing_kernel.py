@@ -28,11 +28,11 @@ import math
 from .._numba import njit
 
 # bpar: the kernel's constants
-B_TAN, B_ITER, B_AREA, B_DX, B_DY, B_RHOG = 0, 1, 2, 3, 4, 5
-N_BPAR = 6
+B_TAN, B_ITER, B_AREA, B_DX, B_DY, B_RHOG, B_DISPLACE, B_BAND = 0, 1, 2, 3, 4, 5, 6, 7
+N_BPAR = 8
 # bacc: running totals: volumes [m³], the bodies' work [J]
-A_DISPLACED, A_KEPT, A_ERODED, A_WORK, A_DEBT = 0, 1, 2, 3, 4
-N_BACC = 5
+A_DISPLACED, A_KEPT, A_ERODED, A_WORK, A_DEBT, A_SHEARED, A_SHORT = 0, 1, 2, 3, 4, 5, 6
+N_BACC = 7
 
 
 #: cells of sleeping soil around an active domain that the repose relaxation
@@ -76,6 +76,109 @@ def _room(cap, floor, u, S, E, nrm, top, j, i):
     r2 = (u[2, top, j, i] - floor[top, j, i]) / (n2 * n2)
     r = r if r < r2 else r2
     return r if r > 0.0 else 0.0
+
+
+@njit(forceinline=True)
+def _past(fc, shadow, j, i, sj, si, j0, j1, i0, i1):
+    """Where material leaving node (j, i) by one cell along (sj, si) lands:
+    that neighbour if it is in contact, else the first node further along
+    outside every footprint (the last node of the domain if none); the
+    flattened column index (i for x moves, j for y moves), -1 if the
+    neighbour is outside the domain."""
+    jj = j + sj
+    ii = i + si
+    if not (j0 <= jj < j1 and i0 <= ii < i1):
+        return -1
+    if fc[jj, ii] > 0.0:
+        return ii if si != 0 else jj
+    while _shaded(shadow, jj, ii) and j0 <= jj + sj < j1 and i0 <= ii + si < i1:
+        jj += sj
+        ii += si
+    return ii if si != 0 else jj
+
+
+@njit(forceinline=True)
+def shear_transport(cs, j0, j1, i0, i1, shadow, seen_x, seen_y, net, bpar, bacc):
+    """Shear transport in rows ``j0:j1``, columns ``i0:i1``, once per
+    physics step after the soil's substeps.
+
+    ``cs``: the carpet's arrays (:meth:`Carpet.kernel_args`); ``shadow``
+    (G, 4) the bodies' footprints (as in :func:`bulldoze_region`); ``seen_x``,
+    ``seen_y`` (ny, nx) the surface nodes' in-plane displacement ``u_x``,
+    ``u_y`` [m] at the last call (state); ``net`` (ny, nx) a work buffer;
+    ``bpar``: the shear band's thickness ``t_b`` [m] at ``B_BAND``, ``dx``,
+    ``dy`` [m] (``dy <= 0``: a 2D chain); ``bacc``: running totals [m³] of
+    the volume moved (``A_SHEARED``) and of what a node had no soil left to
+    give (``A_SHORT``).
+
+    A surface node in contact (its contact force > 0) whose in-plane
+    displacement grew in magnitude since the last call by ``du`` along x
+    sends the vertical height ``t_b |du| / dx`` of material to its
+    neighbour on the side it moved to (likewise along y with ``dy``): the
+    band of thickness ``t_b`` under the contact moved by ``du``, and its
+    volume ``t_b |du| dy`` crossed the cell face. Where that neighbour is
+    out of contact the material leaves the contact: it lands on the first
+    node that way outside every body's footprint (thrown out behind a
+    slipping wheel, not heaped under its rear arc, which it would lift
+    and push). Out of contact nothing moves (the anchor's elastic recovery
+    behind a body carries no soil).
+    """
+    (c, kv_l, kphia_l, preload_l, nrm, cap, floor, u, vel, S, H, E, slip, px, py, hx, hy,
+     fext, cn, ck, cc, cpen, cvn, fc, bufc, bufn, lf) = cs
+    nl, ny, nx = S.shape
+    top = nl - 1
+    j0 = max(j0, 0); j1 = min(j1, ny)
+    i0 = max(i0, 0); i1 = min(i1, nx)
+    band = bpar[B_BAND]
+    dx = bpar[B_DX]
+    dy = bpar[B_DY]
+    area = bpar[B_AREA]
+    for j in range(j0, j1):
+        for i in range(i0, i1):
+            net[j, i] = 0.0
+    # 1. what each node in contact sends, and to whom (net heights, applied
+    # together below: a node passes on what it receives without its contact
+    # seeing the material come and go within the step)
+    for j in range(j0, j1):
+        for i in range(i0, i1):
+            ux = u[0, top, j, i]
+            uy = u[1, top, j, i]
+            dux = ux - seen_x[j, i]
+            duy = uy - seen_y[j, i]
+            seen_x[j, i] = ux
+            seen_y[j, i] = uy
+            if not (fc[j, i] > 0.0 and band > 0.0):
+                continue
+            # the part of the move that takes the node further from its
+            # anchor: the body drags the band with it
+            ax = band * abs(dux) / dx if dux * ux > 0.0 else 0.0
+            ay = band * abs(duy) / dy if dy > 0.0 and duy * uy > 0.0 else 0.0
+            tox = _past(fc, shadow, j, i, 0, 1 if dux > 0.0 else -1, j0, j1, i0, i1)
+            toy = _past(fc, shadow, j, i, 1 if duy > 0.0 else -1, 0, j0, j1, i0, i1)
+            ax = ax if tox >= 0 else 0.0
+            ay = ay if toy >= 0 else 0.0
+            want = ax + ay
+            if want <= 0.0:
+                continue
+            room = _room(cap, floor, u, S, E, nrm, top, j, i)
+            if want > room:
+                bacc[A_SHORT] += (want - room) * area
+                sc = room / want
+                ax *= sc; ay *= sc
+            net[j, i] -= ax + ay
+            if ax > 0.0:
+                net[j, tox] += ax
+            if ay > 0.0:
+                net[toy, i] += ay
+            bacc[A_SHEARED] += (ax + ay) * area
+    # 2. apply the net change of every node at once: its rest level moves
+    # (``E``, along the normal), the node follows through its anchor over
+    # the next substeps (a node in contact stays pressed on the body)
+    for j in range(j0, j1):
+        for i in range(i0, i1):
+            a = net[j, i]
+            if a != 0.0:
+                E[top, j, i] -= a * nrm[2, j, i]
 
 
 @njit
@@ -129,12 +232,16 @@ def bulldoze_region(cs, rest_top, j0, j1, i0, i1, shadow, cgeom, bs):
     """
     (c, kv_l, kphia_l, preload_l, nrm, cap, floor, u, vel, S, H, E, slip, px, py, hx, hy,
      fext, cn, ck, cc, cpen, cvn, fc, bufc, bufn, lf) = cs
-    zc, seen_s, added, level, disp, bpar, bacc, gwork = bs
+    zc, seen_s, added, level, disp, bpar, bacc, gwork, seen_x, seen_y = bs
     nl, ny, nx = S.shape
     top = nl - 1
     j0 = max(j0, 0); j1 = min(j1, ny)
     i0 = max(i0, 0); i1 = min(i1, nx)
     area = bpar[B_AREA]
+    # --- 0. the shear band a body drags along its contact (slip sinkage)
+    if bpar[B_BAND] > 0.0:
+        shear_transport(cs, j0, j1, i0, i1, shadow, seen_x, seen_y, level, bpar, bacc)
+    displace = bpar[B_DISPLACE] > 0.0
     # --- 1. the displaced material since the last call, and the plastic levels
     vol = 0.0            # vertical height summed over the nodes [m] (x area: volume)
     wlev = 0.0
@@ -152,7 +259,7 @@ def bulldoze_region(cs, rest_top, j0, j1, i0, i1, shadow, cgeom, bs):
             ds = st - seen_s[j, i]
             seen_s[j, i] = st
             d = 0.0
-            if ds != 0.0:
+            if ds != 0.0 and displace:
                 # the change of the compaction past the capacity, of either sign
                 over = st - zc[j, i]
                 was = over - ds

@@ -55,6 +55,42 @@ force against its motion, ``F = -(dW/dt) v / |v|²`` (``|v|`` at least 1
 cm/s, ``|F|`` at most the geom's contact force): the bulldozing part of a
 towed wheel's motion resistance.
 
+Shear transport (``shear_transport=True``, issue #11 item 2, slip
+sinkage; off by default). A slipping or skidding body drags the soil it
+touches: the carpet's surface nodes in contact move away from their anchors
+(their in-plane displacement is the carpet's Janosi shear displacement), and
+real soil moves with them in a shear band under the contact and is carried
+along (excavated: the rut behind a slipping wheel deepens with slip;
+Lyasko's empirical ``z_j/z_0 = (1+i)/(1-0.5i)`` summarises it). Each
+physics step, a node in contact whose in-plane displacement grew in
+magnitude by ``du`` passes the vertical height ``t_b |du| / dx`` (``dy``
+along y) to its neighbour on the side it moved to: the band's volume
+``t_b |du| dy`` crossed the cell face. Inside a run of dragged nodes each
+passes on what it gets; what leaves the contact lands on the first node
+that way outside every body's footprint (thrown out behind a slipping
+wheel, not heaped under its rear arc, which it would lift and push). The
+rest levels move (``E``), the nodes follow through their anchors: moving
+the nodes with the material instead made the contact flicker (0.1 mm a
+step at 1 cm cells, as much as the contact's penetration), and each lost
+contact reset the rim's stick: the wheel lost 40 % of its torque. A node
+out of contact moves nothing (the anchor's elastic recovery behind a body
+carries no soil), nor one springing back towards its anchor, nor a body
+that presses without dragging. Volume is moved, never made. The band's
+thickness ``t_b`` defaults to the soil's Janosi modulus ``K`` (dry sand 25
+mm): a modelling choice, not a derived value -- the shear displacement at
+which the soil mobilises its strength, taken as the depth that moves with
+the contact. Measured (single-wheel rig of :mod:`mjsoil.validation.wheel`,
+dry sand, 0.6 m runs; "off": the same rig without it, 1 m runs): towed,
+sinkage 22.0 mm and resistance 36.9 N (off 22.2 mm, 36.0 N); driven at
+slip 0.1 / 0.3 / 0.6 the sinkage is 23.7 / 34.1 / 76.8 mm (off 23.3 / 27.5
+/ 39.0; Wong-Reece 32.5 / 34.2 / 38.2) and DP/W 0.068 / 0.266 / 0.115 (off
+0.046 / 0.191 / 0.343; Wong-Reece -0.048 / 0.068 / 0.135). The rut deepens
+with slip (without the transport it already grows by 17 mm from slip 0 to
+0.6, Wong-Reece's by 10), but the material leaves where the drag speeds
+up, at the front of the contact, so the pressure moves back towards the
+bottom, not forward as in Wong-Reece, and the resistance does not follow
+the sinkage: not a fix for the drawbar pull (see the report of issue #11).
+
 Chrono SCM has the same idea (a flow factor on the plastic sinkage,
 boundary raise, erosion to an angle, a number of erosion iterations); here
 the flow is not a free factor but the displaced share above, and the
@@ -94,13 +130,24 @@ class BulldozingParams:
     body crosses a cell in tens of steps, and on the towed wheel of
     :mod:`mjsoil.validation.bulldozing` 1 and 3 sweeps give the same berm
     height within 0.3 % and the same resistance within 0.01 %).
+    ``displace``: move compaction past the capacity to berms (default
+    True; False keeps only the shear transport and the relaxation).
+    ``shear_transport``: a body carries the soil it drags along its contact
+    in a shear band (slip sinkage; default False, see the module's notes);
+    ``shear_band`` [m] > 0: the band's thickness (default None: the soil's
+    Janosi modulus ``janosi_k``).
     """
 
     dense_density: float | None = None
     repose_angle: float | None = None
     iterations: int = 1
+    displace: bool = True
+    shear_transport: bool = False
+    shear_band: float | None = None
 
     def __post_init__(self):
+        if self.shear_band is not None:
+            v.positive("shear_band", self.shear_band, "m")
         if self.dense_density is not None:
             v.positive("dense_density", self.dense_density, "kg/m^3")
         if self.repose_angle is not None:
@@ -122,7 +169,8 @@ def params_from(value) -> BulldozingParams | None:
             return BulldozingParams(**value)
         except TypeError as e:
             raise ValueError(f"bulldozing = {value!r} is invalid: {e}; valid keys are "
-                             f"dense_density, repose_angle, iterations") from None
+                             f"dense_density, repose_angle, iterations, displace, shear_transport, "
+                             f"shear_band") from None
     if value is True:
         return BulldozingParams()
     if isinstance(value, (int, float, np.integer, np.floating)) and value in (0, 1):
@@ -184,6 +232,15 @@ class Bulldozing:
         self.bpar[K.B_DX] = cm.dx
         self.bpar[K.B_DY] = cm.dy if cm.dims == 3 else -1.0
         self.bpar[K.B_RHOG] = sp.bulk_density * cm.gravity
+        self.bpar[K.B_DISPLACE] = 1.0 if params.displace else 0.0
+        #: [m] thickness of the shear band a body drags (0: no shear transport)
+        self.shear_band = 0.0 if not params.shear_transport else (
+            float(sp.janosi_k) if params.shear_band is None else float(params.shear_band))
+        self.bpar[K.B_BAND] = self.shear_band
+        #: (ny, nx) the surface nodes' in-plane displacements u_x, u_y [m] at
+        #: the last call (the shear transport's increments)
+        self.seen_x = np.zeros(shp)
+        self.seen_y = np.zeros(shp)
         self.totals = np.zeros(K.N_BACC)
         self._carpet = carpet
         self.sync()
@@ -191,13 +248,15 @@ class Bulldozing:
     def args(self) -> tuple:
         """The kernel's ``bs`` tuple (views, not copies)."""
         return (self.zc, self.seen_s, self.added, self.level, self.disp, self.bpar,
-                self.totals, self.gwork)
+                self.totals, self.gwork, self.seen_x, self.seen_y)
 
     def sync(self) -> None:
         """Take the carpet's present compaction as seen (after a restore:
         none of it is displaced again; ``added`` is not restored with a
         carpet snapshot)."""
         self.seen_s[...] = self._carpet.state.S.sum(axis=0)
+        self.seen_x[...] = self._carpet.state.u[0, -1]
+        self.seen_y[...] = self._carpet.state.u[1, -1]
 
     def reset(self) -> None:
         """Totals and ``added`` at zero, the carpet's state taken as seen."""
@@ -226,6 +285,9 @@ class Bulldozing:
                     doc="work [J] the bodies did moving the displaced soil so far")
     eroded_volume = property(lambda self: float(self.totals[K.A_ERODED]),
                              doc="volume [m³] moved by the repose relaxation so far")
+    sheared_volume = property(lambda self: float(self.totals[K.A_SHEARED]),
+                              doc="volume [m³] the shear transport moved between neighbouring "
+                                  "nodes so far (summed over every hop)")
 
     def berm_volume(self) -> float:
         """Volume [m³] bulldozing has added to the carpet's rest level, net

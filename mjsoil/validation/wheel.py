@@ -63,6 +63,15 @@ T_RAMP = 0.3
 STEADY = 0.4
 #: MuJoCo time step [s]
 DT = 0.001
+#: the soil option of the rig: the shear transport of the soil the rim drags
+#: (slip sinkage, :mod:`mjsoil.soil.bulldozing`), without the berms of the
+#: compaction past capacity (Wong-Reece and Bekker have no bulldozing term)
+SHEAR_TRANSPORT = dict(displace=False, shear_transport=True)
+#: whether the rig's soil has it by default: off, the suite measures the
+#: soil's default model (with it on, dry sand, 0.6 m runs: sinkage grows with
+#: slip as Wong-Reece's at slip 0.3, 34.1 against 34.2 mm, but twice it at
+#: 0.6, and DP/W moves away from Wong-Reece at 0.1-0.3: see the report)
+TRANSPORT = False
 
 
 @dataclass(frozen=True)
@@ -161,16 +170,21 @@ class Run:
     passes: list = field(default_factory=list)
 
 
-def run_wheel(preset, rig: Rig, slip=None, *, passes=1, progress=None, each=None) -> Run:
+def run_wheel(preset, rig: Rig, slip=None, *, passes=1, progress=None, each=None,
+              transport=None) -> Run:
     """Load the wheel quasi-statically, then move it ``passes`` times over
     the same stretch (alternating direction), towed (``slip=None``) or
-    driven at slip ``slip``. Returns the steady values of the last pass."""
+    driven at slip ``slip``. ``transport``: the soil's shear transport
+    (:data:`SHEAR_TRANSPORT`, slip sinkage) on or off (default
+    :data:`TRANSPORT`). Returns the steady values of the last pass."""
+    transport = TRANSPORT if transport is None else bool(transport)
     driven = slip is not None
     m = mujoco.MjModel.from_xml_string(rig_xml(rig, driven=driven))
     d = mujoco.MjData(m)
     r, V, L = rig.radius, rig.speed, rig.travel
     soil = attach(m, d, preset=preset, cell=rig.cell, dims=2, width=rig.width,
-                  extent=(-0.5 - r, L + 0.5 + r))
+                  extent=(-0.5 - r, L + 0.5 + r),
+                  bulldozing=SHEAR_TRANSPORT if transport else None)
     car = soil.carpet
     wid, aid = m.body("wheel").id, m.body("axle").id
     qx = m.joint("cart_x").qposadr[0]
@@ -245,6 +259,19 @@ SLIPS_QUICK = (-0.2, 0.1, 0.3, 0.6)
 TARGET_SLIPS = (0.1, 0.6)
 TOL_DPW = 0.05
 TOL_REL = 0.20
+#: Wong-Reece's theta_m = (c1 + c2 s) theta1 per preset: Wong & Reece (1967)
+#: measured c1 = 0.43, c2 = 0.32 on sand and c1 = 0.18 (c2 the same) on clay
+#: (as quoted by Wong, Theory of Ground Vehicles); the other presets take
+#: sand's (no published pair for them)
+WONG_REECE_CLAY = ("clay",)
+
+
+def wong_reece_coefficients(preset) -> tuple:
+    """``(c1, c2)`` of Wong-Reece's angle of maximum stress for ``preset``."""
+    c1 = 0.18 if preset in WONG_REECE_CLAY else tm.WONG_REECE_C1
+    return c1, tm.WONG_REECE_C2
+
+
 #: slip of the grouser comparison and of the multi-pass wheel (towed: None)
 GROUSER_SLIP = 0.3
 PASSES = 4
@@ -338,12 +365,13 @@ def run(preset, *, quick=False, progress=None):
     checks += _soil_checks(g, case0, preset, o, rig, abs(V / (1 - o.slip)))
 
     # driven: DP/W, torque, sinkage against Wong–Reece
+    c1, c2 = wong_reece_coefficients(preset)
     slips = SLIPS_QUICK if quick else SLIPS
     rows = []
     for s in slips:
         say(f"driven wheel, slip {s}")
         o = run_wheel(preset, rig, s)
-        wr = tm.wong_reece(W, D, b, s, bk)
+        wr = tm.wong_reece(W, D, b, s, bk, c1=c1, c2=c2)
         rows.append((s, o, wr))
         case = f"{case0}, slip {s:g}"
         g = "driven wheel"
@@ -362,7 +390,7 @@ def run(preset, *, quick=False, progress=None):
     sl = np.array([s for s, _, _ in rows])
     dpw = np.array([o.drawbar_pull / W for _, o, _ in rows])
     s_ref = np.linspace(slips[0], slips[-1], 41)
-    ref = [tm.wong_reece(W, D, b, float(s), bk) for s in s_ref]
+    ref = [tm.wong_reece(W, D, b, float(s), bk, c1=c1, c2=c2) for s in s_ref]
     dpw_ref = np.array([x.drawbar_pull / W for x in ref])
     # the slip where DP changes sign (linear between the two slips around it)
     checks.append(Check("driven wheel", case0, preset, "slip at DP = 0 [-]", _zero(sl, dpw),
