@@ -32,12 +32,21 @@ Each preset's load is the one that sinks Bekker's rolling wheel by
 :data:`Z_TARGET` (dry sand 282 N, LETE sand 4008 N, snow 4.8 N).
 
 What it measured (dry sand, 1 cm cells): the towed wheel's resistance is
-Bekker's compaction resistance at its own sinkage (within 1 %), the torque
+Bekker's compaction resistance at its own sinkage (within 3 %), the torque
 follows Wong–Reece within 20 % over slip 0.1-0.6; DP/W runs 0.09-0.21 above
 Wong–Reece, nearly all of it resistance: the simulated pressure peaks under
 the axle (Bekker's rolling wheel), Wong–Reece's ahead of it at
 ``θ_m = (c1 + c2 s) θ1``, so Wong–Reece's wheel sinks 30 % deeper than
 Bekker's (32.5 against 25.0 mm at slip 0.1) and pays twice the resistance.
+The same solver with the peak at the bottom (``c1 = c2 = 0``: Bekker's
+pressure over the front arc; at zero slip it sinks 24.7 mm, Bekker's exact
+front arc 24.9) is the simulation's DP/W within 0.02-0.035 at slip 0.1-0.4
+(0.066 at 0.6): the gap to Wong–Reece is the empirical place of its peak,
+which a Bekker-calibrated plastic soil does not have, not the shear nor a
+missing slip sinkage (the simulated sinkage grows by 17 mm from slip 0 to
+0.6, Wong–Reece's by 10). The soil's shear transport
+(:data:`SHEAR_TRANSPORT`) deepens the rut with slip but moves the pressure
+back, not forward, and is off here (:data:`TRANSPORT`).
 """
 from __future__ import annotations
 
