@@ -239,16 +239,23 @@ def test_too_large_step_on_rigid_soil_is_bounded_or_a_clear_error():
     _check(r)
 
 
-def test_fast_rock_never_passes_through_the_substratum():
-    """A small rock thrown into the sand at 15 m/s stops above the
-    substratum (0.3 m down), or the coupler says it cannot resolve it."""
-    xml = """<mujoco><option timestep="0.002" integrator="implicitfast"/><worldbody>
-      <body name="rock" pos="0 0 0.3"><freejoint/>
+def _thrown_rock(x, y):
+    """A 2 kg rock of 5 cm radius thrown down at 15 m/s from 0.3 m over the
+    point (x, y) [m] of a 1 m x 1 m bed of dry sand, 2 ms steps."""
+    xml = f"""<mujoco><option timestep="0.002" integrator="implicitfast"/><worldbody>
+      <body name="rock" pos="{x} {y} 0.3"><freejoint/>
         <geom name="rock" type="sphere" size="0.05" mass="2"/></body></worldbody></mujoco>"""
     m = mujoco.MjModel.from_xml_string(xml)
     d = mujoco.MjData(m)
     soil = attach(m, d, preset="dry_sand", extent=(-0.5, 0.5, -0.5, 0.5))
     d.qvel[2] = -15.0
+    return m, d, soil
+
+
+def test_fast_rock_never_passes_through_the_substratum():
+    """A small rock thrown into the sand at 15 m/s stops above the
+    substratum (0.3 m down), or the coupler says it cannot resolve it."""
+    m, d, soil = _thrown_rock(0.0, 0.0)
     try:
         soil.step(200)
     except (SoilDivergenceError, ValueError) as e:
@@ -267,13 +274,7 @@ def test_fast_rock_off_a_node_stays_in_its_crater():
     """The rock of the test above, thrown 7 mm and 3 mm off a node: it may
     not pass under the surface of the columns it overlaps (their surface
     no more than a cell above its top) nor leave its crater sideways."""
-    xml = """<mujoco><option timestep="0.002" integrator="implicitfast"/><worldbody>
-      <body name="rock" pos="0.007 0.003 0.3"><freejoint/>
-        <geom name="rock" type="sphere" size="0.05" mass="2"/></body></worldbody></mujoco>"""
-    m = mujoco.MjModel.from_xml_string(xml)
-    d = mujoco.MjData(m)
-    soil = attach(m, d, preset="dry_sand", extent=(-0.5, 0.5, -0.5, 0.5))
-    d.qvel[2] = -15.0
+    m, d, soil = _thrown_rock(0.007, 0.003)
     car = soil.carpet
     X, Y = np.meshgrid(car.model.x, car.model.y)
     for _ in range(10):
