@@ -53,7 +53,7 @@ from ..soil import bulldozing as _bulldozing
 # kernel, without run-time overlap checks
 from ._model import check_integrator, point_velocity  # noqa: F401 (re-exported)
 from ._model import custom as _custom, disable_floors, select_geoms as _select_geoms
-from ..soil._carpet_kernel import _PIPELINE
+from ..soil._carpet_kernel import _PIPELINE, C_MASS
 
 # The step's helpers are forceinline (LLVM inlines them into _soil_step): a
 # call to a separate numba function costs an error check per call, more than
@@ -68,9 +68,12 @@ CONTACT_STIFFNESS_RATIO = _calibration.CONTACT_STIFFNESS_RATIO
 #: geoms (_substratum_contact): dry sand's contact (1.0e8), which bodies of a
 #: few hundred grams at 2 ms steps take explicitly
 ROCK_STIFFNESS = 1.0e8
-#: the stability limit of the bodies' explicit step against a contact
-#: (see _contact_prepare, the normal law): ``2 alpha + (2 + 1/S) beta < 4``
-NORMAL_LIMIT = 4.0
+#: the normal law's bound (see _contact_prepare): half the stability limit
+#: ``2 alpha + (2 + 1/S) beta < 4`` of the bodies' explicit step against a
+#: rigid support. At the limit itself a body bounded to it rings, undamped,
+#: at the step's Nyquist frequency (a block on rock: its normal force swung
+#: 136-194 N about 161 N); at half of it the mode decays (to 2 % per step)
+NORMAL_LIMIT = 2.0
 #: tangential contact stiffness per area [Pa/m] as a multiple of k_horiz
 TANGENT_STIFFNESS_RATIO = 20.0
 #: the contact's tangential cap is ``mu f_n + c_a A``: the adhesion ``c_a``
@@ -116,7 +119,7 @@ BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                      rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, adh, h,
                      dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox, gmob, gbody,
-                     bcnt, gmobn, nb, floor_top):
+                     bcnt, gmobn, nb, kmass, floor_top):
     """Contacts of the surface masses with the geoms, each geom tested only
     on the masses of its own footprint ``grect`` (and, inside it, only where
     the mass lies within the geom's bounding sphere); the deepest geom wins a
@@ -147,8 +150,10 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
     ``nb`` times the mobility of its masses in contact (last substep's, this
     one's; the substratum's points add theirs, :func:`_substratum_contact`);
     the contact's stiffness and viscosity are divided by ``max(1, that sum)``
-    (derivation in the loop). ``floor_top`` (ny, nx) the surface masses'
-    lowest displacement [m] (>= 0: bare rock), for the friction cap."""
+    (derivation in the loop). ``kmass`` [N/m] the most a soil mass resists
+    a push that alternates every MuJoCo step (``4 m / dt^2`` plus its
+    stiffest anchor), ``floor_top`` (ny, nx) the surface masses' lowest
+    displacement [m] (>= 0: bare rock: it does not yield)."""
     ng = gtype.shape[0]
     # the masses each body touches: last substep's count (or, at a first
     # touch, its footprint's cells: the most it can touch), this one's from 0
@@ -252,11 +257,18 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 # the characteristic polynomial l^2 - (2 - a - (1 + k_S) b) l
                 # + 1 - a - k_S b, a = dt C / M, b = dt^2 K / M, whose roots
                 # stay in the unit circle (Jury) while 2 a + (2 + 1/S) b < 4:
-                # the explicit law's stability limit (NORMAL_LIMIT). Past
+                # the explicit law's stability limit (the bound is half of it:
+                # NORMAL_LIMIT, so that the mode it bounds decays). Past
                 # it a light body on stiff soil rings up at the step's
                 # Nyquist frequency and takes energy from the soil (the
                 # fuzz's 0.2 kg sphere on stiff clay, a = 25 b = 39 per mass).
-                # Each mass adds to that sum ``nb`` times its mobility
+                # A mass of soil yields: at that frequency (the push reverses
+                # every step) it resists with its inertia and anchor, at most
+                # kmass = 4 m / dt^2 + k_anchor, in series with the contact
+                # k_n A: the body meets r = kmass / (k_n A + kmass) of the
+                # contact's stiffness (rover4's wheels on dry sand: ~0.5);
+                # a mass on the rock does not yield (r = 1).
+                # Each mass adds to that sum ``nb r`` times its mobility
                 # ``a^T W a`` (bounded above, normal_mobility), and the sum
                 # over the body's masses bounds the largest eigenvalue of the
                 # whole contact's (a sum of rank-one terms); K and C are
@@ -268,15 +280,18 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 # it (1 um at 1 ms). The sum is the last substep's (at a first
                 # touch the footprint's most), as the tangential count.
                 wn0 = gmobn[g, 0]
-                s0 = ry * b2 - rz * b1; s1 = rz * b0 - rx * b2; s2 = rx * b1 - ry * b0
-                l0 = gmat[g, 0] * s0 + gmat[g, 3] * s1 + gmat[g, 6] * s2
-                l1 = gmat[g, 1] * s0 + gmat[g, 4] * s1 + gmat[g, 7] * s2
-                l2 = gmat[g, 2] * s0 + gmat[g, 5] * s1 + gmat[g, 8] * s2
+                e0 = ry * b2 - rz * b1; e1 = rz * b0 - rx * b2; e2 = rx * b1 - ry * b0
+                l0 = gmat[g, 0] * e0 + gmat[g, 3] * e1 + gmat[g, 6] * e2
+                l1 = gmat[g, 1] * e0 + gmat[g, 4] * e1 + gmat[g, 7] * e2
+                l2 = gmat[g, 2] * e0 + gmat[g, 5] * e1 + gmat[g, 8] * e2
                 qr = (gmobn[g, 1] * l0 * l0 + gmobn[g, 2] * l1 * l1 + gmobn[g, 3] * l2 * l2
                       + 2.0 * (gmobn[g, 4] * l0 * l1 + gmobn[g, 5] * l0 * l2
                                + gmobn[g, 6] * l1 * l2))
                 wn = wn0 + math.sqrt(qr if qr > 0.0 else 0.0)
-                bcnt[gbody[g], 3] += nb * wn * wn
+                fl = floor_top[j, i]
+                on_rock = fl >= 0.0 or uz[j, i] <= fl
+                r_s = 1.0 if on_rock else kmass / (kn * area + kmass)
+                bcnt[gbody[g], 3] += nb * r_s * wn * wn
                 dn = bcnt[gbody[g], 2]
                 dn = dn if dn > 1.0 else 1.0
                 kc = kn * area / dn
@@ -289,16 +304,19 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 if first:
                     st[0, j, i] = 0.0; st[1, j, i] = 0.0; st[2, j, i] = 0.0
                     cgeom[j, i] = g
-                # The friction cap's normal force. A mass on the rock does not
-                # move: the carpet's contact there is a penalty on the body's
-                # motion alone (_carpet_kernel: k (pen + h v_n) + c v_n, at
-                # least), known now, this substep's (a block sliding on bare
-                # rock: the last substep's force lags the load, and at its
-                # edges, entering contact, it is not there). A mass of soil is
-                # pushed by its anchors and links too, which only the carpet
-                # sums: the last substep's force (a first touch: k pen).
-                fl = floor_top[j, i]
-                if fl >= 0.0 or uz[j, i] <= fl:
+                # The friction cap's normal force. Bare rock (no soil over the
+                # substratum) does not move: the carpet's contact there is a
+                # penalty on the body's motion, k (pen + h v_n) + c v_n (at
+                # least: _carpet_kernel), known now, this substep's (a block
+                # sliding on bare rock: the last substep's force lags the
+                # load, and at its edges, entering contact, it is not there).
+                # A mass of soil, pressed onto the substratum or not, is pushed
+                # by its anchors and links too, which only the carpet sums:
+                # the last substep's force (a first touch: k pen; the current
+                # penalty alone would be short of it: a heavy ball on 3 cm of
+                # sand over rock, its friction too low, slid off the rock's
+                # points between which it then fell, tests/test_feet.py)
+                if fl >= 0.0:
                     fr = kc * (-d) + (h * kc + ccv) * cvn[j, i]
                     fn_cap = fr if fr > 0.0 else 0.0
                 elif first:
@@ -466,10 +484,10 @@ def _substratum_contact(grect, gtype, gsize, grb, gbody, gpos, gmat, gvel, gomg,
                 vn = ((gvel[g, 0] + wy * dz - wz * dy) * n0 + (gvel[g, 1] + wz * dx - wx * dz) * n1
                       + (gvel[g, 2] + wx * dy - wy * dx) * n2)
                 # its share of the body's response (as in _contact_prepare)
-                s0 = dy * n2 - dz * n1; s1 = dz * n0 - dx * n2; s2 = dx * n1 - dy * n0
-                q0 = m0 * s0 + m3 * s1 + m6 * s2
-                q1 = m1 * s0 + m4 * s1 + m7 * s2
-                q2 = m2 * s0 + m5 * s1 + m8 * s2
+                e0 = dy * n2 - dz * n1; e1 = dz * n0 - dx * n2; e2 = dx * n1 - dy * n0
+                q0 = m0 * e0 + m3 * e1 + m6 * e2
+                q1 = m1 * e0 + m4 * e1 + m7 * e2
+                q2 = m2 * e0 + m5 * e1 + m8 * e2
                 qr = (gmobn[g, 1] * q0 * q0 + gmobn[g, 2] * q1 * q1 + gmobn[g, 3] * q2 * q2
                       + 2.0 * (gmobn[g, 4] * q0 * q1 + gmobn[g, 5] * q0 * q2
                                + gmobn[g, 6] * q1 * q2))
@@ -885,6 +903,11 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
     h = dt / substeps
     # the normal law's share of the bodies' response per unit mobility [kg]
     nb = area * (2.0 * dt * cn_visc + (2.0 + 1.0 / substeps) * dt * dt * kn) / NORMAL_LIMIT
+    kv_l = cs[1]
+    kvmax = 0.0
+    for l in range(kv_l.shape[0]):
+        kvmax = kv_l[l] if kv_l[l] > kvmax else kvmax
+    kmass = 4.0 * cs[0][C_MASS] / (dt * dt) + kvmax
     bad = -1
     nrect = 0
     t_contact = 0.0
@@ -908,7 +931,7 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
         _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                          rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, adh,
                          h, dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox,
-                         gmob, gbody, bcnt, gmobn, nb, floor_top)
+                         gmob, gbody, bcnt, gmobn, nb, kmass, floor_top)
         nrect = _domains(cbox, gdom, vel, ipar[I_MARGIN], ipar[I_MMAX], par[P_WAKE], ny, nx,
                          rects)
         nrect = _add_awake(work[25], rects, nrect)
