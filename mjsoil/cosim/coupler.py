@@ -53,7 +53,7 @@ from ..soil import bulldozing as _bulldozing
 # kernel, without run-time overlap checks
 from ._model import check_integrator, point_velocity  # noqa: F401 (re-exported)
 from ._model import custom as _custom, disable_floors, select_geoms as _select_geoms
-from ..soil._carpet_kernel import _PIPELINE, C_MASS
+from ..soil._carpet_kernel import _PIPELINE
 
 # The step's helpers are forceinline (LLVM inlines them into _soil_step): a
 # call to a separate numba function costs an error check per call, more than
@@ -68,12 +68,12 @@ CONTACT_STIFFNESS_RATIO = _calibration.CONTACT_STIFFNESS_RATIO
 #: geoms (_substratum_contact): dry sand's contact (1.0e8), which bodies of a
 #: few hundred grams at 2 ms steps take explicitly
 ROCK_STIFFNESS = 1.0e8
-#: the normal law's bound (see _contact_prepare): half the stability limit
+#: the normal law's bound (see _contact_prepare): the stability limit
 #: ``2 alpha + (2 + 1/S) beta < 4`` of the bodies' explicit step against a
-#: rigid support. At the limit itself a body bounded to it rings, undamped,
-#: at the step's Nyquist frequency (a block on rock: its normal force swung
-#: 136-194 N about 161 N); at half of it the mode decays (to 2 % per step)
-NORMAL_LIMIT = 2.0
+#: rigid support (the sum that is compared with it is an upper estimate:
+#: the modes it bounds are inside the limit). At 3/4 of it rover4's wheels
+#: (at ~1.1 of the limit) sank 1.3 % less in 10 s, at the limit 0.2 %
+NORMAL_LIMIT = 4.0
 #: tangential contact stiffness per area [Pa/m] as a multiple of k_horiz
 TANGENT_STIFFNESS_RATIO = 20.0
 #: the contact's tangential cap is ``mu f_n + c_a A``: the adhesion ``c_a``
@@ -119,7 +119,7 @@ BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                      rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, adh, h,
                      dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox, gmob, gbody,
-                     bcnt, gmobn, nb, kmass, floor_top):
+                     bcnt, gmobn, nb, floor_top):
     """Contacts of the surface masses with the geoms, each geom tested only
     on the masses of its own footprint ``grect`` (and, inside it, only where
     the mass lies within the geom's bounding sphere); the deepest geom wins a
@@ -150,10 +150,8 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
     ``nb`` times the mobility of its masses in contact (last substep's, this
     one's; the substratum's points add theirs, :func:`_substratum_contact`);
     the contact's stiffness and viscosity are divided by ``max(1, that sum)``
-    (derivation in the loop). ``kmass`` [N/m] the most a soil mass resists
-    a push that alternates every MuJoCo step (``4 m / dt^2`` plus its
-    stiffest anchor), ``floor_top`` (ny, nx) the surface masses' lowest
-    displacement [m] (>= 0: bare rock: it does not yield)."""
+    (derivation in the loop). ``floor_top`` (ny, nx) the surface masses'
+    lowest displacement [m] (>= 0: bare rock), for the friction cap."""
     ng = gtype.shape[0]
     # the masses each body touches: last substep's count (or, at a first
     # touch, its footprint's cells: the most it can touch), this one's from 0
@@ -257,18 +255,15 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 # the characteristic polynomial l^2 - (2 - a - (1 + k_S) b) l
                 # + 1 - a - k_S b, a = dt C / M, b = dt^2 K / M, whose roots
                 # stay in the unit circle (Jury) while 2 a + (2 + 1/S) b < 4:
-                # the explicit law's stability limit (the bound is half of it:
-                # NORMAL_LIMIT, so that the mode it bounds decays). Past
+                # the explicit law's stability limit (NORMAL_LIMIT). Past
                 # it a light body on stiff soil rings up at the step's
                 # Nyquist frequency and takes energy from the soil (the
                 # fuzz's 0.2 kg sphere on stiff clay, a = 25 b = 39 per mass).
-                # A mass of soil yields: at that frequency (the push reverses
-                # every step) it resists with its inertia and anchor, at most
-                # kmass = 4 m / dt^2 + k_anchor, in series with the contact
-                # k_n A: the body meets r = kmass / (k_n A + kmass) of the
-                # contact's stiffness (rover4's wheels on dry sand: ~0.5);
-                # a mass on the rock does not yield (r = 1).
-                # Each mass adds to that sum ``nb r`` times its mobility
+                # (A mass of soil yields, and softens the contact in series; a
+                # bound counting that, with the mass's inertia and anchor at
+                # the Nyquist frequency, let the fuzz's 18 kg cylinder on
+                # stiff frictionless clay gain energy again: not counted.)
+                # Each mass adds to that sum ``nb`` times its mobility
                 # ``a^T W a`` (bounded above, normal_mobility), and the sum
                 # over the body's masses bounds the largest eigenvalue of the
                 # whole contact's (a sum of rank-one terms); K and C are
@@ -288,10 +283,7 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                       + 2.0 * (gmobn[g, 4] * l0 * l1 + gmobn[g, 5] * l0 * l2
                                + gmobn[g, 6] * l1 * l2))
                 wn = wn0 + math.sqrt(qr if qr > 0.0 else 0.0)
-                fl = floor_top[j, i]
-                on_rock = fl >= 0.0 or uz[j, i] <= fl
-                r_s = 1.0 if on_rock else kmass / (kn * area + kmass)
-                bcnt[gbody[g], 3] += nb * r_s * wn * wn
+                bcnt[gbody[g], 3] += nb * wn * wn
                 dn = bcnt[gbody[g], 2]
                 dn = dn if dn > 1.0 else 1.0
                 kc = kn * area / dn
@@ -316,6 +308,7 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 # penalty alone would be short of it: a heavy ball on 3 cm of
                 # sand over rock, its friction too low, slid off the rock's
                 # points between which it then fell, tests/test_feet.py)
+                fl = floor_top[j, i]
                 if fl >= 0.0:
                     fr = kc * (-d) + (h * kc + ccv) * cvn[j, i]
                     fn_cap = fr if fr > 0.0 else 0.0
@@ -903,11 +896,6 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
     h = dt / substeps
     # the normal law's share of the bodies' response per unit mobility [kg]
     nb = area * (2.0 * dt * cn_visc + (2.0 + 1.0 / substeps) * dt * dt * kn) / NORMAL_LIMIT
-    kv_l = cs[1]
-    kvmax = 0.0
-    for l in range(kv_l.shape[0]):
-        kvmax = kv_l[l] if kv_l[l] > kvmax else kvmax
-    kmass = 4.0 * cs[0][C_MASS] / (dt * dt) + kvmax
     bad = -1
     nrect = 0
     t_contact = 0.0
@@ -931,7 +919,7 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
         _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                          rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, adh,
                          h, dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox,
-                         gmob, gbody, bcnt, gmobn, nb, kmass, floor_top)
+                         gmob, gbody, bcnt, gmobn, nb, floor_top)
         nrect = _domains(cbox, gdom, vel, ipar[I_MARGIN], ipar[I_MMAX], par[P_WAKE], ny, nx,
                          rects)
         nrect = _add_awake(work[25], rects, nrect)
