@@ -53,7 +53,7 @@ from ..soil import bulldozing as _bulldozing
 # kernel, without run-time overlap checks
 from ._model import check_integrator, point_velocity  # noqa: F401 (re-exported)
 from ._model import custom as _custom, disable_floors, select_geoms as _select_geoms
-from ..soil._carpet_kernel import _PIPELINE
+from ..soil._carpet_kernel import _PIPELINE, C_MASS
 
 # The step's helpers are forceinline (LLVM inlines them into _soil_step): a
 # call to a separate numba function costs an error check per call, more than
@@ -68,12 +68,12 @@ CONTACT_STIFFNESS_RATIO = _calibration.CONTACT_STIFFNESS_RATIO
 #: geoms (_substratum_contact): dry sand's contact (1.0e8), which bodies of a
 #: few hundred grams at 2 ms steps take explicitly
 ROCK_STIFFNESS = 1.0e8
-#: the normal law's bound (see _contact_prepare): the stability limit
+#: the normal law's bound (see _contact_prepare): half the stability limit
 #: ``2 alpha + (2 + 1/S) beta < 4`` of the bodies' explicit step against a
-#: rigid support (the sum that is compared with it is an upper estimate:
-#: the modes it bounds are inside the limit). At 3/4 of it rover4's wheels
-#: (at ~1.1 of the limit) sank 1.3 % less in 10 s, at the limit 0.2 %
-NORMAL_LIMIT = 4.0
+#: rigid support. At the limit itself the mode it bounds is undamped (its
+#: root at -1: it rings at the step's Nyquist frequency); at half of it,
+#: for dry sand's damping (a = 1.8 b), the roots are 0.59 and 0.26
+NORMAL_LIMIT = 2.0
 #: tangential contact stiffness per area [Pa/m] as a multiple of k_horiz
 TANGENT_STIFFNESS_RATIO = 20.0
 #: the contact's tangential cap is ``mu f_n + c_a A``: the adhesion ``c_a``
@@ -119,7 +119,7 @@ BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                      rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, adh, h,
                      dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox, gmob, gbody,
-                     bcnt, gmobn, nb, floor_top):
+                     bcnt, gmobn, nb, kmass, floor_top):
     """Contacts of the surface masses with the geoms, each geom tested only
     on the masses of its own footprint ``grect`` (and, inside it, only where
     the mass lies within the geom's bounding sphere); the deepest geom wins a
@@ -144,20 +144,21 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
 
     The normal law is bounded by the body's response along the contact
     normal: ``gmobn`` (G, 8) the geoms' normal mobility (see
-    :func:`normal_mobility`; column 0 its square root, 7 the most a mass of
-    the footprint can have), ``nb`` ``A (2 dt c_n + (2 + 1/S) dt^2 k_n) /``
+    :func:`normal_mobility`; column 0 its square root), ``nb`` ``A (2 dt c_n + (2 + 1/S) dt^2 k_n) /``
     :data:`NORMAL_LIMIT` [kg], ``bcnt[:, 2:4]`` each body's sum of
-    ``nb`` times the mobility of its masses in contact (last substep's, this
+    ``nb`` times the mobility of its masses in contact (and the share of
+    its contact's stiffness a yielding mass passes on; last substep's, this
     one's; the substratum's points add theirs, :func:`_substratum_contact`);
     the contact's stiffness and viscosity are divided by ``max(1, that sum)``
-    (derivation in the loop). ``floor_top`` (ny, nx) the surface masses'
-    lowest displacement [m] (>= 0: bare rock), for the friction cap."""
+    (derivation in the loop). ``kmass`` [N/m] the most a soil mass resists
+    a push that alternates every MuJoCo step (``4 m / dt^2`` plus its
+    stiffest anchor), ``floor_top`` (ny, nx) the surface masses' lowest
+    displacement [m] (>= 0: bare rock: it does not yield)."""
     ng = gtype.shape[0]
     # the masses each body touches: last substep's count (or, at a first
     # touch, its footprint's cells: the most it can touch), this one's from 0
     for g in range(ng):
         bcnt[gbody[g], 0] = 0.0
-        bcnt[gbody[g], 2] = 0.0
     for g in range(ng):
         b = gbody[g]
         ncell = max(grect[g, 1] - grect[g, 0], 0) * max(grect[g, 3] - grect[g, 2], 0)
@@ -165,12 +166,15 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
             bcnt[b, 0] = bcnt[b, 1]
         else:
             bcnt[b, 0] += ncell
-        # the normal law's share of the body's response: last substep's, or
-        # at a first touch the most its footprint's masses can have
-        if bcnt[b, 3] > 0.0:
-            bcnt[b, 2] = bcnt[b, 3]
-        else:
-            bcnt[b, 2] += ncell * gmobn[g, 7] * nb
+        # the normal law's share of the body's response: last substep's; at
+        # a first touch (none) this substep's own, applied once its masses
+        # are known (below). Not the footprint's most: a fast wheel's swept
+        # box with its spin's mobility softened the contact so much that the
+        # wheel went deep into it unopposed and the soil's implicit contact
+        # then threw the masses out (rover4 dropped 2 m: 62 J of soil
+        # kinetic energy from nowhere, tests/test_stability.py); nor none: a
+        # 29 kg box's first 4 ms step on mud, explicit, kicked it back out
+        bcnt[b, 2] = bcnt[b, 3]
     for g in range(ng):
         bcnt[gbody[g], 1] = 0.0
         bcnt[gbody[g], 3] = 0.0
@@ -255,25 +259,28 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 # the characteristic polynomial l^2 - (2 - a - (1 + k_S) b) l
                 # + 1 - a - k_S b, a = dt C / M, b = dt^2 K / M, whose roots
                 # stay in the unit circle (Jury) while 2 a + (2 + 1/S) b < 4:
-                # the explicit law's stability limit (NORMAL_LIMIT). Past
+                # the explicit law's stability limit (the bound is half of it:
+                # NORMAL_LIMIT, so that the mode it bounds decays). Past
                 # it a light body on stiff soil rings up at the step's
                 # Nyquist frequency and takes energy from the soil (the
                 # fuzz's 0.2 kg sphere on stiff clay, a = 25 b = 39 per mass).
-                # (A mass of soil yields, and softens the contact in series; a
-                # bound counting that, with the mass's inertia and anchor at
-                # the Nyquist frequency, let the fuzz's 18 kg cylinder on
-                # stiff frictionless clay gain energy again: not counted.)
-                # Each mass adds to that sum ``nb`` times its mobility
+                # A mass of soil yields: at that frequency (the push reverses
+                # every step) it resists with its inertia and anchor, at most
+                # kmass = 4 m / dt^2 + k_anchor, in series with the contact
+                # k_n A: the body meets r = kmass / (k_n A + kmass) of the
+                # contact's stiffness (rover4's wheels on dry sand: ~0.5);
+                # a mass on the rock does not yield (r = 1).
+                # Each mass adds to that sum ``nb r`` times its mobility
                 # ``a^T W a`` (bounded above, normal_mobility), and the sum
                 # over the body's masses bounds the largest eigenvalue of the
                 # whole contact's (a sum of rank-one terms); K and C are
                 # divided by D = max(1, sum): below the limit (heavy bodies,
                 # soft soil: rover4's wheels, their 3.5 kg of unsprung mass
-                # on 20 masses of dry sand, sit at ~1) the law is the explicit
-                # one, unchanged; past it the contact is softer, K / D, and
+                # on 20 masses of dry sand, sit near 1) the law is the
+                # explicit one, unchanged; past it the contact is softer, K / D, and
                 # a body resting on stiff soil settles ~ g dt^2 deeper into
-                # it (1 um at 1 ms). The sum is the last substep's (at a first
-                # touch the footprint's most), as the tangential count.
+                # it (1 um at 1 ms). The sum is the last substep's (none at a
+                # first touch: see above).
                 wn0 = gmobn[g, 0]
                 e0 = ry * b2 - rz * b1; e1 = rz * b0 - rx * b2; e2 = rx * b1 - ry * b0
                 l0 = gmat[g, 0] * e0 + gmat[g, 3] * e1 + gmat[g, 6] * e2
@@ -283,7 +290,10 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                       + 2.0 * (gmobn[g, 4] * l0 * l1 + gmobn[g, 5] * l0 * l2
                                + gmobn[g, 6] * l1 * l2))
                 wn = wn0 + math.sqrt(qr if qr > 0.0 else 0.0)
-                bcnt[gbody[g], 3] += nb * wn * wn
+                fl = floor_top[j, i]
+                on_rock = fl >= 0.0 or uz[j, i] <= fl
+                r_s = 1.0 if on_rock else kmass / (kn * area + kmass)
+                bcnt[gbody[g], 3] += nb * r_s * wn * wn
                 dn = bcnt[gbody[g], 2]
                 dn = dn if dn > 1.0 else 1.0
                 kc = kn * area / dn
@@ -308,7 +318,6 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 # penalty alone would be short of it: a heavy ball on 3 cm of
                 # sand over rock, its friction too low, slid off the rock's
                 # points between which it then fell, tests/test_feet.py)
-                fl = floor_top[j, i]
                 if fl >= 0.0:
                     fr = kc * (-d) + (h * kc + ccv) * cvn[j, i]
                     fn_cap = fr if fr > 0.0 else 0.0
@@ -362,6 +371,18 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 st[0, j, i] = tx; st[1, j, i] = ty; st[2, j, i] = tz
                 ft[0, j, i] = fx; ft[1, j, i] = fy; ft[2, j, i] = fz
                 fext[0, j, i] = fx; fext[1, j, i] = fy; fext[2, j, i] = fz + bias[j, i]
+    # a body touching for the first time: its contact bounded by this
+    # substep's own sum, now known
+    for g in range(ng):
+        b = gbody[g]
+        dn = bcnt[b, 3]
+        if bcnt[b, 2] > 0.0 or dn <= 1.0:
+            continue
+        for j in range(_U(cbox[g, 0]), _U(cbox[g, 1])):
+            for i in range(_U(cbox[g, 2]), _U(cbox[g, 3])):
+                if cgeom[j, i] == g and ck[j, i] > 0.0:
+                    ck[j, i] /= dn
+                    cc[j, i] /= dn
 
 
 _OUT = 1.0 + 1e-9     # a squared distance this far past the radius is surely outside
@@ -896,6 +917,11 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
     h = dt / substeps
     # the normal law's share of the bodies' response per unit mobility [kg]
     nb = area * (2.0 * dt * cn_visc + (2.0 + 1.0 / substeps) * dt * dt * kn) / NORMAL_LIMIT
+    kv_l = cs[1]
+    kvmax = 0.0
+    for l in range(kv_l.shape[0]):
+        kvmax = kv_l[l] if kv_l[l] > kvmax else kvmax
+    kmass = 4.0 * cs[0][C_MASS] / (dt * dt) + kvmax
     bad = -1
     nrect = 0
     t_contact = 0.0
@@ -919,7 +945,7 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
         _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                          rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, adh,
                          h, dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox,
-                         gmob, gbody, bcnt, gmobn, nb, floor_top)
+                         gmob, gbody, bcnt, gmobn, nb, kmass, floor_top)
         nrect = _domains(cbox, gdom, vel, ipar[I_MARGIN], ipar[I_MMAX], par[P_WAKE], ny, nx,
                          rects)
         nrect = _add_awake(work[25], rects, nrect)
@@ -1410,9 +1436,9 @@ class SoilCoupling:
         #: _contact_prepare and tangent_mobility)
         self.gmob = np.zeros(len(self.geom_ids))
         self._mobility_stale = True        # computed at the first step (update_mobility)
-        #: (G, 8) the geoms' normal mobility for the normal law's bound
-        #: (normal_mobility; column 0 its square root, 7 the most per mass)
-        self.gmobn = np.zeros((len(self.geom_ids), 8))
+        #: (G, 7) the geoms' normal mobility for the normal law's bound
+        #: (normal_mobility; column 0 its square root)
+        self.gmobn = np.zeros((len(self.geom_ids), 7))
         #: per body: the tangential law's masses in contact and the normal
         #: law's response sum (last substep's, this one's: _contact_prepare)
         self._bcnt = np.zeros((model.nbody, 4))
@@ -1604,10 +1630,6 @@ class SoilCoupling:
         w = normal_mobility(m, self.data, self.geom_ids)
         self.gmobn[:, 0] = np.sqrt(w[:, 0])
         self.gmobn[:, 1:7] = w[:, 1:]
-        # the most any point of the geom's bounding sphere can have
-        # (|s| <= grb, and the trace bounds the rotational part's eigenvalues)
-        self.gmobn[:, 7] = (self.gmobn[:, 0]
-                            + self.grb * np.sqrt(np.maximum(w[:, 1:4].sum(axis=1), 0.0))) ** 2
         self._mobility_stale = False
 
     def _compiled(self, n, do1, do2):
