@@ -263,12 +263,12 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 # NORMAL_LIMIT, so that the mode it bounds decays). Past
                 # it a light body on stiff soil rings up at the step's
                 # Nyquist frequency and takes energy from the soil (the
-                # fuzz's 0.2 kg sphere on stiff clay, a = 25 b = 39 per mass).
+                # fuzz's 0.25 kg sphere dropped on the rigid preset: +3.5 J).
                 # A mass of soil yields: at that frequency (the push reverses
                 # every step) it resists with its inertia and anchor, at most
                 # kmass = 4 m / dt^2 + k_anchor, in series with the contact
                 # k_n A: the body meets r = kmass / (k_n A + kmass) of the
-                # contact's stiffness (rover4's wheels on dry sand: ~0.5);
+                # contact's stiffness (dry sand at 2 cm, 2 ms: ~0.5);
                 # a mass on the rock does not yield (r = 1).
                 # Each mass adds to that sum ``nb r`` times its mobility
                 # ``a^T W a`` (bounded above, normal_mobility), and the sum
@@ -279,8 +279,8 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 # on 20 masses of dry sand, sit near 1) the law is the
                 # explicit one, unchanged; past it the contact is softer, K / D, and
                 # a body resting on stiff soil settles ~ g dt^2 deeper into
-                # it (1 um at 1 ms). The sum is the last substep's (none at a
-                # first touch: see above).
+                # it (1 um at 1 ms). The sum is the last substep's (at a first
+                # touch this substep's own, applied after the loop).
                 wn0 = gmobn[g, 0]
                 e0 = ry * b2 - rz * b1; e1 = rz * b0 - rx * b2; e2 = rx * b1 - ry * b0
                 l0 = gmat[g, 0] * e0 + gmat[g, 3] * e1 + gmat[g, 6] * e2
