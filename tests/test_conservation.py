@@ -146,13 +146,11 @@ def _block_on_slope(theta, mu, preset, depth, M=20.0, dt=0.001, T=0.5):
 
 @pytest.mark.parametrize("preset, depth", [
     pytest.param("dry_sand", 0.0, marks=pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-        "on bare rock the block slides 0.4086 m, not 0.4020 (+1.64 %), though its friction "
-        "during the slide is 0.299 f_n for mu 0.3 (the cap: mu times this substep's penalty "
-        "force on rock, no adhesion; it slid 0.199 m when the soil's adhesion acted on bare "
-        "rock). Its normal force rings (136-194 N about 161 N) as rows of masses enter and "
-        "leave under its edges, and its distance moves with every detail of the normal law: "
-        "+0.69 %, -0.47 %, +1.02 %, -1.57 % with other bounds; plus the stick spring's "
-        "elastic pre-slip at release (~0.3 mm over ~10 ms)"))),
+        "on rock the block's contact friction is not mu f_n: it slides 0.408 m, not 0.402 "
+        "(+1.6 %); later in the slide the mean friction is 0.304 f_n for mu 0.3, and 0.89 "
+        "f_n for mu 0.8 on 45 deg (a 46 % short). The cap is mu times the last substep's "
+        "normal force, or a penetration estimate for a mass entering contact "
+        "(_contact_prepare)"))),
     pytest.param("lete_sand", 0.3, marks=pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
         "on compressible soil a sliding block ploughs: its front edge meets fresh soil and "
         "compacts it dynamically (sinkage grows 0.7 -> 2.3 mm with speed, Bekker's static "

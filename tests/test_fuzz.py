@@ -48,13 +48,6 @@ What it found and what was fixed (issue #12 item 6):
 - a tumbling body's geoms were rotated once per physics step, so their
   surface jumped into the soil at each step's start; they now turn through
   the soil's substeps;
-- a 0.25 kg, 3 cm sphere dropped onto the rigid preset (2 ms steps) gained
-  3.5 J: the explicit normal contact past the body's explicit stability
-  bound. The normal law is now bounded by the body's response along the
-  contact normal (cosim.coupler._contact_prepare, normal_mobility): the
-  stiffness and viscosity are divided by max(1, sum of A (2 dt c + (2 + 1/S)
-  dt^2 k) a^T W a / 4) over the body's masses, the semi-implicit step's
-  stability limit against a rigid support;
 - a 12 kg box thrown at 5.3 m/s onto the rigid preset (its friction angle
   drawn down to 1.5 deg) gave the soil 9-31 J more kinetic energy than the
   box did work on it (masses ahead of its face at 40-60 m/s: the explicit
@@ -232,18 +225,16 @@ BODY = """
 """
 
 
-@pytest.mark.xfail(strict=False, raises=pytest.fail.Exception, reason=(
-    "not strict: run alone (pytest -k dropped_or_thrown, or calling it) it fails on example "
-    "291, run after test_fuzz_carpet_alone in the same process it passed (session 7, not "
-    "understood: the examples should not depend on the order). Example 291 of the derandomised 400 (reached since session 7, when the normal law's bound "
-    "cleared examples 37-38, a 0.25 kg sphere on the rigid preset: 7.13 J against 3.64 J + "
-    "the 2 J limit): a 21.5 kg, 11.5 cm sphere thrown at 5.8 m/s onto dry sand (4 cm cells, "
-    "0.5 ms) holds 378.8 J at t = 0.123 s (soil kinetic 358.4 J) against 356.1 J + 10.3 J "
-    "exchanged + the 4.2 J limit (2.2 % over, the tolerance 2 %), the same before the bound "
-    "(which is inactive there: D = 1). Example 313 also fails since the bound (it passed "
-    "before): a 28.9 kg, 12 cm box thrown onto mud (1 cm cells, 4 ms) holds 613.4 J at "
-    "t = 0.124 s (soil kinetic 562 J) against 573.9 J + 15.1 J + the 5.7 J limit, 1 % over "
-    "the 2 % tolerance. Remove this mark when they conserve"))
+@pytest.mark.xfail(strict=True, raises=pytest.fail.Exception, reason=(
+    "the normal contact is explicit for the bodies: a light body on stiff soil past its "
+    "explicit bound (dt^2 K / M >> 1) can still take energy from the soil before the soil-side "
+    "check stops it. Found (session 6, derandomised examples): a 0.2 kg, 7.4 cm sphere thrown "
+    "at 5.8 m/s with 41 rad/s spin onto stiff clay (k_vert 2.9e8 Pa/m, 3 cm cells, 1 ms): "
+    "7.82 J at t = 0.04 s against 4.29 J + 0.013 J exchanged + the 2 J limit, soil kinetic "
+    "3.8 J; and test_frictionless_stiff_clay_under_a_thrown_cylinder. The tangential law is "
+    "bounded by the body's response since session 6; the same bound on the normal law made a "
+    "heavy rover's tyres sink past their test's limit and was not kept. Remove this mark when "
+    "the normal contact is bounded or integrated implicitly"))
 @_settings(400)
 @given(data=st.data())
 def test_fuzz_body_dropped_or_thrown(data):
@@ -335,11 +326,8 @@ def _drop(params, gtype, r, mass, dt, height, cell, v, w, quat, seconds, log=eve
     "18.3 kg cylinder thrown at 1.3 m/s, 1 ms step: at t = 0.215 s the bodies and soil hold "
     "47.4 J (soil kinetic 34.7 J) against 41.2 J + 0.27 J exchanged + the coupler's 3.6 J "
     "limit, and the coupler's soil-side energy check does not stop it at the next step. "
-    "Session 7's normal-law bound leaves it explicit (its sum peaks at 0.76 of the limit, the "
-    "soil's masses yielding in series with the contact): 47.42 J. Bounded harder (the soil "
-    "counted rigid, D up to 5.1) it conserved, but it was 47.15 J at another bound and the "
-    "excess is the soil's kinetic energy: marginal, and not the body's explicit step alone. "
-    "Remove this mark when it is fixed or caught"))
+    "Remove this mark when the normal contact on heavy bodies past the explicit bound is "
+    "fixed or caught"))
 def test_frictionless_stiff_clay_under_a_thrown_cylinder():
     params = presets.SoilParams(
         name="clay", bulk_density=1800.0, layer_thickness=0.05, k_vert=293654375.1589613,

@@ -54,7 +54,7 @@ from ..soil import tiles as _tiles
 # kernel, without run-time overlap checks
 from ._model import check_integrator, point_velocity  # noqa: F401 (re-exported)
 from ._model import custom as _custom, disable_floors, select_geoms as _select_geoms
-from ..soil._carpet_kernel import _PIPELINE, C_MASS
+from ..soil._carpet_kernel import _PIPELINE
 
 # The step's helpers are forceinline (LLVM inlines them into _soil_step): a
 # call to a separate numba function costs an error check per call, more than
@@ -69,12 +69,6 @@ CONTACT_STIFFNESS_RATIO = _calibration.CONTACT_STIFFNESS_RATIO
 #: geoms (_substratum_contact): dry sand's contact (1.0e8), which bodies of a
 #: few hundred grams at 2 ms steps take explicitly
 ROCK_STIFFNESS = 1.0e8
-#: the normal law's bound (see _contact_prepare): half the stability limit
-#: ``2 alpha + (2 + 1/S) beta < 4`` of the bodies' explicit step against a
-#: rigid support. At the limit itself the mode it bounds is undamped (its
-#: root at -1: it rings at the step's Nyquist frequency); at half of it,
-#: for dry sand's damping (a = 1.8 b), the roots are 0.59 and 0.26
-NORMAL_LIMIT = 2.0
 #: tangential contact stiffness per area [Pa/m] as a multiple of k_horiz
 TANGENT_STIFFNESS_RATIO = 20.0
 #: the contact's tangential cap is ``mu f_n + c_a A``: the adhesion ``c_a``
@@ -86,7 +80,6 @@ TANGENT_STIFFNESS_RATIO = 20.0
 #: force; that a light body barely touching stiff cohesive soil cannot gain
 #: energy from it is the tangential law's bound on the body's response
 #: (_contact_prepare: the force never more than stops the slip in a step).
-#: Bare rock (no soil over the substratum) has no adhesion: Coulomb alone.
 CONTACT_ADHESION_RATIO = 1.0
 #: cells of soil integrated around the masses in contact: (fewest, most).
 #: Each side of a geom's active domain grows while the soil on it moves
@@ -120,15 +113,15 @@ BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                      rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, adh, h,
                      dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox, gmob, gbody,
-                     bcnt, gmobn, nb, kmass, floor_top):
+                     bcnt):
     """Contacts of the surface masses with the geoms, each geom tested only
     on the masses of its own footprint ``grect`` (and, inside it, only where
     the mass lies within the geom's bounding sphere); the deepest geom wins a
     mass. Normal law: written into the carpet's implicit-contact arrays
     (``ck, cc, cn, cpen, cvn``). Tangential: an elasto-plastic spring ``st``
     [m] per mass that follows the relative sliding, capped at ``mu`` times the
-    substep's normal force plus the adhesion ``adh`` [N] (per mass); its
-    force goes to ``ft`` and the
+    normal force of the last substep plus the adhesion ``adh`` [N] (per
+    mass); its force goes to ``ft`` and the
     carpet's ``fext``, plus ``bias`` (ny, nx), a vertical force from elsewhere
     (the refinement surface's reaction) [N].
 
@@ -141,20 +134,7 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
     ``A (dt c_t + dt^2 k_t) / M_eff`` per soil mass in contact (see
     :func:`tangent_mobility`), ``bcnt`` (nbody, 2) the masses each body
     touched at the last substep and so far at this one; the trial force is
-    divided by ``D = max(1, gmob N)`` (derivation in the loop).
-
-    The normal law is bounded by the body's response along the contact
-    normal: ``gmobn`` (G, 8) the geoms' normal mobility (see
-    :func:`normal_mobility`; column 0 its square root), ``nb`` ``A (2 dt c_n + (2 + 1/S) dt^2 k_n) /``
-    :data:`NORMAL_LIMIT` [kg], ``bcnt[:, 2:4]`` each body's sum of
-    ``nb`` times the mobility of its masses in contact (and the share of
-    its contact's stiffness a yielding mass passes on; last substep's, this
-    one's; the substratum's points add theirs, :func:`_substratum_contact`);
-    the contact's stiffness and viscosity are divided by ``max(1, that sum)``
-    (derivation in the loop). ``kmass`` [N/m] the most a soil mass resists
-    a push that alternates every MuJoCo step (``4 m / dt^2`` plus its
-    stiffest anchor), ``floor_top`` (ny, nx) the surface masses' lowest
-    displacement [m] (>= 0: bare rock: it does not yield)."""
+    divided by ``D = max(1, gmob N)`` (derivation in the loop)."""
     ng = gtype.shape[0]
     on_tol = ON_FACE * math.sqrt(area)     # [m] a node this near a face plane is on it
     # the masses each body touches: last substep's count (or, at a first
@@ -163,23 +143,12 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
         bcnt[gbody[g], 0] = 0.0
     for g in range(ng):
         b = gbody[g]
-        ncell = max(grect[g, 1] - grect[g, 0], 0) * max(grect[g, 3] - grect[g, 2], 0)
         if bcnt[b, 1] > 0.0:
             bcnt[b, 0] = bcnt[b, 1]
         else:
-            bcnt[b, 0] += ncell
-        # the normal law's share of the body's response: last substep's; at
-        # a first touch (none) this substep's own, applied once its masses
-        # are known (below). Not the footprint's most: a fast wheel's swept
-        # box with its spin's mobility softened the contact so much that the
-        # wheel went deep into it unopposed and the soil's implicit contact
-        # then threw the masses out (rover4 dropped 2 m: 62 J of soil
-        # kinetic energy from nowhere, tests/test_stability.py); nor none: a
-        # 29 kg box's first 4 ms step on mud, explicit, kicked it back out
-        bcnt[b, 2] = bcnt[b, 3]
+            bcnt[b, 0] += max(grect[g, 1] - grect[g, 0], 0) * max(grect[g, 3] - grect[g, 2], 0)
     for g in range(ng):
         bcnt[gbody[g], 1] = 0.0
-        bcnt[gbody[g], 3] = 0.0
     for g in range(ng):
         cbox[g, 0] = 1 << 60; cbox[g, 1] = 0; cbox[g, 2] = 1 << 60; cbox[g, 3] = 0
         for j in range(_U(grect[g, 0]), _U(grect[g, 1])):
@@ -253,85 +222,16 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 jj = np.int64(j); ii = np.int64(i)
                 cbox[g, 0] = min(cbox[g, 0], jj); cbox[g, 1] = max(cbox[g, 1], jj + 1)
                 cbox[g, 2] = min(cbox[g, 2], ii); cbox[g, 3] = max(cbox[g, 3], ii + 1)
-                # The normal law, bounded by the body's response. The soil's
-                # side of the contact is implicit (the carpet's backward
-                # Euler); the body takes the substeps' mean force over its
-                # whole MuJoCo step dt, explicitly. Against a rigid support
-                # (the worst case: a soil mass only yields) the contact of the
-                # masses a body touches is a spring K and damper C on the
-                # body's mobility 1/M along the normal; the mean force over
-                # the S substeps, the body moving on at V0, is -(K (x0 + k_S
-                # dt V0) + C V0), k_S = (S + 1) / (2 S), and MuJoCo's
-                # semi-implicit step (V1 = V0 + dt F / M, x1 = x0 + dt V1) has
-                # the characteristic polynomial l^2 - (2 - a - (1 + k_S) b) l
-                # + 1 - a - k_S b, a = dt C / M, b = dt^2 K / M, whose roots
-                # stay in the unit circle (Jury) while 2 a + (2 + 1/S) b < 4:
-                # the explicit law's stability limit (the bound is half of it:
-                # NORMAL_LIMIT, so that the mode it bounds decays). Past
-                # it a light body on stiff soil rings up at the step's
-                # Nyquist frequency and takes energy from the soil (the
-                # fuzz's 0.25 kg sphere dropped on the rigid preset: +3.5 J).
-                # A mass of soil yields: at that frequency (the push reverses
-                # every step) it resists with its inertia and anchor, at most
-                # kmass = 4 m / dt^2 + k_anchor, in series with the contact
-                # k_n A: the body meets r = kmass / (k_n A + kmass) of the
-                # contact's stiffness (dry sand at 2 cm, 2 ms: ~0.5);
-                # a mass on the rock does not yield (r = 1).
-                # Each mass adds to that sum ``nb r`` times its mobility
-                # ``a^T W a`` (bounded above, normal_mobility), and the sum
-                # over the body's masses bounds the largest eigenvalue of the
-                # whole contact's (a sum of rank-one terms); K and C are
-                # divided by D = max(1, sum): below the limit (heavy bodies,
-                # soft soil: rover4's wheels, their 3.5 kg of unsprung mass
-                # on 20 masses of dry sand, sit near 1) the law is the
-                # explicit one, unchanged; past it the contact is softer, K / D, and
-                # a body resting on stiff soil settles ~ g dt^2 deeper into
-                # it (1 um at 1 ms). The sum is the last substep's (at a first
-                # touch this substep's own, applied after the loop).
-                wn0 = gmobn[g, 0]
-                e0 = ry * b2 - rz * b1; e1 = rz * b0 - rx * b2; e2 = rx * b1 - ry * b0
-                l0 = gmat[g, 0] * e0 + gmat[g, 3] * e1 + gmat[g, 6] * e2
-                l1 = gmat[g, 1] * e0 + gmat[g, 4] * e1 + gmat[g, 7] * e2
-                l2 = gmat[g, 2] * e0 + gmat[g, 5] * e1 + gmat[g, 8] * e2
-                qr = (gmobn[g, 1] * l0 * l0 + gmobn[g, 2] * l1 * l1 + gmobn[g, 3] * l2 * l2
-                      + 2.0 * (gmobn[g, 4] * l0 * l1 + gmobn[g, 5] * l0 * l2
-                               + gmobn[g, 6] * l1 * l2))
-                wn = wn0 + math.sqrt(qr if qr > 0.0 else 0.0)
-                fl = floor_top[j, i]
-                on_rock = fl >= 0.0 or uz[j, i] <= fl
-                r_s = 1.0 if on_rock else kmass / (kn * area + kmass)
-                bcnt[gbody[g], 3] += nb * r_s * wn * wn
-                dn = bcnt[gbody[g], 2]
-                dn = dn if dn > 1.0 else 1.0
-                kc = kn * area / dn
-                ccv = cn_visc * area / dn
-                ck[j, i] = kc
-                cc[j, i] = ccv
+                ck[j, i] = kn * area
+                cc[j, i] = cn_visc * area
                 cpen[j, i] = -d
                 cvn[j, i] = sx * b0 + sy * b1 + sz * b2
-                first = cgeom[j, i] != g
-                if first:
+                if cgeom[j, i] != g:
                     st[0, j, i] = 0.0; st[1, j, i] = 0.0; st[2, j, i] = 0.0
                     cgeom[j, i] = g
-                # The friction cap's normal force. Bare rock (no soil over the
-                # substratum) does not move: the carpet's contact there is a
-                # penalty on the body's motion, k (pen + h v_n) + c v_n (at
-                # least: _carpet_kernel), known now, this substep's (a block
-                # sliding on bare rock: the last substep's force lags the
-                # load, and at its edges, entering contact, it is not there).
-                # A mass of soil, pressed onto the substratum or not, is pushed
-                # by its anchors and links too, which only the carpet sums:
-                # the last substep's force (a first touch: k pen; the current
-                # penalty alone would be short of it: a heavy ball on 3 cm of
-                # sand over rock, its friction too low, slid off the rock's
-                # points between which it then fell, tests/test_feet.py)
-                if fl >= 0.0:
-                    fr = kc * (-d) + (h * kc + ccv) * cvn[j, i]
-                    fn_cap = fr if fr > 0.0 else 0.0
-                elif first:
-                    fn_cap = kc * (-d)
+                    fn_prev = kn * area * cpen[j, i]
                 else:
-                    fn_cap = fc[j, i]
+                    fn_prev = fc[j, i]
                 # sliding of the mass on the body, in the tangent plane
                 qx = vx[j, i] - sx; qy = vy[j, i] - sy; qz = vz[j, i] - sz
                 qn = qx * b0 + qy * b1 + qz * b2
@@ -365,9 +265,7 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 fy = -(kt * ty + ct_visc * qy) * area / dimp
                 fz = -(kt * tz + ct_visc * qz) * area / dimp
                 fmag = math.sqrt(fx * fx + fy * fy + fz * fz)
-                # bare rock (no soil over the substratum: floor >= 0) has no
-                # soil to stick to the body and shear: Coulomb friction alone
-                fmax = mu * fn_cap + (adh if fl < 0.0 else 0.0)
+                fmax = mu * fn_prev + adh
                 if fmag > fmax:
                     # slip: the spring (stiffness k_t A / D) stays on its yield
                     # surface; Coulomb's slip dissipates f . q = -fmax |q_slip|
@@ -378,18 +276,6 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 st[0, j, i] = tx; st[1, j, i] = ty; st[2, j, i] = tz
                 ft[0, j, i] = fx; ft[1, j, i] = fy; ft[2, j, i] = fz
                 fext[0, j, i] = fx; fext[1, j, i] = fy; fext[2, j, i] = fz + bias[j, i]
-    # a body touching for the first time: its contact bounded by this
-    # substep's own sum, now known
-    for g in range(ng):
-        b = gbody[g]
-        dn = bcnt[b, 3]
-        if bcnt[b, 2] > 0.0 or dn <= 1.0:
-            continue
-        for j in range(_U(cbox[g, 0]), _U(cbox[g, 1])):
-            for i in range(_U(cbox[g, 2]), _U(cbox[g, 3])):
-                if cgeom[j, i] == g and ck[j, i] > 0.0:
-                    ck[j, i] /= dn
-                    cc[j, i] /= dn
 
 
 _OUT = 1.0 + 1e-9     # a squared distance this far past the radius is surely outside
@@ -553,7 +439,7 @@ def _contact_reaction(grect, gbody, xipos, x, y, rest_top, ux, uy, uz,
 @njit(forceinline=True)
 def _substratum_contact(grect, gtype, gsize, grb, gbody, gpos, gmat, gvel, gomg, xipos, x, y,
                         sub, sub_top, cgeom, uz, floor, area, kn, cn_visc, wrench_body,
-                        wrench_geom, rock_force, gmobn, bcnt, dt, substeps):
+                        wrench_geom, rock_force):
     """The rigid substratum holds the geoms where the soil above it has been
     pushed away. Each node of a geom's footprint has a point of rock, at the
     substratum's height ``sub`` [m] under it; where that point lies inside
@@ -567,14 +453,9 @@ def _substratum_contact(grect, gtype, gsize, grb, gbody, gpos, gmat, gvel, gomg,
     (``rock_force`` (3,) is added the total on the bodies [N]).
     ``sub_top`` [m]: the highest substratum, for a cheap test per geom.
     The rock is at least :data:`ROCK_STIFFNESS` stiff: a soft soil's own
-    contact (snow: 2.9e6 Pa/m) would not hold a falling body. Bounded by
-    the body's response as the soil's contact is (:func:`_contact_prepare`:
-    ``gmobn``, ``bcnt[:, 2:4]``; ``dt`` [s] the MuJoCo step, ``substeps``
-    the soil's in it): each point adds its share to the body's sum, and the
-    force is divided by ``max(1, last substep's sum)``."""
+    contact (snow: 2.9e6 Pa/m) would not hold a falling body."""
     krock = kn if kn > ROCK_STIFFNESS else ROCK_STIFFNESS
     crock = cn_visc * math.sqrt(krock / kn)
-    nbr = area * (2.0 * dt * crock + (2.0 + 1.0 / substeps) * dt * dt * krock) / NORMAL_LIMIT
     for g in range(gtype.shape[0]):
         if gpos[g, 2] - grb[g] >= sub_top:
             continue                      # far above the rock
@@ -609,19 +490,7 @@ def _substratum_contact(grect, gtype, gsize, grb, gbody, gpos, gmat, gvel, gomg,
                 wx, wy, wz = gomg[g, 0], gomg[g, 1], gomg[g, 2]
                 vn = ((gvel[g, 0] + wy * dz - wz * dy) * n0 + (gvel[g, 1] + wz * dx - wx * dz) * n1
                       + (gvel[g, 2] + wx * dy - wy * dx) * n2)
-                # its share of the body's response (as in _contact_prepare)
-                e0 = dy * n2 - dz * n1; e1 = dz * n0 - dx * n2; e2 = dx * n1 - dy * n0
-                q0 = m0 * e0 + m3 * e1 + m6 * e2
-                q1 = m1 * e0 + m4 * e1 + m7 * e2
-                q2 = m2 * e0 + m5 * e1 + m8 * e2
-                qr = (gmobn[g, 1] * q0 * q0 + gmobn[g, 2] * q1 * q1 + gmobn[g, 3] * q2 * q2
-                      + 2.0 * (gmobn[g, 4] * q0 * q1 + gmobn[g, 5] * q0 * q2
-                               + gmobn[g, 6] * q1 * q2))
-                wn = gmobn[g, 0] + math.sqrt(qr if qr > 0.0 else 0.0)
-                bcnt[b, 3] += nbr * wn * wn
-                dn = bcnt[b, 2]
-                dn = dn if dn > 1.0 else 1.0
-                f = (krock * (-d) + crock * vn) * area / dn
+                f = (krock * (-d) + crock * vn) * area
                 if f <= 0.0:
                     continue
                 fx = -f * n0; fy = -f * n1; fz = -f * n2     # on the body
@@ -994,7 +863,7 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
     gdom = work[19]
     sub = work[20]
     rock_force = work[21]
-    gmob = work[22]; bcnt = work[23]; gmat0 = work[24]; gmobn = work[27]
+    gmob = work[22]; bcnt = work[23]; gmat0 = work[24]
     floor_top = cs[6][-1]
     dt = par[P_DT]; area = par[P_AREA]; kn = par[P_KN]; cn_visc = par[P_CN]
     kt = par[P_KT]; ct_visc = par[P_CT]; mu = par[P_MU]; adh = par[P_ADH]
@@ -1027,13 +896,6 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
         world_force[a] = 0.0
         rock_force[a] = 0.0
     h = dt / substeps
-    # the normal law's share of the bodies' response per unit mobility [kg]
-    nb = area * (2.0 * dt * cn_visc + (2.0 + 1.0 / substeps) * dt * dt * kn) / NORMAL_LIMIT
-    kv_l = cs[1]
-    kvmax = 0.0
-    for l in range(kv_l.shape[0]):
-        kvmax = kv_l[l] if kv_l[l] > kvmax else kvmax
-    kmass = 4.0 * cs[0][C_MASS] / (dt * dt) + kvmax
     bad = -1
     nrect = 0
     t_contact = 0.0
@@ -1057,7 +919,7 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
         _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                          rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, adh,
                          h, dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox,
-                         gmob, gbody, bcnt, gmobn, nb, kmass, floor_top)
+                         gmob, gbody, bcnt)
         nrect = _domains(cbox, gdom, vel, ipar[I_MARGIN], ipar[I_MMAX], par[P_WAKE], ny, nx,
                          rects)
         nrect = _add_awake(work[25], rects, nrect)
@@ -1079,7 +941,7 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
                           cgeom, cn, fc, ft, dbest, wrench_body, wrench_geom, soil_force)
         _substratum_contact(grect, gtype, gsize, grb, gbody, gpos, gmat, gvel, gomg, xipos,
                             x, y, sub, par[P_SUBTOP], cgeom, uz, floor_top, area, kn, cn_visc,
-                            wrench_body, wrench_geom, rock_force, gmobn, bcnt, dt, substeps)
+                            wrench_body, wrench_geom, rock_force)
         t4 = _mjc.now(clock, ts)
         t_contact += (t2 - t1) + (t4 - t3)
         t_carpet += t3 - t2
@@ -1472,49 +1334,6 @@ def tangent_mobility(model, data, geom_ids, grb) -> np.ndarray:
     return out
 
 
-def normal_mobility(model, data, geom_ids) -> np.ndarray:
-    """(G, 7) each geom's response to a normal contact force, for the
-    normal law's bound (:func:`_contact_prepare`): column 0 [1/kg] the
-    largest translational mobility at the geom's centre ``c`` (the greatest
-    eigenvalue of ``Jp M^-1 Jp^T``, ``Jp`` the translational Jacobian of
-    ``c``: a bound over every direction, which no rotation of the body
-    changes), columns 1-6 [1/(kg m^2)] the rotational mobility ``Jr M^-1
-    Jr^T`` (xx, yy, zz, xy, xz, yz) in the geom's own frame (a free body's
-    is constant there). A unit force along ``n`` at ``c + r`` moves that
-    point along ``n`` at ``a^T W a``, ``a = (n, r x n)`` and ``W`` the
-    6 x 6 mobility of ``c``; by Cauchy–Schwarz (``W`` is positive)
-    ``a^T W a <= (sqrt(n^T Wtt n) + sqrt(s^T Wrr s))^2``, ``s = r x n``: an
-    upper bound that needs only these seven numbers. ``M`` is the
-    joint-space inertia at the current pose (armature included) plus ``dt``
-    times the joints' damping where MuJoCo takes it implicitly, as in
-    :func:`tangent_mobility`. A normal through the centre (a sphere, a
-    cylinder's side: a wheel's rim) meets only the translational part: a
-    wheel's spin does not lighten it."""
-    d = mujoco.MjData(model)
-    d.qpos[:] = data.qpos
-    d.qvel[:] = 0.0
-    mujoco.mj_forward(model, d)
-    nv = model.nv
-    out = np.zeros((len(geom_ids), 7))
-    if nv == 0:
-        return out
-    jacp = np.zeros((3, nv)); jacr = np.zeros((3, nv))
-    full = np.zeros((nv, nv))
-    mujoco.mj_fullM(model, d, full)
-    if model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4:
-        full[np.diag_indices(nv)] += model.opt.timestep * model.dof_damping
-    minv = np.linalg.inv(full)
-    for k, g in enumerate(geom_ids):
-        b = int(model.geom_bodyid[g])
-        mujoco.mj_jac(model, d, jacp, jacr, d.geom_xpos[g], b)
-        wtt = jacp @ minv @ jacp.T
-        rot = d.geom_xmat[g].reshape(3, 3)              # world from local
-        wrr = rot.T @ (jacr @ minv @ jacr.T) @ rot      # in the geom's frame
-        out[k, 0] = max(float(np.linalg.eigvalsh(0.5 * (wtt + wtt.T))[-1]), 0.0)
-        out[k, 1:] = (wrr[0, 0], wrr[1, 1], wrr[2, 2], wrr[0, 1], wrr[0, 2], wrr[1, 2])
-    return out
-
-
 def _bounding_radius(gtype, size):
     """Radius [m] of the sphere about the geom's centre that holds it."""
     r, h, c = size
@@ -1573,12 +1392,7 @@ class SoilCoupling:
         #: _contact_prepare and tangent_mobility)
         self.gmob = np.zeros(len(self.geom_ids))
         self._mobility_stale = True        # computed at the first step (update_mobility)
-        #: (G, 7) the geoms' normal mobility for the normal law's bound
-        #: (normal_mobility; column 0 its square root)
-        self.gmobn = np.zeros((len(self.geom_ids), 7))
-        #: per body: the tangential law's masses in contact and the normal
-        #: law's response sum (last substep's, this one's: _contact_prepare)
-        self._bcnt = np.zeros((model.nbody, 4))
+        self._bcnt = np.zeros((model.nbody, 2))
         #: [N] the contact's adhesion per soil mass (see CONTACT_ADHESION_RATIO)
         self.adhesion = CONTACT_ADHESION_RATIO * p.cohesion * carpet.model.cell_area
         cm = carpet.model
@@ -1662,7 +1476,7 @@ class SoilCoupling:
                       carpet.world_force, self._twist, self._last_wrench, self._body_work,
                       self._warn_seen, self._wsum, self._cbox, self._act_work, self._gdom,
                       self._sub, self._rock_force, self.gmob, self._bcnt,
-                      np.zeros((ng, 9)), self.awake, self._tile_marks, self.gmobn)
+                      np.zeros((ng, 9)), self.awake, self._tile_marks)
         self._par = np.array([dt, cm.cell_area, self.kn, self.cn_visc, self.kt, self.ct_visc,
                               self.mu, self.zmax_soil, self.work_limit, WAKE_SPEED,
                               self.adhesion, float(self._sub.max())])
@@ -1787,8 +1601,7 @@ class SoilCoupling:
 
     def update_mobility(self) -> None:
         """Recompute the bodies' tangential mobility (:func:`tangent_mobility`,
-        the implicit tangential law's share of each geom's response) and
-        normal mobility (:func:`normal_mobility`, the normal law's) from the
+        the implicit tangential law's share of each geom's response) from the
         model's current masses, inertias and damping and the current pose.
         Done at the first step after attach and after :meth:`reset`, so
         that an episode does not depend on the previous one (domain
@@ -1797,9 +1610,6 @@ class SoilCoupling:
         m, dt = self.model, self.model.opt.timestep
         self.gmob[:] = (tangent_mobility(m, self.data, self.geom_ids, self.grb)
                         * self.carpet.model.cell_area * (dt * self.ct_visc + dt ** 2 * self.kt))
-        w = normal_mobility(m, self.data, self.geom_ids)
-        self.gmobn[:, 0] = np.sqrt(w[:, 0])
-        self.gmobn[:, 1:7] = w[:, 1:]
         self._mobility_stale = False
 
     def _compiled(self, n, do1, do2):
