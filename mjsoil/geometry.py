@@ -176,25 +176,42 @@ def _slab(o, u, h):
 @njit
 def bottom_z(gtype, size, pos, mat, x, y):
     """Lowest z where the vertical line through (x, y) meets the solid, else +inf."""
-    r, h = size[0], size[1]
-    dx, dy = x - pos[0], y - pos[1]
+    if not (gtype == SPHERE or gtype == BOX or gtype == ELLIPSOID or gtype == CYLINDER
+            or gtype == CAPSULE):
+        raise ValueError("geometry: unsupported geom type")
+    return vertical_chord(gtype, size[0], size[1], size[2], pos[0], pos[1], pos[2],
+                          mat[0], mat[1], mat[2], mat[3], mat[4], mat[5], mat[6], mat[7],
+                          mat[8], x, y)[0]
+
+
+@njit(forceinline=True)
+def vertical_chord(gtype, r, h, s2, cx, cy, cz, m0, m1, m2, m3, m4, m5, m6, m7, m8, x, y):
+    """The solid's chord on the vertical line through (x, y): its lowest and
+    highest z [m], ``(+inf, -inf)`` where the line misses it (or for a type
+    :func:`bottom_z` refuses). Size ``r, h, s2``, position ``c``, row-major
+    rotation ``m0..m8``, all scalars: for hot loops, which take no array
+    views. The five solids are convex: the chord is one interval."""
+    dx, dy = x - cx, y - cy
     if gtype == SPHERE:
         rr = r * r - dx * dx - dy * dy
-        return pos[2] - math.sqrt(rr) if rr >= 0.0 else INF
+        if rr < 0.0:
+            return INF, -INF
+        q = math.sqrt(rr)
+        return cz - q, cz + q
     # the line in the local frame: o + t u with t = z - pos_z; u = R^T e_z
-    ox = mat[0] * dx + mat[3] * dy
-    oy = mat[1] * dx + mat[4] * dy
-    oz = mat[2] * dx + mat[5] * dy
-    ux, uy, uz = mat[6], mat[7], mat[8]
+    ox = m0 * dx + m3 * dy
+    oy = m1 * dx + m4 * dy
+    oz = m2 * dx + m5 * dy
+    ux, uy, uz = m6, m7, m8
     if gtype == BOX:
         lo0, hi0 = _slab(ox, ux, r)
         lo1, hi1 = _slab(oy, uy, h)
-        lo2, hi2 = _slab(oz, uz, size[2])
+        lo2, hi2 = _slab(oz, uz, s2)
         lo, hi = max(lo0, lo1, lo2), min(hi0, hi1, hi2)
     elif gtype == ELLIPSOID:
         # scale to the unit sphere, where the line stays a line
-        vx, vy, vz = ux / r, uy / h, uz / size[2]
-        wx, wy, wz = ox / r, oy / h, oz / size[2]
+        vx, vy, vz = ux / r, uy / h, uz / s2
+        wx, wy, wz = ox / r, oy / h, oz / s2
         lo, hi = _quad(vx * vx + vy * vy + vz * vz, wx * vx + wy * vy + wz * vz,
                        wx * wx + wy * wy + wz * wz - 1.0)
     elif gtype == CYLINDER or gtype == CAPSULE:
@@ -203,7 +220,7 @@ def bottom_z(gtype, size, pos, mat, x, y):
         lo1, hi1 = _slab(oz, uz, h)
         lo, hi = max(lo0, lo1), min(hi0, hi1)
         if gtype == CAPSULE:
-            # union with the two end spheres: the lowest entry of any piece
+            # union with the two end spheres (a convex union: one interval)
             if lo > hi:
                 lo, hi = INF, -INF
             ob = ox * ux + oy * uy
@@ -211,11 +228,14 @@ def bottom_z(gtype, size, pos, mat, x, y):
             for zc in (h, -h):
                 ozc = oz - zc
                 lo2, hi2 = _quad(1.0, ob + ozc * uz, oo + ozc * ozc)
-                if lo2 <= hi2 and lo2 < lo:
-                    lo, hi = lo2, hi2
+                if lo2 <= hi2:
+                    lo = min(lo, lo2)
+                    hi = max(hi, hi2)
     else:
-        raise ValueError("geometry: unsupported geom type")
-    return pos[2] + lo if lo <= hi else INF
+        return INF, -INF
+    if lo <= hi:
+        return cz + lo, cz + hi
+    return INF, -INF
 
 
 @njit(forceinline=True)

@@ -189,12 +189,76 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                     cn[0, j, i] = m0 * l0 + m1 * l1 + m2 * l2
                     cn[1, j, i] = m3 * l0 + m4 * l1 + m5 * l2
                     cn[2, j, i] = m6 * l0 + m7 * l1 + m8 * l2
+    # A body under a column's surface mass. A node stands for its column: the
+    # soil from the substratum up to the surface mass at z_m. A body that
+    # meets the column's vertical over [z_b, z_t] with z_b < z_m, while the
+    # mass lies in no geom (the body is under it, not pressing it: z_m > z_t),
+    # is inside the column's soil, which the test above, of the surface mass
+    # alone, cannot see: a body pushed sideways under its neighbours' surface
+    # would travel through the soil unresisted (and off its extent). The
+    # column resists it as it resists a body pressing from above, along the
+    # vertical, c = -z (the body pushed up, out of the soil; the mass down,
+    # compacting its column), with the penetration the way out along c,
+    #     pen = z_m - z_b,
+    # either side moving by pen along c ends it. This is the penalty
+    # k A pen^2 / 2 of the vertical gap, so the contact is conservative along
+    # the vertical, and the carpet's backward Euler on the penetration along
+    # c is exact for it (z_b does not move with the mass). (The chord
+    # z_t - z_b, the length of body inside the soil, would start from 0 at
+    # the body's rim, but does not shrink as body and mass part: a constant
+    # repulsion that gives energy; measured: the thrown rock's rebound 2.5 ->
+    # 3.5 m/s.) A column entering the body's vertical projection above the
+    # body's equator starts at pen = z_m - z_b > 0: the price of a soil that
+    # has one surface per column. The winner is coded ck = -2 - g; a geom's
+    # own (signed-distance) contact keeps priority, and of two bodies under
+    # one mass the deeper wins. A mass within the face tolerance of a geom (a
+    # node on a box's or cylinder's side plane, which the half-open rule of
+    # _pressed_face gave to no face) is on it, not above it. Nothing changes
+    # for a body resting on the soil, whose columns' masses all lie below it
+    # or inside it.
+    for g in range(ng):
+        t = gtype[g]
+        s0, s1, s2 = gsize[g, 0], gsize[g, 1], gsize[g, 2]
+        cx, cy, cz = gpos[g, 0], gpos[g, 1], gpos[g, 2]
+        rb = grb[g]
+        rb2 = rb * rb
+        m0, m1, m2, m3, m4, m5, m6, m7, m8 = (gmat[g, 0], gmat[g, 1], gmat[g, 2], gmat[g, 3],
+                                              gmat[g, 4], gmat[g, 5], gmat[g, 6], gmat[g, 7],
+                                              gmat[g, 8])
+        for j in range(_U(grect[g, 0]), _U(grect[g, 1])):
+            for i in range(_U(grect[g, 2]), _U(grect[g, 3])):
+                if ck[j, i] >= 0.0:
+                    continue                  # inside a geom: its own contact
+                dx = x[i] + ux[j, i] - cx
+                dy = y[j] + uy[j, i] - cy
+                dz = rest_top[j, i] + uz[j, i] - cz
+                if dz <= -rb or dx * dx + dy * dy > rb2:
+                    continue                  # below the body, or beside it
+                zb = G.vertical_chord(t, s0, s1, s2, cx, cy, cz, m0, m1, m2, m3, m4, m5,
+                                      m6, m7, m8, cx + dx, cy + dy)[0]
+                zm = cz + dz
+                if not (zm > zb):
+                    continue                  # the mass under the body (or no body there)
+                d = zm - zb
+                lx = m0 * dx + m3 * dy + m6 * dz
+                ly = m1 * dx + m4 * dy + m7 * dz
+                lz = m2 * dx + m5 * dy + m8 * dz
+                if t == G.BOX or t == G.CYLINDER:
+                    lx, ly, lz = _snap(t, s0, s1, s2, lx, ly, lz, on_tol)
+                if G.sdf_local(t, s0, s1, s2, lx, ly, lz)[0] <= on_tol:
+                    continue                  # on the geom's surface: not above it
+                if -d < dbest[j, i]:
+                    dbest[j, i] = -d
+                    ck[j, i] = -2.0 - g
+                    cn[0, j, i] = 0.0; cn[1, j, i] = 0.0; cn[2, j, i] = -1.0
     for gg in range(ng):
         for j in range(_U(grect[gg, 0]), _U(grect[gg, 1])):
             for i in range(_U(grect[gg, 2]), _U(grect[gg, 3])):
                 if dbest[j, i] > 0.0:
                     continue                  # decided under an overlapping footprint
                 g = int(ck[j, i])
+                if g < -1:
+                    g = -2 - g                # a body under the column (see above)
                 d = dbest[j, i]
                 dbest[j, i] = 1.0
                 if g < 0 and cgeom[j, i] < 0:
