@@ -264,26 +264,48 @@ def test_fast_rock_never_passes_through_the_substratum():
     assert d.qpos[2] - 0.05 > -0.3 - 0.005, f"rock bottom at z = {d.qpos[2] - 0.05:.2f} m"
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "a body inside the soil below its columns' surface masses touches nothing there (the "
-    "contact sees only the surface masses, the substratum only its own height): thrown "
-    "off a node, the rock is pushed sideways by the punched columns' inclined normals and "
-    "travels through the soil 0.18 m below the surface of the columns it overlaps (0.4 s: "
-    "28 cm sideways), then leaves the soil's extent and falls; on a node it stays put"))
 def test_fast_rock_off_a_node_stays_in_its_crater():
-    """The rock of the test above, thrown 7 mm and 3 mm off a node: it may
-    not pass under the surface of the columns it overlaps (their surface
-    no more than a cell above its top) nor leave its crater sideways."""
+    """The rock of the test above, thrown 7 mm and 3 mm off a node, where
+    the punched columns' inclined normals push it sideways: over 0.8 s it
+    stays in its crater (within its radius of where it went in) and above
+    the substratum. Before the coupler's shadow contact (a body under a
+    column's surface mass is inside that column's soil) it travelled through
+    the soil, its top 0.18 m below the surface of the columns over it (0.4 s:
+    28 cm sideways), then fell off the soil's extent."""
+    m, d, soil = _thrown_rock(0.007, 0.003)
+    r = 0.05
+    for _ in range(40):
+        soil.step(10)
+        assert d.qpos[2] - r > -0.3 - 0.005, f"rock bottom at z = {d.qpos[2] - r:.3f} m"
+        off = np.hypot(d.qpos[0] - 0.007, d.qpos[1] - 0.003)
+        assert off < r, f"it left its crater: {off:.3f} m sideways"
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "the shadow contact pushes a column's mass that enters the rock's vertical projection "
+    "above it back out sideways (or down), but the column's confinement pushes it in: "
+    "after the rebound, as the rock sinks back (0.58-0.80 s), up to 5 masses lie up to "
+    "11 mm (half a cell) inside its radius and 5-10 cm above its top; the rock stays in "
+    "its crater (the test above)"))
+def test_fast_rock_off_a_node_never_lies_under_the_soil():
+    """The rock of the test above: no surface mass whose (x, y) lies more
+    than half a cell inside the rock's radius (the rim is resolved to a
+    cell; the masses' own positions, not their nodes': a column pushed out
+    of the radius no longer overlaps it) is more than a cell above the
+    rock's top (the soil of a column is all between its substratum and its
+    surface mass)."""
     m, d, soil = _thrown_rock(0.007, 0.003)
     car = soil.carpet
     X, Y = np.meshgrid(car.model.x, car.model.y)
-    for _ in range(10):
-        soil.step(20)
-        over = np.hypot(X - d.qpos[0], Y - d.qpos[1]) < 0.05
-        assert over.any()
-        top = d.qpos[2] + 0.05
-        assert car.surface()[over].max() <= top + car.model.dx, "the rock passed under the soil"
-        assert np.hypot(d.qpos[0] - 0.007, d.qpos[1] - 0.003) < 0.05
+    r = 0.05
+    for _ in range(40):
+        soil.step(10)
+        u = car.state.u
+        px, py = X + u[0, -1], Y + u[1, -1]
+        over = np.hypot(px - d.qpos[0], py - d.qpos[1]) < r - 0.5 * car.model.dx
+        if over.any():
+            gap = car.surface()[over].max() - (d.qpos[2] + r)
+            assert gap <= car.model.dx, f"the rock lies {gap:.3f} m under the soil"
 
 
 def test_soil_energy_check_raises_on_an_injected_energy_source():

@@ -195,27 +195,31 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
     # mass lies in no geom (the body is under it, not pressing it: z_m > z_t),
     # is inside the column's soil, which the test above, of the surface mass
     # alone, cannot see: a body pushed sideways under its neighbours' surface
-    # would travel through the soil unresisted (and off its extent). The
-    # column resists it as it resists a body pressing from above, along the
-    # vertical, c = -z (the body pushed up, out of the soil; the mass down,
-    # compacting its column), with the penetration the way out along c,
-    #     pen = z_m - z_b,
-    # either side moving by pen along c ends it. This is the penalty
-    # k A pen^2 / 2 of the vertical gap, so the contact is conservative along
-    # the vertical, and the carpet's backward Euler on the penetration along
-    # c is exact for it (z_b does not move with the mass). (The chord
-    # z_t - z_b, the length of body inside the soil, would start from 0 at
-    # the body's rim, but does not shrink as body and mass part: a constant
-    # repulsion that gives energy; measured: the thrown rock's rebound 2.5 ->
-    # 3.5 m/s.) A column entering the body's vertical projection above the
-    # body's equator starts at pen = z_m - z_b > 0: the price of a soil that
-    # has one surface per column. The winner is coded ck = -2 - g; a geom's
-    # own (signed-distance) contact keeps priority, and of two bodies under
-    # one mass the deeper wins. A mass within the face tolerance of a geom (a
-    # node on a box's or cylinder's side plane, which the half-open rule of
-    # _pressed_face gave to no face) is on it, not above it. Nothing changes
-    # for a body resting on the soil, whose columns' masses all lie below it
-    # or inside it.
+    # would travel through the soil unresisted (and off its extent). With one
+    # surface per column, the room a body takes from the surface masses is
+    # the body and its shadow above it: {(x, y) in its vertical projection P,
+    # z >= z_b(x, y)}. A mass in the shadow takes a contact with that
+    # region's way out, the shorter of
+    #   - down, c = -z, pen = z_m - z_b (the mass down, compacting its column;
+    #     the body pushed up, out of the soil), and
+    #   - sideways, c = u horizontal, pen = the distance to P's edge along u
+    #     (the column pushed back out of the shadow, whose confinement in the
+    #     carpet, Rankine's passive pressure, then resists the body's
+    #     sideways motion under the soil).
+    # Either is the penalty k A pen^2 / 2 of a fixed direction, conservative,
+    # and the carpet's backward Euler on the penetration along c is exact for
+    # it (neither z_b nor P moves with the mass); a column that enters the
+    # shadow at P's edge starts at pen = 0 (only the vertical way, taken
+    # alone, kicked it in at z_m - z_b: measured, a 5 cm foot 97 mm deep in
+    # snow left its rim masses at 0.36 m/s). (The chord z_t - z_b, the length
+    # of body in the soil, was tried too: it does not shrink as body and mass
+    # part, a repulsion from nowhere, the thrown rock's rebound 2.5 -> 3.5
+    # m/s.) The winner is coded ck = -2 - g; a geom's own (signed-distance)
+    # contact keeps priority, and of two bodies under one mass the deeper
+    # wins. A mass within the face tolerance of a geom (a node on a box's or
+    # cylinder's side plane, which the half-open rule of _pressed_face gave
+    # to no face) is on it, not above it. Nothing changes for a body resting
+    # on the soil, whose columns' masses all lie below it or inside it.
     for g in range(ng):
         t = gtype[g]
         s0, s1, s2 = gsize[g, 0], gsize[g, 1], gsize[g, 2]
@@ -247,10 +251,16 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                     lx, ly, lz = _snap(t, s0, s1, s2, lx, ly, lz, on_tol)
                 if G.sdf_local(t, s0, s1, s2, lx, ly, lz)[0] <= on_tol:
                     continue                  # on the geom's surface: not above it
+                # the other way out: sideways, out of the body's shadow
+                dh, ex, ey = _shadow_exit(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, dx, dy)
+                if dh < d:
+                    d = dh; ez = 0.0
+                else:
+                    ex = 0.0; ey = 0.0; ez = -1.0
                 if -d < dbest[j, i]:
                     dbest[j, i] = -d
                     ck[j, i] = -2.0 - g
-                    cn[0, j, i] = 0.0; cn[1, j, i] = 0.0; cn[2, j, i] = -1.0
+                    cn[0, j, i] = ex; cn[1, j, i] = ey; cn[2, j, i] = ez
     for gg in range(ng):
         for j in range(_U(grect[gg, 0]), _U(grect[gg, 1])):
             for i in range(_U(grect[gg, 2]), _U(grect[gg, 3])):
@@ -340,6 +350,70 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 st[0, j, i] = tx; st[1, j, i] = ty; st[2, j, i] = tz
                 ft[0, j, i] = fx; ft[1, j, i] = fy; ft[2, j, i] = fz
                 fext[0, j, i] = fx; fext[1, j, i] = fy; fext[2, j, i] = fz + bias[j, i]
+
+
+@njit(inline="always")
+def _support_xy(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, c, s):
+    """The geom's support function along the horizontal world direction
+    (c, s, 0) (the farthest its points reach along it from its centre [m]);
+    ``m0..m5`` the first two rows of its rotation (world = R local)."""
+    w0 = m0 * c + m3 * s; w1 = m1 * c + m4 * s; w2 = m2 * c + m5 * s
+    if t == G.SPHERE:
+        return s0
+    if t == G.BOX:
+        return abs(w0) * s0 + abs(w1) * s1 + abs(w2) * s2
+    if t == G.CYLINDER:
+        q = 1.0 - w2 * w2
+        return s1 * abs(w2) + s0 * math.sqrt(q if q > 0.0 else 0.0)
+    if t == G.CAPSULE:
+        return s1 * abs(w2) + s0
+    return math.sqrt((s0 * w0) ** 2 + (s1 * w1) ** 2 + (s2 * w2) ** 2)   # ellipsoid
+
+
+#: horizontal directions sampled for the way out of a body's shadow (then refined)
+SHADOW_DIRS = 32
+
+
+@njit(inline="always")
+def _shadow_exit(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, dx, dy):
+    """The shortest horizontal way out of a convex geom's vertical projection
+    for a point inside it at ``(dx, dy)`` [m] from the geom's centre: its
+    length ``h(u) - d . u`` minimised over horizontal unit vectors ``u``
+    (``h`` the support function: the projection is convex, and this is the
+    distance to its boundary) and the direction ``u`` (c, s). A sphere's is
+    exact (``R - rho``, radial); the others sample :data:`SHADOW_DIRS`
+    directions and refine the best by golden section (to ~1e-5 rad)."""
+    if t == G.SPHERE:
+        rho = math.sqrt(dx * dx + dy * dy)
+        if rho > 0.0:
+            return s0 - rho, dx / rho, dy / rho
+        return s0, 1.0, 0.0
+    best = math.inf; tb = 0.0
+    step = 2.0 * math.pi / SHADOW_DIRS
+    for k in range(SHADOW_DIRS):
+        a = k * step
+        c = math.cos(a); s = math.sin(a)
+        e = _support_xy(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, c, s) - (dx * c + dy * s)
+        if e < best:
+            best = e; tb = a
+    lo = tb - step; hi = tb + step
+    gr = 0.6180339887498949
+    for _ in range(20):
+        a1 = hi - gr * (hi - lo); a2 = lo + gr * (hi - lo)
+        e1 = (_support_xy(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, math.cos(a1), math.sin(a1))
+              - (dx * math.cos(a1) + dy * math.sin(a1)))
+        e2 = (_support_xy(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, math.cos(a2), math.sin(a2))
+              - (dx * math.cos(a2) + dy * math.sin(a2)))
+        if e1 < e2:
+            hi = a2
+        else:
+            lo = a1
+    a = 0.5 * (lo + hi)
+    c = math.cos(a); s = math.sin(a)
+    e = _support_xy(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, c, s) - (dx * c + dy * s)
+    if e < best:
+        return e, c, s
+    return best, math.cos(tb), math.sin(tb)
 
 
 _OUT = 1.0 + 1e-9     # a squared distance this far past the radius is surely outside
