@@ -399,3 +399,63 @@ def test_a_body_pressed_in_stands_on_its_footprint(geom, centre, area):
         cols = cols[cols > 0]
         assert len(cols) >= 7
         assert np.all(cols == 10.0)
+
+
+def _rot(a, b, c):
+    """A row-major rotation (world = R local) from three angles [rad]."""
+    ca, sa, cb, sb, cc, sc = math.cos(a), math.sin(a), math.cos(b), math.sin(b), math.cos(c), math.sin(c)
+    rz = np.array([[ca, -sa, 0], [sa, ca, 0], [0, 0, 1]])
+    ry = np.array([[cb, 0, sb], [0, 1, 0], [-sb, 0, cb]])
+    rx = np.array([[1, 0, 0], [0, cc, -sc], [0, sc, cc]])
+    return (rz @ ry @ rx).ravel()
+
+
+@pytest.mark.parametrize("gtype, size", [(2, (0.05, 0, 0)), (3, (0.03, 0.06, 0)),
+                                         (4, (0.03, 0.05, 0.08)), (5, (0.04, 0.02, 0)),
+                                         (6, (0.05, 0.03, 0.02))])
+def test_shadow_exit_is_the_distance_to_the_projections_edge(gtype, size):
+    """The coupler's shadow contact leaves a body's vertical projection by
+    its shortest horizontal way: checked against an independent one, the
+    distance to the edge along 720 rays, each found by bisection on where
+    the vertical line stops meeting the body (geometry.vertical_chord,
+    itself checked against the signed distance along the line)."""
+    from mjsoil import geometry as G
+    from mjsoil.cosim.coupler import _shadow_exit
+    rng = np.random.default_rng(7)
+    pos = np.zeros(3)
+    for _ in range(4):
+        mat = _rot(*rng.uniform(0, math.pi, 3))
+        s = np.asarray(size, float)
+
+        def inside(x, y):
+            return G.bottom_z(gtype, s, pos, mat, x, y) < math.inf
+
+        k = 0
+        while k < 3:
+            x, y = rng.uniform(-0.06, 0.06, 2)
+            if not inside(x, y):
+                continue
+            k += 1
+            # the chord against the signed distance along the vertical line
+            lo, hi = G.vertical_chord(gtype, *s, *pos, *mat, x, y)
+            zs = np.linspace(-0.2, 0.2, 4001)
+            d = np.array([G.sdf_world(gtype, s, pos, mat, x, y, z)[0] for z in zs])
+            inn = zs[d < 0]
+            if inn.size:
+                assert lo == pytest.approx(inn.min(), abs=2e-4)
+                assert hi == pytest.approx(inn.max(), abs=2e-4)
+            best = math.inf
+            for a in np.linspace(0, 2 * math.pi, 720, endpoint=False):
+                c, sn = math.cos(a), math.sin(a)
+                t0, t1 = 0.0, 0.5
+                for _ in range(50):
+                    tm = 0.5 * (t0 + t1)
+                    if inside(x + tm * c, y + tm * sn):
+                        t0 = tm
+                    else:
+                        t1 = tm
+                best = min(best, t0)
+            dh, ex, ey = _shadow_exit(gtype, *s, *mat[:6], x, y)
+            # 720 rays: the sampled minimum overshoots by at most ~r (0.5 deg)^2 / 2
+            assert dh == pytest.approx(best, abs=1e-5 + 5e-6), (gtype, x, y)
+            assert not inside(x + (dh + 1e-6) * ex, y + (dh + 1e-6) * ey)

@@ -371,7 +371,7 @@ def _support_xy(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, c, s):
 
 
 #: horizontal directions sampled for the way out of a body's shadow (then refined)
-SHADOW_DIRS = 32
+SHADOW_DIRS = 64
 
 
 @njit(inline="always")
@@ -382,38 +382,48 @@ def _shadow_exit(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, dx, dy):
     (``h`` the support function: the projection is convex, and this is the
     distance to its boundary) and the direction ``u`` (c, s). A sphere's is
     exact (``R - rho``, radial); the others sample :data:`SHADOW_DIRS`
-    directions and refine the best by golden section (to ~1e-5 rad)."""
+    directions and refine the best two by golden section (to ~1e-5 rad)."""
     if t == G.SPHERE:
         rho = math.sqrt(dx * dx + dy * dy)
         if rho > 0.0:
             return s0 - rho, dx / rho, dy / rho
         return s0, 1.0, 0.0
-    best = math.inf; tb = 0.0
+    # the best two samples (a box's projection is a polygon: the distance
+    # along u has a kink at each edge's normal, and two edges' minima may lie
+    # within a sample of each other), each refined by golden section
+    b1 = math.inf; a1 = 0.0; b2 = math.inf; a2 = 0.0
     step = 2.0 * math.pi / SHADOW_DIRS
     for k in range(SHADOW_DIRS):
         a = k * step
         c = math.cos(a); s = math.sin(a)
         e = _support_xy(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, c, s) - (dx * c + dy * s)
-        if e < best:
-            best = e; tb = a
-    lo = tb - step; hi = tb + step
+        if e < b1:
+            b2 = b1; a2 = a1; b1 = e; a1 = a
+        elif e < b2:
+            b2 = e; a2 = a
+    best = math.inf; ab = 0.0
     gr = 0.6180339887498949
-    for _ in range(20):
-        a1 = hi - gr * (hi - lo); a2 = lo + gr * (hi - lo)
-        e1 = (_support_xy(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, math.cos(a1), math.sin(a1))
-              - (dx * math.cos(a1) + dy * math.sin(a1)))
-        e2 = (_support_xy(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, math.cos(a2), math.sin(a2))
-              - (dx * math.cos(a2) + dy * math.sin(a2)))
-        if e1 < e2:
-            hi = a2
-        else:
-            lo = a1
-    a = 0.5 * (lo + hi)
-    c = math.cos(a); s = math.sin(a)
-    e = _support_xy(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, c, s) - (dx * c + dy * s)
-    if e < best:
-        return e, c, s
-    return best, math.cos(tb), math.sin(tb)
+    for r in range(2):
+        ac = a1 if r == 0 else a2
+        lo = ac - step; hi = ac + step
+        for _ in range(24):
+            p1 = hi - gr * (hi - lo); p2 = lo + gr * (hi - lo)
+            e1 = (_support_xy(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, math.cos(p1), math.sin(p1))
+                  - (dx * math.cos(p1) + dy * math.sin(p1)))
+            e2 = (_support_xy(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, math.cos(p2), math.sin(p2))
+                  - (dx * math.cos(p2) + dy * math.sin(p2)))
+            if e1 < e2:
+                hi = p2
+            else:
+                lo = p1
+        a = 0.5 * (lo + hi)
+        c = math.cos(a); s = math.sin(a)
+        e = _support_xy(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, c, s) - (dx * c + dy * s)
+        if e < best:
+            best = e; ab = a
+    if b1 < best:
+        best = b1; ab = a1
+    return best, math.cos(ab), math.sin(ab)
 
 
 _OUT = 1.0 + 1e-9     # a squared distance this far past the radius is surely outside
