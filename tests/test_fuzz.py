@@ -320,14 +320,11 @@ def _drop(params, gtype, r, mass, dt, height, cell, v, w, quat, seconds, log=eve
         log(f"stopped: {type(err).__name__}")
 
 
-@pytest.mark.xfail(strict=True, raises=pytest.fail.Exception, reason=(
-    "found by a random (not derandomised) run of the coupled fuzz on the merged tree of session "
-    "6: a frictionless (phi 4e-37 deg), stiff clay (k_vert 2.9e8 Pa/m) at 4 cm cells under an "
-    "18.3 kg cylinder thrown at 1.3 m/s, 1 ms step: at t = 0.215 s the bodies and soil hold "
-    "47.4 J (soil kinetic 34.7 J) against 41.2 J + 0.27 J exchanged + the coupler's 3.6 J "
-    "limit, and the coupler's soil-side energy check does not stop it at the next step. "
-    "Remove this mark when the normal contact on heavy bodies past the explicit bound is "
-    "fixed or caught"))
+# Found by a random run of the coupled fuzz on session 6's merged tree (a frictionless, stiff
+# clay at 4 cm cells under an 18.3 kg cylinder thrown at 1.3 m/s, 1 ms step: 47.4 J against
+# 41.2 J + 0.27 J exchanged + the 3.6 J limit at t = 0.215 s, soil kinetic 34.7 J); it was a strict
+# xfail until session 7's shadow contact (a surface mass over a body, in no geom, takes the
+# shorter way out: coupler._contact_prepare), since which it runs to the end and conserves.
 def test_frictionless_stiff_clay_under_a_thrown_cylinder():
     params = presets.SoilParams(
         name="clay", bulk_density=1800.0, layer_thickness=0.05, k_vert=293654375.1589613,
