@@ -57,9 +57,10 @@ from . import _validate as v
 
 #: Wong–Reece coefficients of the angle of maximum normal stress
 #: θ_m = (c1 + c2 s) θ1 for sand (Wong & Reece 1967, part I; Wong);
-#: for clay c1 ≈ 0.18 with the same c2
+#: for clay c1 ≈ 0.18 (:data:`WONG_REECE_C1_CLAY`) with the same c2
 WONG_REECE_C1 = 0.43
 WONG_REECE_C2 = 0.32
+WONG_REECE_C1_CLAY = 0.18
 #: Gauss–Legendre nodes per region of the rim (see _rim_quadrature)
 NODES = 96
 

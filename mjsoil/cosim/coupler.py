@@ -375,6 +375,16 @@ SHADOW_DIRS = 64
 
 
 @njit(inline="always")
+def _exit_len(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, dx, dy, a):
+    """The length [m] of the way out of a geom's vertical projection along
+    the horizontal direction at angle ``a`` [rad] for the point ``(dx, dy)``
+    [m] from its centre: the support function there less the point's reach
+    along it (:func:`_shadow_exit`)."""
+    c = math.cos(a); s = math.sin(a)
+    return _support_xy(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, c, s) - (dx * c + dy * s)
+
+
+@njit(inline="always")
 def _shadow_exit(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, dx, dy):
     """The shortest horizontal way out of a convex geom's vertical projection
     for a point inside it at ``(dx, dy)`` [m] from the geom's centre: its
@@ -395,8 +405,7 @@ def _shadow_exit(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, dx, dy):
     step = 2.0 * math.pi / SHADOW_DIRS
     for k in range(SHADOW_DIRS):
         a = k * step
-        c = math.cos(a); s = math.sin(a)
-        e = _support_xy(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, c, s) - (dx * c + dy * s)
+        e = _exit_len(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, dx, dy, a)
         if e < b1:
             b2 = b1; a2 = a1; b1 = e; a1 = a
         elif e < b2:
@@ -408,17 +417,14 @@ def _shadow_exit(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, dx, dy):
         lo = ac - step; hi = ac + step
         for _ in range(24):
             p1 = hi - gr * (hi - lo); p2 = lo + gr * (hi - lo)
-            e1 = (_support_xy(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, math.cos(p1), math.sin(p1))
-                  - (dx * math.cos(p1) + dy * math.sin(p1)))
-            e2 = (_support_xy(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, math.cos(p2), math.sin(p2))
-                  - (dx * math.cos(p2) + dy * math.sin(p2)))
+            e1 = _exit_len(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, dx, dy, p1)
+            e2 = _exit_len(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, dx, dy, p2)
             if e1 < e2:
                 hi = p2
             else:
                 lo = p1
         a = 0.5 * (lo + hi)
-        c = math.cos(a); s = math.sin(a)
-        e = _support_xy(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, c, s) - (dx * c + dy * s)
+        e = _exit_len(t, s0, s1, s2, m0, m1, m2, m3, m4, m5, dx, dy, a)
         if e < best:
             best = e; ab = a
     if b1 < best:

@@ -277,7 +277,7 @@ WONG_REECE_CLAY = ("clay",)
 
 def wong_reece_coefficients(preset) -> tuple:
     """``(c1, c2)`` of Wong-Reece's angle of maximum stress for ``preset``."""
-    c1 = 0.18 if preset in WONG_REECE_CLAY else tm.WONG_REECE_C1
+    c1 = tm.WONG_REECE_C1_CLAY if preset in WONG_REECE_CLAY else tm.WONG_REECE_C1
     return c1, tm.WONG_REECE_C2
 
 

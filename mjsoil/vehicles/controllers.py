@@ -22,6 +22,7 @@ mid-stroke body).
 """
 from __future__ import annotations
 
+import abc
 import math
 from dataclasses import dataclass
 
@@ -90,7 +91,7 @@ def _bind(model: mujoco.MjModel) -> _Binding:
         ext=ext, pitch=pitch)
 
 
-class Controller:
+class Controller(abc.ABC):
     """Base class: binds to a model, fills a control vector, clips it.
 
     ``constant``: True for a controller whose command depends on neither
@@ -128,8 +129,10 @@ class Controller:
     def _check(self, b: _Binding) -> None:
         pass
 
+    @abc.abstractmethod
     def _fill(self, t, model, data, u, b) -> None:
-        raise NotImplementedError
+        """Write the commands at time ``t`` [s] into ``u`` (model.nu,),
+        in the actuators' own units, through the binding ``b``."""
 
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in vars(self).items() if not k.startswith("_"))
