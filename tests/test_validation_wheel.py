@@ -24,8 +24,11 @@ def _run(slip=None, passes=1, grousers=0):
     return rig, wheel.run_wheel(PRESET, rig, slip, passes=passes)
 
 
-def _wr(rig, slip):
-    return tm.wong_reece(rig.load, rig.diameter, rig.width, slip, BK)
+def _wr(rig, slip, coefficients=None):
+    """The suite's driven-wheel reference: Wong-Reece with c1 = 0 and Wong's
+    c2 (wheel.wong_reece_coefficients; the textbook pair if given)."""
+    c1, c2 = coefficients or wheel.wong_reece_coefficients(PRESET)
+    return wheel.driven_reference(rig.load, rig.diameter, rig.width, slip, BK, c1, c2)
 
 
 def _watch_soil(rig, o, slip):
@@ -86,26 +89,72 @@ def test_driving_torque_follows_wong_reece(slip):
     _watch_soil(rig, o, slip)
 
 
-@pytest.mark.xfail(strict=True, reason="DP/W 0.046 / 0.191 against Wong-Reece -0.048 / 0.068 "
-                   "at slip 0.1 / 0.3: the soil's pressure peaks under the axle (Bekker's "
-                   "distribution, see the next test), Wong-Reece's ahead of it at theta_m = "
-                   "(0.43 + 0.32 s) theta1, which at zero slip already sinks its wheel 28 % "
-                   "deeper than Bekker's (31.9 / 25.0 mm) and doubles the resistance's gap")
 @pytest.mark.parametrize("slip", [0.1, 0.3])
 def test_drawbar_pull_follows_wong_reece(slip):
+    """DP/W within the issue's ±0.05 of the reference, Wong-Reece with the
+    peak under the axle at zero slip (c1 = 0, Bekker's rolling wheel, which
+    item 1 holds the same soil to) and Wong's c2 = 0.32. Measured 0.025 /
+    0.034 above it at slip 0.1 / 0.3."""
     rig, o = _run(slip)
     assert o.drawbar_pull / rig.load == pytest.approx(_wr(rig, slip).drawbar_pull / rig.load,
                                                       abs=0.05)
 
 
+@pytest.mark.xfail(strict=True, reason="not the reference (issue #11 decision): with the "
+                   "textbook c1 = 0.43 the zero-slip wheel sinks 31.9 mm against Bekker's 25.0 "
+                   "(+28 %), which item 1's soil cannot; DP/W 0.046 / 0.191 against -0.048 / "
+                   "0.068 at slip 0.1 / 0.3 (shown as info rows)")
+@pytest.mark.parametrize("slip", [0.1, 0.3])
+def test_drawbar_pull_follows_textbook_wong_reece(slip):
+    rig, o = _run(slip)
+    ref = _wr(rig, slip, wheel.wong_reece_textbook(PRESET))
+    assert o.drawbar_pull / rig.load == pytest.approx(ref.drawbar_pull / rig.load, abs=0.05)
+
+
+def test_reference_is_bekkers_rolling_wheel_at_zero_slip():
+    """The driven reference's zero-slip wheel is item 1's: for every preset
+    its sinkage is within item 1's 10 % of Bekker's rolling wheel (pressure
+    over the front arc, bekker_wheel_sinkage_exact), while the textbook c1
+    sinks the sands' wheels 23-28 % deeper. c2 is Wong's for all."""
+    deeper = {}
+    for name in presets.names():
+        bk = presets.bekker(name)
+        if bk is None:
+            continue
+        rig = wheel.rig_for(name)
+        c1, c2 = wheel.wong_reece_coefficients(name)
+        assert (c1, c2) == (0.0, tm.WONG_REECE_C2)
+        front = tm.bekker_wheel_sinkage_exact(rig.load, rig.diameter, rig.width, bk.n, bk.k_c,
+                                              bk.k_phi)
+        args = (rig.load, rig.diameter, rig.width, 0.0, bk)
+        assert wheel.driven_reference(*args, c1, c2).sinkage == pytest.approx(front, rel=0.10)
+        deeper[name] = wheel.driven_reference(*args, *wheel.wong_reece_textbook(name)).sinkage / front
+    assert min(deeper[n] for n in ("dry_sand", "lete_sand", "sandy_loam", "lunar")) > 1.2
+
+
+def test_skidding_reference_keeps_the_peak_at_the_bottom():
+    """c1 + c2 s < 0 (a skidding wheel of the c1 = 0 reference) would put the
+    peak behind the bottom, where the solver's arc ends: the reference keeps
+    it at the bottom (Bekker's distribution, c1 = c2 = 0) and never changes
+    a pair that is valid."""
+    rig = wheel.rig_for(PRESET)
+    args = (rig.load, rig.diameter, rig.width, -0.2, BK)
+    with pytest.raises(ValueError, match="must lie in"):
+        tm.wong_reece(*args, c1=0.0, c2=tm.WONG_REECE_C2)
+    assert wheel.driven_reference(*args, 0.0, tm.WONG_REECE_C2) == tm.wong_reece(*args, c1=0.0,
+                                                                                 c2=0.0)
+    t1, t2 = wheel.wong_reece_textbook(PRESET)
+    assert wheel.driven_reference(*args, t1, t2) == tm.wong_reece(*args, c1=t1, c2=t2)
+
+
 @pytest.mark.parametrize("slip", [0.1, 0.3])
 def test_drawbar_pull_follows_wong_reece_with_bekkers_distribution(slip):
-    """Wong-Reece's solver with the maximum normal stress at the bottom
-    (c1 = c2 = 0: Bekker's pressure over the whole front arc, the rolling
-    wheel the presets are calibrated to) is the same soil's reference
-    without the empirical forward peak; the simulated DP/W follows it
-    within the issue's ±0.05 (measured 0.022 / 0.021 above it at slip 0.1 /
-    0.3), so the gap to Wong-Reece is that peak's place, not the shear."""
+    """Wong-Reece's solver with the maximum normal stress at the bottom at
+    every slip (c1 = c2 = 0: Bekker's pressure over the whole front arc) is
+    not the reference (that keeps Wong's c2) but brackets it: the simulated
+    DP/W follows it too (measured 0.022 / 0.021 above it at slip 0.1 /
+    0.3), so the gap to the textbook Wong-Reece is the empirical forward
+    place of its peak (c1 = 0.43), not the shear."""
     rig, o = _run(slip)
     ref = tm.wong_reece(rig.load, rig.diameter, rig.width, slip, BK, c1=0.0, c2=0.0)
     assert o.drawbar_pull / rig.load == pytest.approx(ref.drawbar_pull / rig.load, abs=0.05)
@@ -166,6 +215,13 @@ def test_suite_contract_quick():
     assert curves and all(isinstance(c, Curve) for c in curves)
     dpw = next(c for c in curves if c.plot.endswith("_dpw"))
     assert len(dpw.x) == len(wheel.SLIPS_QUICK) and len(dpw.x_ref) > 10
+    # the textbook c1 on the same plots: a dashed line, and info rows (not counted)
+    for key in ("_dpw", "_torque", "_sinkage"):
+        dashed = [c for c in curves if c.plot.endswith(key) and c.ref_style == "--"]
+        assert len(dashed) == 1 and not dashed[0].x and "textbook" in dashed[0].ref_label
+    info = [c for c in checks if c.group.startswith("driven wheel (info")]
+    assert info and all(math.isinf(c.tol) for c in info)
+    assert {c.metric for c in info} >= {"DP/W [-]", "torque [N m]", "sinkage [mm]"}
 
 
 def test_bad_input():

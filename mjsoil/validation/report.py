@@ -104,9 +104,10 @@ def plot_curves(curves, out: pathlib.Path) -> list[pathlib.Path]:
             key = (tuple(c.x_ref), tuple(c.y_ref))
             if len(c.x_ref) and key not in drawn:    # one line per distinct reference
                 drawn.add(key)
-                ax.plot(c.x_ref, c.y_ref, "-", color=col, lw=1.2, alpha=0.8,
+                ax.plot(c.x_ref, c.y_ref, c.ref_style, color=col, lw=1.2, alpha=0.8,
                         label=c.ref_label or f"{c.label} reference")
-            ax.plot(c.x, c.y, "o", color=col, ms=5, label=c.label)
+            if len(c.x):
+                ax.plot(c.x, c.y, "o", color=col, ms=5, label=c.label)
         ax.set_title(cs[0].title, fontsize=10)
         ax.set_xlabel(cs[0].xlabel)
         ax.set_ylabel(cs[0].ylabel)

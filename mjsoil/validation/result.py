@@ -50,7 +50,9 @@ class Curve:
     ``plot``: the plot's file stem (curves with the same stem share a plot,
     e.g. ``"driven_wheel_dry_sand"``); ``title``, ``xlabel``, ``ylabel``
     with units; ``label``: this series' legend; ``x``, ``y``: simulated
-    points; ``x_ref``, ``y_ref``: the reference (a line), may be empty.
+    points; ``x_ref``, ``y_ref``: the reference (a line), may be empty;
+    ``ref_style``: its matplotlib line style ("--" for a second reference
+    shown for comparison; such a curve may have no points of its own).
     """
 
     plot: str
@@ -63,3 +65,4 @@ class Curve:
     x_ref: tuple = field(default=())
     y_ref: tuple = field(default=())
     ref_label: str = ""
+    ref_style: str = "-"
