@@ -52,6 +52,25 @@ def test_rig_holds_the_prescribed_speed_and_carries_the_load():
     _watch_soil(rig, o, 0.3)
 
 
+def test_rig_holds_its_speed_under_a_heavy_load():
+    """The rigid preset's wheel carries 55.9 kN and pulls ~0.6 W: the
+    servos (gains per unit of load, wheel.SERVO_GAIN) still hold the
+    carriage's speed and the spin (the old fixed gains let the carriage run
+    1.2-1.3 % fast at slip 0.2-0.8 and the slip drop to 0.287 for 0.3); at
+    slip 0.1 the wheel pulls Wong-Reece's DP/W within the issue's ±0.05
+    (measured 0.583 against 0.580 at the rig's 0.5 ms step; 0.201 at 1 ms,
+    an unresolved tangential contact on that stiff soil)."""
+    name = "rigid"
+    rig = wheel.rig_for(name)
+    o = wheel.run_wheel(name, rig, 0.1)
+    assert abs(o.speed / rig.speed - 1) < 1e-3 and o.speed_spread < 0.01 * rig.speed
+    assert o.slip == pytest.approx(0.1, abs=1e-3)
+    ref = wheel.driven_reference(rig.load, rig.diameter, rig.width, 0.1, presets.bekker(name),
+                                 *wheel.wong_reece_coefficients(name))
+    assert o.drawbar_pull / rig.load == pytest.approx(ref.drawbar_pull / rig.load, abs=0.05)
+    assert o.depth_left > 0.2 and o.soil_slip < rig.travel / 0.9
+
+
 def test_towed_wheel_motion_resistance_is_compaction_resistance():
     """A towed (free) wheel on a plastic soil that does not bulldoze pays
     Bekker's compaction resistance R_c = b k z^(n+1)/(n+1) at its own
@@ -93,8 +112,8 @@ def test_driving_torque_follows_wong_reece(slip):
 def test_drawbar_pull_follows_wong_reece(slip):
     """DP/W within the issue's ±0.05 of the reference, Wong-Reece with the
     peak under the axle at zero slip (c1 = 0, Bekker's rolling wheel, which
-    item 1 holds the same soil to) and Wong's c2 = 0.32. Measured 0.025 /
-    0.034 above it at slip 0.1 / 0.3."""
+    item 1 holds the same soil to) and Wong's c2 = 0.32. Measured 0.027 /
+    0.036 above it at slip 0.1 / 0.3."""
     rig, o = _run(slip)
     assert o.drawbar_pull / rig.load == pytest.approx(_wr(rig, slip).drawbar_pull / rig.load,
                                                       abs=0.05)
@@ -102,7 +121,7 @@ def test_drawbar_pull_follows_wong_reece(slip):
 
 @pytest.mark.xfail(strict=True, reason="not the reference (issue #11 decision): with the "
                    "textbook c1 = 0.43 the zero-slip wheel sinks 31.9 mm against Bekker's 25.0 "
-                   "(+28 %), which item 1's soil cannot; DP/W 0.046 / 0.191 against -0.048 / "
+                   "(+28 %), which item 1's soil cannot; DP/W 0.048 / 0.192 against -0.048 / "
                    "0.068 at slip 0.1 / 0.3 (shown as info rows)")
 @pytest.mark.parametrize("slip", [0.1, 0.3])
 def test_drawbar_pull_follows_textbook_wong_reece(slip):
@@ -152,7 +171,7 @@ def test_drawbar_pull_follows_wong_reece_with_bekkers_distribution(slip):
     """Wong-Reece's solver with the maximum normal stress at the bottom at
     every slip (c1 = c2 = 0: Bekker's pressure over the whole front arc) is
     not the reference (that keeps Wong's c2) but brackets it: the simulated
-    DP/W follows it too (measured 0.022 / 0.021 above it at slip 0.1 /
+    DP/W follows it too (measured 0.024 / 0.023 above it at slip 0.1 /
     0.3), so the gap to the textbook Wong-Reece is the empirical forward
     place of its peak (c1 = 0.43), not the shear."""
     rig, o = _run(slip)
@@ -180,12 +199,12 @@ def test_sinkage_grows_with_slip():
 
 
 def test_grousers_raise_traction():
-    """Twelve 2 cm grousers on the rim pull more at the same slip. Measured:
-    only a little (+0.014 W, torque +8 %): the smooth rim already sticks to
-    the soil (its masses rarely reach the contact's friction cap), and the
-    one-layer carpet shears on its anchors whatever the depth of the shear
-    surface, so the grousers cannot add grip; on LETE sand the gain is
-    -0.006 W (see the suite)."""
+    """Twelve 2 cm grousers on the rim pull more at the same slip. Measured
+    at the rig's 0.5 ms step: +0.096 W, torque +31 % (23.5 -> 30.8 N m); the
+    grousers carry ~1.2 of the ~10 masses in contact and push them sideways
+    against their anchors (4 % of the contact's anchors slip each step,
+    0.3 % under the smooth rim). On LETE sand the gain is +0.018 W (-0.012
+    at 1 ms, unresolved: see wheel.DT)."""
     rig, smooth = _run(0.3)
     _, gr = _run(0.3, grousers=12)
     assert gr.drawbar_pull > smooth.drawbar_pull

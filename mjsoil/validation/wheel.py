@@ -43,16 +43,20 @@ forward shift with slip, is kept. The textbook pair is reported beside it
 the one that sinks Bekker's rolling wheel by :data:`Z_TARGET` (dry sand
 282 N, LETE sand 4008 N, snow 4.8 N).
 
-What it measured (dry sand, 1 cm cells): the towed wheel's resistance is
-Bekker's compaction resistance at its own sinkage (within 3 %); the driven
-wheel's torque follows the reference within 10 % over slip 0.1-0.4 (+18 %
-at 0.6), its DP/W within +0.025..+0.034 at slip 0.1-0.3 (+0.054 at 0.4,
-+0.096 at 0.6; against the textbook c1: +0.09..+0.21), its DP changes sign
-at slip 0.078 (reference 0.079). Its sinkage grows with slip much more than
-the reference's (17 against 3.7 mm from slip 0 to 0.6): Wong–Reece's only
-slip sinkage is its peak's forward shift, the soil's is the sheared soil
-carried away (``dig``). The soil's shear transport (:data:`SHEAR_TRANSPORT`)
-deepens the rut with slip further and is off here (:data:`TRANSPORT`).
+What it measured (dry sand, 1 cm cells, 0.5 ms steps): the towed wheel's
+resistance is Bekker's compaction resistance at its own sinkage (within
+3 %); the driven wheel's torque follows the reference within 7 % over slip
+0.1-0.4 (+19 % at 0.6), its DP/W lies +0.027..+0.041 above it at slip
+0.1-0.3 (+0.054 at 0.4, +0.097 at 0.6; above the textbook c1's by
++0.095..+0.209), its DP changes sign at slip 0.078 (reference 0.079). Its
+sinkage grows with slip far more than the reference's (17.4 against 1.2 mm
+from slip 0 to 0.6; the textbook c1's 6.3): Wong–Reece's only slip sinkage
+is its peak's forward shift, the soil's is the sheared soil carried away
+(``dig``). The soil's shear transport (:data:`SHEAR_TRANSPORT`) deepens the
+rut with slip further and is off here (:data:`TRANSPORT`). Twelve 2 cm
+grousers pull +0.096 W more at slip 0.3 (LETE sand +0.018: its smooth rim
+already holds the soil near its strength, interface friction 0.8 against
+tan φ = 0.60 and adhesion c).
 """
 from __future__ import annotations
 
@@ -76,8 +80,12 @@ T_SETTLE = 0.5
 T_RAMP = 0.3
 #: the steady part of a run: this last fraction of the travel
 STEADY = 0.4
-#: MuJoCo time step [s]
-DT = 0.001
+#: MuJoCo time step [s]: converged. At 1 ms the rigid preset's driven wheel
+#: (55.9 kN) pulled DP/W 0.201 at slip 0.1, at 0.5 ms 0.583 and at 0.25 ms
+#: 0.585 (Wong-Reece 0.580; slip 0.3: 0.701, 0.750, 0.750): the coupler's
+#: tangential contact on that stiff soil is not resolved at 1 ms (see the
+#: report). Dry and LETE sand change by at most 0.007 between 1 and 0.5 ms.
+DT = 0.0005
 #: the soil option of the rig: the shear transport of the soil the rim drags
 #: (slip sinkage, :mod:`mjsoil.soil.bulldozing`), without the berms of the
 #: compaction past capacity (Wong-Reece and Bekker have no bulldozing term)
@@ -87,6 +95,16 @@ SHEAR_TRANSPORT = dict(displace=False, shear_transport=True)
 #: slip as Wong-Reece's at slip 0.3, 34.1 against 34.2 mm, but twice it at
 #: 0.6, and DP/W moves away from Wong-Reece at 0.1-0.3: see the report)
 TRANSPORT = False
+#: the servos' velocity gains, per unit of the load: the carriage's
+#: ``kv = SERVO_GAIN W / V`` [N s/m] and the spin's ``SERVO_GAIN W r² / V``
+#: [N m s], so that a pull of DP/W (a torque of T/(W r)) leaves the speed
+#: (the spin) short by DP/W (T/(W r)) / SERVO_GAIN of it: 0.02 % at DP = W.
+#: (The gains were 2e5 N s/m and 2e4 N m s times max(1, W/350 N): the
+#: rigid preset's wheel, 55.9 kN pulling 0.7 W, ran its carriage 1.2-1.3 %
+#: fast, past the ±1 % the check allows, and its slip 0.287 for 0.3.) The
+#: integrator (implicitfast) takes the velocity servos' damping implicitly:
+#: stable at any gain.
+SERVO_GAIN = 5000.0
 
 
 NOTES = """
@@ -104,9 +122,13 @@ peak under the axle at zero slip); Wong's c2, the peak's forward shift with
 slip, is kept. A skidding wheel (c1 + c2 s < 0) keeps the peak at the
 bottom. The textbook pair is shown as `info` rows (group "driven wheel
 (info: Wong-Reece textbook c1)") and as the dashed line on the driven-wheel
-plots. Wong-Reece's sinkage grows little with slip (its peak's shift only,
-3-4 mm from slip 0 to 0.6); the soil's grows with the soil its rim shears
-away, hence the slip-sinkage rows.
+plots. The reference's sinkage hardly grows with slip (its peak's shift
+only: -1.8..+1.2 mm from slip 0 to 0.6 over the presets; the textbook's
+0.6-6.3 mm); the soil's grows with the soil its rim shears away (dry sand
+17 mm), hence the failing slip-sinkage and high-slip sinkage rows. The rig
+steps at 0.5 ms: at 1 ms the rigid preset's wheel pulled 0.20 W instead of
+0.58 at slip 0.1 and LETE sand's grousers lost traction (-0.012 W), both
+converged at 0.5 ms (0.25 ms: the same within 0.002).
 """
 
 
@@ -149,9 +171,11 @@ def rig_xml(rig: Rig, *, driven: bool) -> str:
             f'<geom name="grouser{k}" type="box" size="{0.5 * rig.grouser_height + 0.002} {hb} 0.002" '
             f'pos="{rc * math.cos(a):.6f} 0 {rc * math.sin(a):.6f}" '
             f'euler="0 {-math.degrees(a):.6f} 0" mass="0.01"/>')
-    # servo gains: the speed errors force/kv stay below 0.1 % of V and ω
-    gain = max(1.0, rig.load / 350.0)
-    spin = (f'<velocity name="spin_v" joint="spin" kv="{2.0e4 * gain:.6g}"/>'
+    # servo gains (SERVO_GAIN): a steady pull DP leaves the carriage DP/kv
+    # slow, a torque T the wheel T/kv_spin slow
+    kv_cart = SERVO_GAIN * rig.load / rig.speed
+    kv_spin = SERVO_GAIN * rig.load * r * r / rig.speed
+    spin = (f'<velocity name="spin_v" joint="spin" kv="{kv_spin:.6g}"/>'
             if driven else "")
     return f"""
 <mujoco model="single_wheel_rig">
@@ -174,7 +198,7 @@ def rig_xml(rig: Rig, *, driven: bool) -> str:
     </body>
   </worldbody>
   <actuator>
-    <velocity name="cart_v" joint="cart_x" kv="{2.0e5 * gain:.6g}"/>
+    <velocity name="cart_v" joint="cart_x" kv="{kv_cart:.6g}"/>
     {spin}
   </actuator>
 </mujoco>"""
