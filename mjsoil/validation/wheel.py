@@ -43,20 +43,18 @@ forward shift with slip, is kept. The textbook pair is reported beside it
 the one that sinks Bekker's rolling wheel by :data:`Z_TARGET` (dry sand
 282 N, LETE sand 4008 N, snow 4.8 N).
 
-What it measured (dry sand, 1 cm cells, 0.5 ms steps): the towed wheel's
+What it measured (dry sand, 1 cm cells, 1 ms steps): the towed wheel's
 resistance is Bekker's compaction resistance at its own sinkage (within
-3 %); the driven wheel's torque follows the reference within 7 % over slip
-0.1-0.4 (+19 % at 0.6), its DP/W lies +0.027..+0.041 above it at slip
+3 %); the driven wheel's torque follows the reference within 8 % over slip
+0.1-0.4 (+19 % at 0.6), its DP/W lies +0.028..+0.036 above it at slip
 0.1-0.3 (+0.054 at 0.4, +0.097 at 0.6; above the textbook c1's by
 +0.095..+0.209), its DP changes sign at slip 0.078 (reference 0.079). Its
-sinkage grows with slip far more than the reference's (17.4 against 1.2 mm
+sinkage grows with slip far more than the reference's (17.3 against 1.2 mm
 from slip 0 to 0.6; the textbook c1's 6.3): Wong–Reece's only slip sinkage
 is its peak's forward shift, the soil's is the sheared soil carried away
 (``dig``). The soil's shear transport (:data:`SHEAR_TRANSPORT`) deepens the
-rut with slip further and is off here (:data:`TRANSPORT`). Twelve 2 cm
-grousers pull +0.096 W more at slip 0.3 (LETE sand +0.018: its smooth rim
-already holds the soil near its strength, interface friction 0.8 against
-tan φ = 0.60 and adhesion c).
+rut with slip further and is off here (:data:`TRANSPORT`). Grousers: see
+:data:`DT` (their gain depends on the soil's substep).
 """
 from __future__ import annotations
 
@@ -67,6 +65,7 @@ import mujoco
 import numpy as np
 
 from .. import terramechanics as tm
+from ..cosim.accuracy import set_substeps
 from ..cosim.coupler import attach
 from ..soil import presets
 from .result import Check, Curve
@@ -80,12 +79,15 @@ T_SETTLE = 0.5
 T_RAMP = 0.3
 #: the steady part of a run: this last fraction of the travel
 STEADY = 0.4
-#: MuJoCo time step [s]: converged. At 1 ms the rigid preset's driven wheel
-#: (55.9 kN) pulled DP/W 0.201 at slip 0.1, at 0.5 ms 0.583 and at 0.25 ms
-#: 0.585 (Wong-Reece 0.580; slip 0.3: 0.701, 0.750, 0.750): the coupler's
-#: tangential contact on that stiff soil is not resolved at 1 ms (see the
-#: report). Dry and LETE sand change by at most 0.007 between 1 and 0.5 ms.
-DT = 0.0005
+#: MuJoCo time step [s]. The soil's own substep (the coupler's, from its
+#: stability bound) is not converged everywhere at it (see the report and
+#: ``run_wheel(substeps_factor=...)``): the smooth wheel on the sands is (dry
+#: and LETE sand at slip 0.3: DP/W within 0.003 from 1x to 8x the
+#: substeps), the rigid preset's driven wheel is not (DP/W at slip 0.1:
+#: 0.201 at the coupler's 7 substeps per ms, 0.662 from 14 on; Wong-Reece
+#: 0.580), nor are grousers (LETE sand's gain at slip 0.3: -0.012, +0.030,
+#: +0.092, +0.132 at 1x, 2x, 4x, 8x)
+DT = 0.001
 #: the soil option of the rig: the shear transport of the soil the rim drags
 #: (slip sinkage, :mod:`mjsoil.soil.bulldozing`), without the berms of the
 #: compaction past capacity (Wong-Reece and Bekker have no bulldozing term)
@@ -125,10 +127,13 @@ bottom. The textbook pair is shown as `info` rows (group "driven wheel
 plots. The reference's sinkage hardly grows with slip (its peak's shift
 only: -1.8..+1.2 mm from slip 0 to 0.6 over the presets; the textbook's
 0.6-6.3 mm); the soil's grows with the soil its rim shears away (dry sand
-17 mm), hence the failing slip-sinkage and high-slip sinkage rows. The rig
-steps at 0.5 ms: at 1 ms the rigid preset's wheel pulled 0.20 W instead of
-0.58 at slip 0.1 and LETE sand's grousers lost traction (-0.012 W), both
-converged at 0.5 ms (0.25 ms: the same within 0.002).
+17 mm), hence the failing slip-sinkage and high-slip sinkage rows. The
+servos' gains scale with the load (the rigid preset's 55.9 kN carriage ran
+1.2-1.3 % fast with fixed gains). Not converged at the soil's own substep
+(the coupler's, from its stability bound): the rigid preset's driven wheel
+(DP/W at slip 0.1: 0.20 at it, 0.66 at twice as many substeps and beyond)
+and grousers (LETE sand's gain: -0.012 at it, +0.13 at 8x); the smooth
+wheels on the sands are (DP/W within 0.003 from 1x to 8x).
 """
 
 
@@ -138,7 +143,8 @@ class Rig:
     ``load`` [N] total vertical load W on the soil (wheel + axle weight);
     ``speed`` [m/s] carriage speed V; ``travel`` [m] per pass; ``cell`` [m]
     the soil's cell; ``grousers``: number of thin boxes on the rim (0: a
-    smooth wheel), ``grouser_height`` [m] their radial height."""
+    smooth wheel), ``grouser_height`` [m] their radial height,
+    ``grouser_thickness`` [m] their thickness along the rim."""
 
     diameter: float = 0.5
     width: float = 0.15
@@ -148,6 +154,7 @@ class Rig:
     cell: float = 0.01
     grousers: int = 0
     grouser_height: float = 0.01
+    grouser_thickness: float = 0.004
     wheel_mass: float = 5.0
 
     @property
@@ -168,7 +175,8 @@ def rig_xml(rig: Rig, *, driven: bool) -> str:
         rc = r + 0.5 * rig.grouser_height - 0.002      # rooted 2 mm inside the rim
         # a thin radial plate across the wheel's width
         grousers.append(
-            f'<geom name="grouser{k}" type="box" size="{0.5 * rig.grouser_height + 0.002} {hb} 0.002" '
+            f'<geom name="grouser{k}" type="box" size="{0.5 * rig.grouser_height + 0.002} {hb} '
+            f'{0.5 * rig.grouser_thickness}" '
             f'pos="{rc * math.cos(a):.6f} 0 {rc * math.sin(a):.6f}" '
             f'euler="0 {-math.degrees(a):.6f} 0" mass="0.01"/>')
     # servo gains (SERVO_GAIN): a steady pull DP leaves the carriage DP/kv
@@ -231,12 +239,14 @@ class Run:
 
 
 def run_wheel(preset, rig: Rig, slip=None, *, passes=1, progress=None, each=None,
-              transport=None) -> Run:
+              transport=None, substeps_factor=1) -> Run:
     """Load the wheel quasi-statically, then move it ``passes`` times over
     the same stretch (alternating direction), towed (``slip=None``) or
     driven at slip ``slip``. ``transport``: the soil's shear transport
     (:data:`SHEAR_TRANSPORT`, slip sinkage) on or off (default
-    :data:`TRANSPORT`). Returns the steady values of the last pass."""
+    :data:`TRANSPORT`). ``substeps_factor`` (int >= 1): the soil's substeps
+    per physics step, as a multiple of the coupler's own choice (a
+    convergence check). Returns the steady values of the last pass."""
     transport = TRANSPORT if transport is None else bool(transport)
     driven = slip is not None
     m = mujoco.MjModel.from_xml_string(rig_xml(rig, driven=driven))
@@ -245,6 +255,12 @@ def run_wheel(preset, rig: Rig, slip=None, *, passes=1, progress=None, each=None
     soil = attach(m, d, preset=preset, cell=rig.cell, dims=2, width=rig.width,
                   extent=(-0.5 - r, L + 0.5 + r),
                   bulldozing=SHEAR_TRANSPORT if transport else None)
+    factor = int(substeps_factor)
+    if factor != substeps_factor or factor < 1:
+        raise ValueError(f"substeps_factor = {substeps_factor!r} is invalid: valid range is "
+                         f"the integers [1, inf)")
+    if factor > 1:
+        set_substeps(soil, soil.substeps * factor)
     car = soil.carpet
     wid, aid = m.body("wheel").id, m.body("axle").id
     qx = m.joint("cart_x").qposadr[0]
