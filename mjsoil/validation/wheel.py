@@ -47,7 +47,7 @@ What it measured (dry sand, 1 cm cells, 1 ms steps): the towed wheel's
 resistance is Bekker's compaction resistance at its own sinkage (within
 3 %); the driven wheel's torque follows the reference within 8 % over slip
 0.1-0.4 (+19 % at 0.6), its DP/W lies +0.028..+0.036 above it at slip
-0.1-0.3 (+0.054 at 0.4, +0.097 at 0.6; above the textbook c1's by
+0.1-0.3 (+0.055 at 0.4, +0.097 at 0.6; above the textbook c1's by
 +0.095..+0.209), its DP changes sign at slip 0.078 (reference 0.079). Its
 sinkage grows with slip far more than the reference's (17.3 against 1.2 mm
 from slip 0 to 0.6; the textbook c1's 6.3): Wong–Reece's only slip sinkage
