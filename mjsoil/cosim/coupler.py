@@ -113,7 +113,7 @@ BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                      rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, adh, h,
                      dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox, gmob, gbody,
-                     bcnt):
+                     bcnt, nrm):
     """Contacts of the surface masses with the geoms, each geom tested only
     on the masses of its own footprint ``grect`` (and, inside it, only where
     the mass lies within the geom's bounding sphere); the deepest geom wins a
@@ -121,7 +121,8 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
     (``ck, cc, cn, cpen, cvn``). Tangential: an elasto-plastic spring ``st``
     [m] per mass that follows the relative sliding, capped at ``mu`` times the
     normal force of the last substep plus the adhesion ``adh`` [N] (per
-    mass); its force goes to ``ft`` and the
+    mass on level ground; ``adh / n_z`` where the terrain's rest normal
+    ``nrm`` (3, ny, nx) leans: see the cap); its force goes to ``ft`` and the
     carpet's ``fext``, plus ``bias`` (ny, nx), a vertical force from elsewhere
     (the refinement surface's reaction) [N].
 
@@ -339,7 +340,13 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 fy = -(kt * ty + ct_visc * qy) * area / dimp
                 fz = -(kt * tz + ct_visc * qz) * area / dimp
                 fmag = math.sqrt(fx * fx + fy * fy + fz * fz)
-                fmax = mu * fn_prev + adh
+                # Adhesion acts on the soil's surface: a column of horizontal
+                # section A carries the surface element A / n_z of the terrain
+                # (n its rest normal), 1 / cos(theta) more on a slope of
+                # theta. Per horizontal A a block's face on a 35 deg slope
+                # held 0.82 c_a of its area (its 80 nodes: 0.032 m^2 of a
+                # 0.04 m^2 face); on level ground n_z = 1 (the same bits).
+                fmax = mu * fn_prev + adh / nrm[2, j, i]
                 if fmag > fmax:
                     # slip: the spring (stiffness k_t A / D) stays on its yield
                     # surface; Coulomb's slip dissipates f . q = -fmax |q_slip|
@@ -1073,7 +1080,7 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
         _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                          rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, adh,
                          h, dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox,
-                         gmob, gbody, bcnt)
+                         gmob, gbody, bcnt, cs[4])
         nrect = _domains(cbox, gdom, vel, ipar[I_MARGIN], ipar[I_MMAX], par[P_WAKE], ny, nx,
                          rects)
         nrect = _add_awake(work[25], rects, nrect)

@@ -25,7 +25,7 @@ import math
 import mujoco
 import numpy as np
 
-from ..cosim.coupler import attach
+from ..cosim.coupler import CONTACT_ADHESION_RATIO, attach
 from ..soil import presets as _presets
 from ..soil import terrain as _terrain
 from ..soil.carpet import Carpet, SoilDivergenceError
@@ -36,7 +36,11 @@ SLOPE_PRESSURE = 5.0e3
 #: the sliding block: slope [deg], contact friction, mass [kg], time [s]
 BLOCK_THETA, BLOCK_MU, BLOCK_MASS, BLOCK_TIME = 35.0, 0.3, 20.0, 0.5
 BLOCK_DT = 0.001
-#: relative tolerance of the block's distance (the reference is exact)
+#: [m^2] the block's face on the soil (0.2 x 0.2 m)
+BLOCK_AREA = 0.04
+#: [s] the block's support taken away over BLOCK_RAMP, then BLOCK_SETTLE at rest
+BLOCK_RAMP, BLOCK_SETTLE = 1.5, 0.3
+#: relative tolerance of the block's distance (the reference is exact on rock)
 BLOCK_TOL = 0.01
 #: momentum residual allowed, relative to the impulses summed (round-off)
 MOMENTUM_TOL = 1e-11
@@ -112,14 +116,53 @@ def _slope_checks(name, p, quick):
     return checks, [curve]
 
 
+def block_acceleration(p, theta=BLOCK_THETA, mu=BLOCK_MU, mass=BLOCK_MASS):
+    """The block's acceleration down the slope [m/s^2] once it slides on an
+    interface of Mohr–Coulomb's form (Potyondy's soil–body interface,
+    Wong's ``tau = c_a + sigma tan(delta)``): ``a = g sin(theta) - mu g
+    cos(theta) - c_a A / M``, ``c_a`` the contact's adhesion
+    (``CONTACT_ADHESION_RATIO`` times the soil's cohesion [Pa]) on the face
+    ``A`` [m^2], ``mu`` its friction, ``M`` [kg] the block's mass; <= 0:
+    the block holds. Exact where the soil does not deform (rock, a rigid
+    soil); on a compressible one the leading edge also compacts fresh soil
+    (Bekker's compaction resistance) and this is an upper bound."""
+    th = math.radians(theta)
+    return (9.81 * (math.sin(th) - mu * math.cos(th))
+            - CONTACT_ADHESION_RATIO * p.cohesion * BLOCK_AREA / mass)
+
+
+def block_setting(p):
+    """The block's slope [deg], contact friction and mass [kg] on the soil
+    ``p``, chosen so that the reference is sharp: the slope 5 deg under the
+    soil's own infinite-slope limit under the block (at most
+    :data:`BLOCK_THETA`: the soil around holds), ``mu`` (at most
+    :data:`BLOCK_MU`) below 0.6 tan(phi) (the interface, not the soil under
+    it, shears: ``c_a + mu sigma < c + sigma tan(phi)`` with ``c_a = c``),
+    and the mass at least :data:`BLOCK_MASS`, and enough that the adhesion
+    takes at most half of ``g (sin(theta) - mu cos(theta))``: the block is
+    well beyond its limit (a sticky soil's, 50 kPa of the ``rigid`` preset,
+    would hold a 20 kg block on any slope)."""
+    mass = BLOCK_MASS
+    for _ in range(3):              # the slope's limit depends on the load, the load on the slope
+        theta = min(BLOCK_THETA, _limit_angle(p, mass * 9.81 / BLOCK_AREA) - 5.0)
+        th = math.radians(theta)
+        mu = min(BLOCK_MU, 0.6 * p.tan_phi, 0.6 * math.tan(th))
+        drive = 9.81 * (math.sin(th) - mu * math.cos(th))
+        mass = max(BLOCK_MASS, 2.0 * CONTACT_ADHESION_RATIO * p.cohesion * BLOCK_AREA / drive)
+    return theta, mu, mass
+
+
 def block_rig(p, theta=BLOCK_THETA, mu=BLOCK_MU, mass=BLOCK_MASS, dt=BLOCK_DT, depth=0.3,
-              cell=0.02):
+              cell=0.02, ramp=BLOCK_RAMP, settle=BLOCK_SETTLE):
     """A box (0.2 x 0.2 x 0.04 m, ``mass`` [kg]) on the soil ``p`` (a
     :class:`SoilParams`) of a ``theta`` [deg] slope (``depth`` [m] of soil,
-    0 = rock at the surface), contact friction ``mu``: held 0.5 s by an
-    uphill push equal to its weight's downhill part, then released. Returns
-    ``(model, data, soil, p0, down)``: the box's position [m] at release and
-    the unit vector down the slope."""
+    0 = rock at the surface), contact friction ``mu``: put on the soil
+    quasi-statically (a support along the slope's normal that carries its
+    weight's normal part at first is taken away over ``ramp`` s, then
+    ``settle`` s more; a dead load would sink about twice as deep), held
+    all along by an uphill push equal to its weight's downhill part, then
+    released. Returns ``(model, data, soil, p0, down)``: the box's position
+    [m] at release and the unit vector down the slope."""
     xml = f"""<mujoco><option timestep="{dt}" integrator="implicitfast"/><worldbody>
       <body name="b"><freejoint/><geom name="b" type="box" size="0.1 0.1 0.02" mass="{mass}"/>
       </body></worldbody></mujoco>"""
@@ -134,8 +177,14 @@ def block_rig(p, theta=BLOCK_THETA, mu=BLOCK_MU, mass=BLOCK_MASS, dt=BLOCK_DT, d
                   terrain=_terrain.slope(theta, depth=depth), extent=(-0.7, 0.5, -0.2, 0.2),
                   cell=cell)
     b = m.body("b").id
-    d.xfrc_applied[b, :3] = -mass * -m.opt.gravity[2] * math.sin(a) * down
-    soil.step(int(round(0.5 / dt)))
+    w = mass * -m.opt.gravity[2]
+    push = -w * math.sin(a) * down
+    n_ramp, n_settle = int(round(ramp / dt)), int(round(settle / dt))
+    for k in range(n_ramp):
+        d.xfrc_applied[b, :3] = push + w * math.cos(a) * (1.0 - (k + 1) / n_ramp) * nrm
+        soil.step()
+    d.xfrc_applied[b, :3] = push
+    soil.step(n_settle)
     p0 = d.qpos[:3].copy()
     d.xfrc_applied[b, :3] = 0.0
     return m, d, soil, p0, down
@@ -156,28 +205,28 @@ def block_slide(p, theta=BLOCK_THETA, mu=BLOCK_MU, mass=BLOCK_MASS, T=BLOCK_TIME
 
 
 def _block_checks(name, p):
-    th = math.radians(BLOCK_THETA)
-    sigma = BLOCK_MASS * 9.81 * math.cos(th) / 0.04
-    acc = 9.81 * (math.sin(th) - BLOCK_MU * math.cos(th))
-    soil_governs = BLOCK_MU * sigma >= p.cohesion + sigma * p.tan_phi
+    theta, mu, mass = block_setting(p)
+    th = math.radians(theta)
+    sigma = mass * 9.81 * math.cos(th) / BLOCK_AREA
+    acc = block_acceleration(p, theta, mu, mass)
     ref = 0.5 * acc * BLOCK_TIME ** 2
     # under and around the box the slope itself may be past this soil's limit
-    flows = BLOCK_THETA >= _limit_angle(p, BLOCK_MASS * 9.81 / 0.04)
-    case = (f"box {BLOCK_MASS:.0f} kg on {BLOCK_THETA:.0f} deg, mu {BLOCK_MU}, "
+    flows = theta >= _limit_angle(p, mass * 9.81 / BLOCK_AREA)
+    case = (f"box {mass:.0f} kg on {theta:.1f} deg, mu {mu:.3f}, c_a {p.cohesion / 1e3:.2f} kPa, "
             f"sigma {sigma / 1e3:.1f} kPa, T {BLOCK_TIME} s"
-            + (" (the soil, not the contact, governs here)" if soil_governs else "")
             + (" (the slope is past this soil's infinite-slope limit: it flows too)"
                if flows else ""))
     try:
-        t, s = block_slide(p)
+        t, s = block_slide(p, theta, mu, mass)
         sim = float(s[-1])
     except SoilDivergenceError as e:         # an unstable coupling is a failed check
         t, s, sim = np.zeros(0), np.zeros(0), math.nan
         case += f" [{str(e)[:60]}...]"
     check = Check("sliding block", case, name, "distance downhill [m]", sim, ref, BLOCK_TOL,
-                  reference="Coulomb: 1/2 g (sin(theta) - mu cos(theta)) T^2")
+                  reference="interface Mohr-Coulomb: 1/2 (g (sin(theta) - mu cos(theta)) "
+                            "- c_a A / M) T^2")
     tr = np.linspace(0.0, BLOCK_TIME, 26)
-    curve = Curve(f"block_{name}", f"{name}: block sliding on a {BLOCK_THETA:.0f} deg slope",
+    curve = Curve(f"block_{name}", f"{name}: block sliding on a {theta:.0f} deg slope",
                   "time since release [s]", "distance downhill [m]", "MuJoCo box on the soil",
                   tuple(t), tuple(s), tuple(tr), tuple(0.5 * acc * tr ** 2), "1/2 a t^2")
     return [check], [curve]
