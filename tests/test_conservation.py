@@ -134,47 +134,93 @@ def _block_on_slope(theta, mu, preset, depth, M=20.0, dt=0.001, T=0.5):
     """The validation suite's block (:func:`mjsoil.validation.slope.block_rig`:
     a 0.2 x 0.2 x 0.04 m box of ``M`` kg on a ``theta`` deg slope of
     ``preset``, ``depth`` [m] of soil, 0 = rock at the surface, contact
-    friction ``mu``, settled 0.5 s under an uphill push of its weight's
-    downhill part), released. Returns the distance slid downhill in ``T`` s,
-    the sideways drift [m], the soil's largest plastic slip [m], and the
-    coupling."""
+    friction ``mu``, put on quasi-statically under an uphill push of its
+    weight's downhill part), released. Returns the distance slid downhill in
+    ``T`` s, the sideways drift [m], the soil's largest plastic slip [m], the
+    coupling, and the times [s] and speeds downhill [m/s] every 10 ms."""
     m, d, soil, p0, down = slope.block_rig(presets.get(preset), theta, mu, M, dt, depth)
-    soil.step(int(round(T / dt)))
+    ts, vs = [], []
+    for k in range(int(round(T / dt)) // 10):
+        soil.step(10)
+        ts.append((k + 1) * 10 * dt)
+        vs.append(float(d.qvel[:3] @ down))
     return (float((d.qpos[:3] - p0) @ down), float(d.qpos[1] - p0[1]),
-            float(soil.carpet.state.slip.max()), soil)
+            float(soil.carpet.state.slip.max()), soil, np.array(ts), np.array(vs))
+
+
+def _interface_acceleration(preset, theta, mu, M):
+    """Mohr–Coulomb on the soil–body interface (Wong's ``c_a + sigma tan
+    delta``): the contact's adhesion c_a (the coupler's ratio, 1, times the
+    soil's cohesion) over the 0.04 m^2 face and friction ``mu``."""
+    a_r = math.radians(theta)
+    c_a = presets.get(preset).cohesion
+    return 9.81 * (math.sin(a_r) - mu * math.cos(a_r)) - c_a * 0.04 / M
 
 
 @pytest.mark.parametrize("preset, depth", [
     pytest.param("dry_sand", 0.0, marks=pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-        "on rock the block's contact friction is not mu f_n: it slides 0.408 m, not 0.402 "
-        "(+1.6 %); later in the slide the mean friction is 0.304 f_n for mu 0.3, and 0.89 "
-        "f_n for mu 0.8 on 45 deg (a 46 % short). The cap is mu times the last substep's "
-        "normal force, or a penetration estimate for a mass entering contact "
-        "(_contact_prepare)"))),
+        "on rock the block slides 0.154 m, not 0.142 (+8.3 %), its acceleration 1.043 m/s^2 "
+        "from 0.1 s on, not 1.136 (-8.2 %): the friction is 91.6 N, not mu N + c_a A = 89.8 N "
+        "(the tangential law itself sums to 89.9 N: the rest, 1.7 N, is the front face striking "
+        "each new row of rock nodes, which lie the contact's penetration, 25-70 um, above the "
+        "sunk bottom face: 9 nodes at 83 N for one step per row, _pressed_face gives them the "
+        "nearest face); and the soft tangential springs (20 k_horiz of dry sand) take ~20 ms to "
+        "reach their cap after release, a head start of ~0.04 m/s (+5 mm at 0.1 s)"))),
     pytest.param("lete_sand", 0.3, marks=pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-        "on compressible soil a sliding block ploughs: its front edge meets fresh soil and "
-        "compacts it dynamically (sinkage grows 0.7 -> 2.3 mm with speed, Bekker's static "
-        "0.09 mm): it slides 0.368 m, not 0.402 (-8.4 %), and 0.5 s later the soil's mean "
-        "resistance is 0.52 f_n for mu 0.3"))),
+        "on compressible soil a sliding block's front edge digs in: fresh soil at its leading "
+        "edge, pushed by the front face into the box, passes to the bottom face with the "
+        "sinkage as penetration and is thrown down at pen / h (masses at 3-12 m/s under a "
+        "box at < 1 m/s); the box pitches nose-down and tumbles (dry sand 55 deg at 0.5 s); "
+        "and the soil under it shears with it elastically (k_horiz)"))),
 ])
 def test_block_beyond_its_friction_limit_slides_by_half_a_t_squared(preset, depth):
-    """A block on a 35° slope whose contact friction is μ = 0.3: the soil
-    under it holds (Mohr–Coulomb c + σ tan φ = 3.7 kPa under its σ = 4.0 kPa,
-    far above the μ σ = 1.2 kPa the contact passes on), so the contact
-    governs and the block slides downhill with a = g (sin θ − μ cos θ)
-    = 3.216 m/s², ½ a T² = 0.402 m in T = 0.5 s from release, within 1 %,
-    straight down the slope, the soil's anchors not slipping."""
+    """A block on a 35° slope, contact friction μ = 0.3 and adhesion c_a
+    (the soil's cohesion): the soil under it holds (c + σ tan φ far above
+    the interface's c_a + μ σ, as tan φ > μ), so the interface governs and
+    the block slides downhill with a = g (sin θ − μ cos θ) − c_a A / M
+    (1.136 m/s² on dry sand's c = 1.04 kPa; 0.616 on lete), ½ a T² in
+    T = 0.5 s from release, within 1 %, its acceleration past the release
+    within 1 %, straight down the slope, the soil's anchors not slipping."""
     theta, mu, T = 35.0, 0.3, 0.5
     p = presets.get(preset)
     a_r = math.radians(theta)
     sigma = 20.0 * 9.81 * math.cos(a_r) / 0.04
-    assert mu * sigma < p.cohesion + sigma * p.tan_phi     # the contact slides first
-    assert math.tan(a_r) > mu                                # and it does slide
-    acc = 9.81 * (math.sin(a_r) - mu * math.cos(a_r))
-    s, drift, slip, soil = _block_on_slope(theta, mu, preset, depth, T=T)
+    assert mu * sigma + p.cohesion < p.cohesion + sigma * p.tan_phi   # the interface slides first
+    acc = _interface_acceleration(preset, theta, mu, 20.0)
+    assert acc > 0.0                                                  # and it does slide
+    s, drift, slip, soil, t, v = _block_on_slope(theta, mu, preset, depth, T=T)
+    a_fit = np.polyfit(t[t >= 0.1], v[t >= 0.1], 1)[0]
+    assert a_fit == pytest.approx(acc, rel=0.01), (a_fit, acc)
     assert s == pytest.approx(0.5 * acc * T * T, rel=0.01), (s, 0.5 * acc * T * T)
     assert abs(drift) < 1e-3 * s
     assert slip < 1e-3
+
+
+@pytest.mark.parametrize("load", [0.9, 1.15])
+def test_block_on_a_rock_slope_holds_below_its_adhesion_limit_and_slides_beyond(load):
+    """On a 35° rock slope (dry sand's contact: c_a = 1.04 kPa, μ = 0.3) a
+    block of face A = 0.04 m² holds while its weight's downhill part less
+    μ times its normal part is below c_a A. At M = 0.9 M_lim it stops: its
+    contact's tangential springs, slack while the push held it, take ~14 ms
+    to take the load (it gains ~0.04 m/s meanwhile, then slips at the cap,
+    6 % above its weight's downhill part, to a stop 4.7 mm on; the stick
+    rings at ~1 mm/s at 0.3 s), and from 0.4 s on it is at rest. At 1.15
+    M_lim it slides on (the reference's a = 0.42 m/s², 5 cm in 0.5 s). The adhesion acts over the face, not
+    its horizontal projection: over A cos θ (the nodes' horizontal cells,
+    as before) the cap was 61 N under the 0.9 block's 65.5 N, and it slid
+    on at ~0.35 m/s²."""
+    theta, mu = 35.0, 0.3
+    a_r = math.radians(theta)
+    m_lim = presets.get("dry_sand").cohesion * 0.04 / (9.81 * (math.sin(a_r) - mu * math.cos(a_r)))
+    s, drift, slip, soil, t, v = _block_on_slope(theta, mu, "dry_sand", 0.0, M=load * m_lim)
+    late = t >= 0.4
+    if load < 1.0:
+        assert np.abs(v[late]).max() < 1e-3, v[late]          # at rest
+        assert s < 0.01, s                                     # the release's give, not a slide
+    else:
+        assert v[late].min() > 0.05, v[late]                  # sliding on
+        assert s > 0.01, s
+    assert abs(drift) < 1e-3
 
 
 # --------------------------------------------------------------------------- validation suite
@@ -183,8 +229,8 @@ def test_validation_slope_suite_quick_on_dry_sand():
     quick subset passes where the physics holds today: the slope holds below
     the infinite-slope limit with the anchors' elastic displacement (1 %)
     and no slip, flows beyond it, the momentum balance closes to round-off.
-    The sliding block is reported, and today misses (ploughing, see the
-    xfail above): its check is there and fails."""
+    The sliding block is reported, and today misses (its leading edge, see
+    the xfail above): its checks are there and fail."""
     from mjsoil.validation.result import Check, Curve
     checks, curves = slope.run("dry_sand", quick=True, progress=lambda s: None)
     assert checks and all(isinstance(c, Check) for c in checks)
@@ -195,7 +241,9 @@ def test_validation_slope_suite_quick_on_dry_sand():
     assert set(by) == {"slope holding", "sliding block", "momentum balance"}
     assert all(c.passed for c in by["slope holding"] + by["momentum balance"]), \
         [(c.case, c.metric, c.sim, c.ref) for c in checks if not c.passed]
-    (block,) = by["sliding block"]
-    assert block.ref == pytest.approx(0.5 * 9.81 * (math.sin(math.radians(35.0))
-                                                    - 0.3 * math.cos(math.radians(35.0))) * 0.25)
-    assert not block.passed and block.sim > 0.5 * block.ref      # it slides, short of 1/2 a t^2
+    acc_row, dist_row = by["sliding block"]
+    theta, mu, M = slope.block_setting(presets.get("dry_sand"))
+    acc = _interface_acceleration("dry_sand", theta, mu, M)
+    assert acc_row.ref == pytest.approx(acc) and dist_row.ref == pytest.approx(0.5 * acc * 0.25)
+    # it slides (on dry sand today faster than the reference: see the xfail above)
+    assert dist_row.sim > 0.5 * dist_row.ref and not dist_row.passed

@@ -5,10 +5,18 @@
   (``σ = (ρ t g + p) cos θ``) the soil holds, with the tangential anchors
   carrying the downhill load elastically: displacement ``(ρ t g + p) sin θ /
   k_horiz`` along the slope, no plastic slip; beyond it the soil flows;
-- **sliding block** (a 20 kg box, 0.2 x 0.2 m, on the soil of a 35° slope
-  through :func:`mjsoil.attach`, its contact friction lowered to μ = 0.3 so
-  that the contact, not the soil, governs: μ σ < c + σ tan φ): released from
-  rest it slides ``½ a T²`` with ``a = g (sin θ − μ cos θ)``, within 1 %;
+- **sliding block** (a box, 0.2 x 0.2 x 0.04 m, on the soil of a slope
+  through :func:`mjsoil.attach`, put on quasi-statically, held by an uphill
+  push, released): it slides on the soil–body interface, whose strength is
+  Mohr–Coulomb's ``c_a + mu sigma`` (the contact's adhesion ``c_a``,
+  ``CONTACT_ADHESION_RATIO`` times the soil's cohesion, and its friction
+  ``mu``), with ``a = g (sin θ − μ cos θ) − c_a A / M``; its acceleration
+  (fitted past the release's elastic build-up) and ``½ a T²`` within 1 %.
+  Slope, ``mu`` and mass per soil (:func:`block_setting`): beyond the
+  block's limit, below the soil's own. The reference is exact on rock; on
+  compressible soil the leading edge also compacts and ploughs fresh soil
+  and the soil under the block shears elastically with it (both outside
+  this reference; see docs/validation.md);
 - **momentum balance** (two balls sliding on and falling onto the soil,
   several substeps per physics step): the soil's momentum change equals the
   impulse of its weight, a user's push on it, the world's force (the
@@ -40,6 +48,8 @@ BLOCK_DT = 0.001
 BLOCK_AREA = 0.04
 #: [s] the block's support taken away over BLOCK_RAMP, then BLOCK_SETTLE at rest
 BLOCK_RAMP, BLOCK_SETTLE = 1.5, 0.3
+#: [s] after release, the block's speed is fitted from here on (slide_acceleration)
+BLOCK_SETTLE_SLIDE = 0.1
 #: relative tolerance of the block's distance (the reference is exact on rock)
 BLOCK_TOL = 0.01
 #: momentum residual allowed, relative to the impulses summed (round-off)
@@ -192,16 +202,27 @@ def block_rig(p, theta=BLOCK_THETA, mu=BLOCK_MU, mass=BLOCK_MASS, dt=BLOCK_DT, d
 
 def block_slide(p, theta=BLOCK_THETA, mu=BLOCK_MU, mass=BLOCK_MASS, T=BLOCK_TIME,
                 dt=BLOCK_DT, depth=0.3, cell=0.02):
-    """:func:`block_rig` released and ``T`` s watched. Returns times [s] and
-    distances slid downhill [m]."""
+    """:func:`block_rig` released and ``T`` s watched. Returns times [s],
+    distances slid downhill [m] and speeds downhill [m/s], every 10 ms."""
     m, d, soil, p0, down = block_rig(p, theta, mu, mass, dt, depth, cell)
-    ts, ss = [], []
+    ts, ss, vs = [], [], []
     every = max(1, int(round(0.01 / dt)))
     for k in range(int(round(T / dt)) // every):
         soil.step(every)
         ts.append((k + 1) * every * dt)
         ss.append(float((d.qpos[:3] - p0) @ down))
-    return np.array(ts), np.array(ss)
+        vs.append(float(d.qvel[:3] @ down))
+    return np.array(ts), np.array(ss), np.array(vs)
+
+
+def slide_acceleration(t, v, t0=BLOCK_SETTLE_SLIDE):
+    """The block's acceleration [m/s^2]: the least-squares slope of its
+    speed ``v`` [m/s] against time ``t`` [s] from ``t0`` on (past the
+    contact's elastic build-up at release: the tangential springs take
+    ~20 ms to reach their cap, and the block gains a head start in speed
+    meanwhile, which shows in the distance but not in the slope)."""
+    sel = t >= t0
+    return float(np.polyfit(t[sel], v[sel], 1)[0])
 
 
 def _block_checks(name, p):
@@ -217,19 +238,23 @@ def _block_checks(name, p):
             + (" (the slope is past this soil's infinite-slope limit: it flows too)"
                if flows else ""))
     try:
-        t, s = block_slide(p, theta, mu, mass)
-        sim = float(s[-1])
+        t, s, v = block_slide(p, theta, mu, mass)
+        sim, a_sim = float(s[-1]), slide_acceleration(t, v)
     except SoilDivergenceError as e:         # an unstable coupling is a failed check
-        t, s, sim = np.zeros(0), np.zeros(0), math.nan
+        t, s, sim, a_sim = np.zeros(0), np.zeros(0), math.nan, math.nan
         case += f" [{str(e)[:60]}...]"
-    check = Check("sliding block", case, name, "distance downhill [m]", sim, ref, BLOCK_TOL,
-                  reference="interface Mohr-Coulomb: 1/2 (g (sin(theta) - mu cos(theta)) "
-                            "- c_a A / M) T^2")
+    checks = [Check("sliding block", case, name,
+                    f"acceleration downhill, {BLOCK_SETTLE_SLIDE}-{BLOCK_TIME} s [m/s^2]", a_sim, acc,
+                    BLOCK_TOL, reference="interface Mohr-Coulomb: g (sin(theta) - mu cos(theta)) "
+                                         "- c_a A / M"),
+              Check("sliding block", case, name, "distance downhill [m]", sim, ref, BLOCK_TOL,
+                    reference="interface Mohr-Coulomb: 1/2 (g (sin(theta) - mu cos(theta)) "
+                              "- c_a A / M) T^2")]
     tr = np.linspace(0.0, BLOCK_TIME, 26)
     curve = Curve(f"block_{name}", f"{name}: block sliding on a {theta:.0f} deg slope",
                   "time since release [s]", "distance downhill [m]", "MuJoCo box on the soil",
                   tuple(t), tuple(s), tuple(tr), tuple(0.5 * acc * tr ** 2), "1/2 a t^2")
-    return [check], [curve]
+    return checks, [curve]
 
 
 _BALLS = """
