@@ -157,15 +157,44 @@ def _interface_acceleration(preset, theta, mu, M):
     return 9.81 * (math.sin(a_r) - mu * math.cos(a_r)) - c_a * 0.04 / M
 
 
+def _elastic_plastic_distance(preset, theta, mu, M, T):
+    """The distance [m] slid in ``T`` s by a block released on an
+    elastic–plastic interface, in closed form: the contact's tangential
+    spring K and damper C over the face's nodes (k_t = 20 k_horiz, c_t =
+    sqrt(k_t rho t) per horizontal area, A cos(theta) of it), slack at
+    release. While it sticks, M x'' + C x' + K x = F_d (an underdamped
+    oscillator from rest: x = F_d/K (1 - e^(-z w t) (cos w_d t + z/sqrt(1 -
+    z^2) sin w_d t))) until K x + C x' reaches the cap F_cap = mu M g
+    cos(theta) + c_a A (at t1, by bisection); then it slides at
+    (F_d - F_cap)/M."""
+    p = presets.get(preset)
+    a_r = math.radians(theta)
+    kt = 20.0 * p.k_horiz
+    ah = 0.04 * math.cos(a_r)
+    K, C = kt * ah, math.sqrt(kt * p.areal_density) * ah
+    fd = M * 9.81 * math.sin(a_r)
+    fcap = mu * M * 9.81 * math.cos(a_r) + p.cohesion * 0.04
+    w = math.sqrt(K / M); z = C / (2.0 * math.sqrt(K * M)); wd = w * math.sqrt(1.0 - z * z)
+
+    def xv(t):
+        e = math.exp(-z * w * t)
+        x = fd / K * (1.0 - e * (math.cos(wd * t) + z / math.sqrt(1.0 - z * z) * math.sin(wd * t)))
+        v = fd / K * e * w / math.sqrt(1.0 - z * z) * math.sin(wd * t)
+        return x, v
+
+    lo, hi = 0.0, math.pi / wd          # the force rises monotonically over the first half period
+    assert K * xv(hi)[0] + C * xv(hi)[1] > fcap
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        x, v = xv(mid)
+        lo, hi = (mid, hi) if K * x + C * v < fcap else (lo, mid)
+    x1, v1 = xv(lo)
+    r = T - lo
+    return x1 + v1 * r + 0.5 * (fd - fcap) / M * r * r
+
+
 @pytest.mark.parametrize("preset, depth", [
-    pytest.param("dry_sand", 0.0, marks=pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-        "on rock the block slides 0.154 m, not 0.142 (+8.3 %), its acceleration 1.043 m/s^2 "
-        "from 0.1 s on, not 1.136 (-8.2 %): the friction is 91.6 N, not mu N + c_a A = 89.8 N "
-        "(the tangential law itself sums to 89.9 N: the rest, 1.7 N, is the front face striking "
-        "each new row of rock nodes, which lie the contact's penetration, 25-70 um, above the "
-        "sunk bottom face: 9 nodes at 83 N for one step per row, _pressed_face gives them the "
-        "nearest face); and the soft tangential springs (20 k_horiz of dry sand) take ~20 ms to "
-        "reach their cap after release, a head start of ~0.04 m/s (+5 mm at 0.1 s)"))),
+    ("dry_sand", 0.0),
     pytest.param("lete_sand", 0.3, marks=pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
         "on compressible soil a sliding block's front edge digs in: fresh soil at its leading "
         "edge, pushed by the front face into the box, passes to the bottom face with the "
@@ -178,9 +207,15 @@ def test_block_beyond_its_friction_limit_slides_by_half_a_t_squared(preset, dept
     (the soil's cohesion): the soil under it holds (c + σ tan φ far above
     the interface's c_a + μ σ, as tan φ > μ), so the interface governs and
     the block slides downhill with a = g (sin θ − μ cos θ) − c_a A / M
-    (1.136 m/s² on dry sand's c = 1.04 kPa; 0.616 on lete), ½ a T² in
-    T = 0.5 s from release, within 1 %, its acceleration past the release
-    within 1 %, straight down the slope, the soil's anchors not slipping."""
+    (1.136 m/s² on dry sand's c = 1.04 kPa; 0.616 on lete) from 0.1 s on,
+    within 1 %, and in T = 0.5 s from release the elastic–plastic
+    interface's distance (its tangential springs' build-up: 0.160 m on
+    dry sand's rock, ½ a T² = 0.142 m) within 1 %, straight down the
+    slope, the soil's anchors not slipping. On rock, before the adhesion
+    over the face's area (A / n_z per node) it slid 0.408 m (0.82 of c_a
+    A), and before the rock's nodes were left to the pressing face
+    (_pressed_face's slack) its acceleration was 8 % short (the front face
+    struck each new row of rock nodes: 1.7 N of drag)."""
     theta, mu, T = 35.0, 0.3, 0.5
     p = presets.get(preset)
     a_r = math.radians(theta)
@@ -191,7 +226,8 @@ def test_block_beyond_its_friction_limit_slides_by_half_a_t_squared(preset, dept
     s, drift, slip, soil, t, v = _block_on_slope(theta, mu, preset, depth, T=T)
     a_fit = np.polyfit(t[t >= 0.1], v[t >= 0.1], 1)[0]
     assert a_fit == pytest.approx(acc, rel=0.01), (a_fit, acc)
-    assert s == pytest.approx(0.5 * acc * T * T, rel=0.01), (s, 0.5 * acc * T * T)
+    ref = _elastic_plastic_distance(preset, theta, mu, 20.0, T)
+    assert s == pytest.approx(ref, rel=0.01), (s, ref)
     assert abs(drift) < 1e-3 * s
     assert slip < 1e-3
 
@@ -229,8 +265,10 @@ def test_validation_slope_suite_quick_on_dry_sand():
     quick subset passes where the physics holds today: the slope holds below
     the infinite-slope limit with the anchors' elastic displacement (1 %)
     and no slip, flows beyond it, the momentum balance closes to round-off.
-    The sliding block is reported, and today misses (its leading edge, see
-    the xfail above): its checks are there and fail."""
+    The sliding block is reported: on bare rock it slides as the
+    interface's Mohr–Coulomb law says (acceleration, and distance with the
+    contact's elastic build-up, within 1 %); on the soil it misses today
+    (its leading edge, see the xfail above)."""
     from mjsoil.validation.result import Check, Curve
     checks, curves = slope.run("dry_sand", quick=True, progress=lambda s: None)
     assert checks and all(isinstance(c, Check) for c in checks)
@@ -241,9 +279,15 @@ def test_validation_slope_suite_quick_on_dry_sand():
     assert set(by) == {"slope holding", "sliding block", "momentum balance"}
     assert all(c.passed for c in by["slope holding"] + by["momentum balance"]), \
         [(c.case, c.metric, c.sim, c.ref) for c in checks if not c.passed]
-    acc_row, dist_row = by["sliding block"]
+    rows = by["sliding block"]                 # soil, then rock: acceleration, distance
+    assert len(rows) == 4
     theta, mu, M = slope.block_setting(presets.get("dry_sand"))
     acc = _interface_acceleration("dry_sand", theta, mu, M)
-    assert acc_row.ref == pytest.approx(acc) and dist_row.ref == pytest.approx(0.5 * acc * 0.25)
-    # it slides (on dry sand today faster than the reference: see the xfail above)
-    assert dist_row.sim > 0.5 * dist_row.ref and not dist_row.passed
+    dist = _elastic_plastic_distance("dry_sand", theta, mu, M, 0.5)
+    for acc_row, dist_row in (rows[0:2], rows[2:4]):
+        assert acc_row.ref == pytest.approx(acc) and dist_row.ref == pytest.approx(dist, rel=1e-4)
+        assert dist_row.sim > 0.5 * dist_row.ref                # it slides
+    # on the soil off the reference today (its leading edge: see the xfail
+    # above); on rock within 1 %, its acceleration and its distance
+    assert not rows[1].passed
+    assert rows[2].passed and rows[3].passed, (rows[2].sim, rows[2].ref, rows[3].sim, rows[3].ref)

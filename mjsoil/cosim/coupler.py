@@ -113,7 +113,7 @@ BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                      rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, adh, h,
                      dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox, gmob, gbody,
-                     bcnt, nrm):
+                     bcnt, nrm, floor_top):
     """Contacts of the surface masses with the geoms, each geom tested only
     on the masses of its own footprint ``grect`` (and, inside it, only where
     the mass lies within the geom's bounding sphere); the deepest geom wins a
@@ -165,6 +165,9 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
         m0, m1, m2, m3, m4, m5, m6, m7, m8 = (gmat[g, 0], gmat[g, 1], gmat[g, 2], gmat[g, 3],
                                               gmat[g, 4], gmat[g, 5], gmat[g, 6], gmat[g, 7],
                                               gmat[g, 8])
+        # [m] the most the geom's surface moves in the substep (see _pressed_face)
+        sweep = h * (math.sqrt(gvel[g, 0] ** 2 + gvel[g, 1] ** 2 + gvel[g, 2] ** 2)
+                     + math.sqrt(gomg[g, 0] ** 2 + gomg[g, 1] ** 2 + gomg[g, 2] ** 2) * grb[g])
         for j in range(_U(grect[g, 0]), _U(grect[g, 1])):
             for i in range(_U(grect[g, 2]), _U(grect[g, 3])):
                 dx = x[i] + ux[j, i] - cx
@@ -182,8 +185,10 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 # signed distance in the geom's frame, normal back to the world
                 d, l0, l1, l2 = G.sdf_local(t, s0, s1, s2, lx, ly, lz)
                 if d <= 0.0 and (t == G.BOX or t == G.CYLINDER):
+                    slack = sweep if floor_top[j, i] >= 0.0 else 0.0    # bare rock
                     d, l0, l1, l2 = _pressed_face(t, s0, s1, s2, lx, ly, lz, d, l0, l1, l2,
-                                                  m0, m1, m2, m3, m4, m5, m6, m7, m8, on_tol)
+                                                  m0, m1, m2, m3, m4, m5, m6, m7, m8, on_tol,
+                                                  slack)
                 if d < dbest[j, i]:
                     dbest[j, i] = d
                     ck[j, i] = g               # winner so far (decoded below)
@@ -497,7 +502,7 @@ def _owns(nx, ny):
 
 @njit(inline="always")
 def _pressed_face(t, s0, s1, s2, px, py, pz, d, l0, l1, l2, m0, m1, m2, m3, m4, m5, m6, m7,
-                  m8, tol):
+                  m8, tol, slack):
     """The face that carries a soil node inside (or on) a box or cylinder:
     its depth [m] and local outward normal, ``(d, l0, l1, l2)``, from the
     nearest face's (:func:`geometry.sdf_local`, ``d <= 0``); ``m0..m8`` the
@@ -520,7 +525,21 @@ def _pressed_face(t, s0, s1, s2, px, py, pz, d, l0, l1, l2, m0, m1, m2, m3, m4, 
     that look to -x (or, square to x, to -y) and leaves those of the
     opposite faces, as a rasteriser's edge rule does. A strip or wheel on
     node lines then stands on its true number of lines, as if its edges lay
-    midway (its footprint is the midway one moved by half a cell)."""
+    midway (its footprint is the midway one moved by half a cell).
+
+    ``slack`` [m]: the pressing face also wins over a nearer one whose
+    depth is less than its own by under ``slack``. The caller gives a node
+    of bare rock (it never moves) the distance the body's surface moves in
+    the substep: a body resting on rock is sunk into it by its contact's
+    penetration (tens of um), and its side faces swept every rock node they
+    met by that sliver. Taken by a side face, a node the body slides over
+    was struck once, at the contact's full rate (``kc (pen + h v) + c v``
+    along the side's normal, the rock not giving way): a 20 kg box sliding
+    on a 35 deg rock slope at 0.1-0.5 m/s met 9 nodes at 83 N for one step
+    per row, 1.7 N of drag in the mean, 1.9 % of its friction (its
+    acceleration 8 % short). A rock step taller than the body moves in a
+    substep still meets the side face. 0 elsewhere (soil nodes: the same
+    bits as before)."""
     if t == G.BOX:
         ax = s0 - abs(px); ay = s1 - abs(py); az = s2 - abs(pz)
         sx = 1.0 if px >= 0.0 else -1.0
@@ -542,9 +561,9 @@ def _pressed_face(t, s0, s1, s2, px, py, pz, d, l0, l1, l2, m0, m1, m2, m3, m4, 
             o1 = _owns(sy * m1, sy * m4); o2 = _owns(sz * m2, sz * m5)
         if -d >= ap or ap <= tol:
             return d, l0, l1, l2              # the nearest face presses (or none does)
-        if a1 < ap and not (a1 <= tol and o1):
+        if a1 + slack < ap and not (a1 <= tol and o1):
             return d, l0, l1, l2              # a nearer face the node is not on, or left
-        if a2 < ap and not (a2 <= tol and o2):
+        if a2 + slack < ap and not (a2 <= tol and o2):
             return d, l0, l1, l2
         return -ap, q0, q1, q2
     # cylinder: the cap on the node's side and the side surface
@@ -558,7 +577,7 @@ def _pressed_face(t, s0, s1, s2, px, py, pz, d, l0, l1, l2, m0, m1, m2, m3, m4, 
     else:
         ap, q0, q1, q2, ao = ar, ux, uy, 0.0, ac
         oo = _owns(sz * m2, sz * m5)
-    if -d >= ap or ap <= tol or ao > tol or not oo:
+    if -d >= ap or ap <= tol or ((ao > tol or not oo) and ao + slack < ap):
         return d, l0, l1, l2
     return -ap, q0, q1, q2
 
@@ -1080,7 +1099,7 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
         _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                          rest_top, ux, uy, uz, vx, vy, vz, area, kn, cn_visc, kt, ct_visc, mu, adh,
                          h, dbest, ck, cc, cn, cpen, cvn, cgeom, st, ft, fc, fext, bias, cbox,
-                         gmob, gbody, bcnt, cs[4])
+                         gmob, gbody, bcnt, cs[4], floor_top)
         nrect = _domains(cbox, gdom, vel, ipar[I_MARGIN], ipar[I_MMAX], par[P_WAKE], ny, nx,
                          rects)
         nrect = _add_awake(work[25], rects, nrect)

@@ -10,8 +10,10 @@
   push, released): it slides on the soil–body interface, whose strength is
   Mohr–Coulomb's ``c_a + mu sigma`` (the contact's adhesion ``c_a``,
   ``CONTACT_ADHESION_RATIO`` times the soil's cohesion, and its friction
-  ``mu``), with ``a = g (sin θ − μ cos θ) − c_a A / M``; its acceleration
-  (fitted past the release's elastic build-up) and ``½ a T²`` within 1 %.
+  ``mu``), with ``a = g (sin θ − μ cos θ) − c_a A / M``: its acceleration
+  (fitted past the release's elastic build-up) within 1 %, and its distance
+  in T within 1 % of the elastic–plastic interface's (:func:`block_distance`:
+  the contact's soft tangential spring gives it a head start on ``½ a T²``).
   Slope, ``mu`` and mass per soil (:func:`block_setting`): beyond the
   block's limit, below the soil's own. The reference is exact on rock; on
   compressible soil the leading edge also compacts and ploughs fresh soil
@@ -33,7 +35,7 @@ import math
 import mujoco
 import numpy as np
 
-from ..cosim.coupler import CONTACT_ADHESION_RATIO, attach
+from ..cosim.coupler import CONTACT_ADHESION_RATIO, TANGENT_STIFFNESS_RATIO, attach
 from ..soil import presets as _presets
 from ..soil import terrain as _terrain
 from ..soil.carpet import Carpet, SoilDivergenceError
@@ -141,6 +143,42 @@ def block_acceleration(p, theta=BLOCK_THETA, mu=BLOCK_MU, mass=BLOCK_MASS):
             - CONTACT_ADHESION_RATIO * p.cohesion * BLOCK_AREA / mass)
 
 
+def block_distance(p, theta=BLOCK_THETA, mu=BLOCK_MU, mass=BLOCK_MASS, T=BLOCK_TIME,
+                   dt=1e-5):
+    """The distance [m] the block slides in ``T`` s from release on an
+    elastic–plastic interface: the contact's tangential spring and damper
+    over the face's nodes (``TANGENT_STIFFNESS_RATIO k_horiz`` [Pa/m] and
+    ``2 * 0.5 sqrt(k_t rho t)`` [Pa s/m], over the face's horizontal cells,
+    ``A cos(theta)``), slack at release (the push held the block), capped
+    at ``c_a A + mu M g cos(theta)`` (:func:`block_acceleration`): ``M x'' =
+    M g sin(theta) - F``, ``F = min(K x_s + C x', F_cap)``, the spring's
+    stretch ``x_s`` following the slip and held on its cap while it slips;
+    integrated at ``dt`` [s]. The spring takes ~15-20 ms to reach its cap,
+    and the block gains a head start in speed meanwhile: ``½ a T²`` is
+    this law's limit as ``K`` grows (a stiff contact), 13 % short of it for
+    dry sand's soft one. One degree of freedom: the nodes' springs taken as
+    one, the body's implicit softening (``D`` in
+    :func:`mjsoil.cosim.coupler._contact_prepare`, 1 for these blocks) left
+    out."""
+    th = math.radians(theta)
+    kt = TANGENT_STIFFNESS_RATIO * p.k_horiz
+    ct = 2.0 * 0.5 * math.sqrt(kt * p.areal_density)
+    ah = BLOCK_AREA * math.cos(th)
+    k, c = kt * ah, ct * ah
+    fd = mass * 9.81 * math.sin(th)
+    fcap = mu * mass * 9.81 * math.cos(th) + CONTACT_ADHESION_RATIO * p.cohesion * BLOCK_AREA
+    x = v = xs = 0.0
+    for _ in range(int(round(T / dt))):
+        xs += v * dt
+        f = k * xs + c * v
+        if abs(f) > fcap:                        # slipping: the spring on its cap
+            f = math.copysign(fcap, f)
+            xs = (f - c * v) / k
+        v += dt * (fd - f) / mass
+        x += dt * v
+    return x
+
+
 def block_setting(p):
     """The block's slope [deg], contact friction and mass [kg] on the soil
     ``p``, chosen so that the reference is sharp: the slope 5 deg under the
@@ -226,35 +264,44 @@ def slide_acceleration(t, v, t0=BLOCK_SETTLE_SLIDE):
 
 
 def _block_checks(name, p):
+    """The block on ``depth`` 0.3 m of the soil and on bare rock (depth 0:
+    the soil's contact law on nodes that do not move, where the reference
+    is exact), each: its acceleration and its distance."""
     theta, mu, mass = block_setting(p)
     th = math.radians(theta)
     sigma = mass * 9.81 * math.cos(th) / BLOCK_AREA
     acc = block_acceleration(p, theta, mu, mass)
-    ref = 0.5 * acc * BLOCK_TIME ** 2
+    ref = block_distance(p, theta, mu, mass)
     # under and around the box the slope itself may be past this soil's limit
     flows = theta >= _limit_angle(p, mass * 9.81 / BLOCK_AREA)
-    case = (f"box {mass:.0f} kg on {theta:.1f} deg, mu {mu:.3f}, c_a {p.cohesion / 1e3:.2f} kPa, "
-            f"sigma {sigma / 1e3:.1f} kPa, T {BLOCK_TIME} s"
-            + (" (the slope is past this soil's infinite-slope limit: it flows too)"
-               if flows else ""))
-    try:
-        t, s, v = block_slide(p, theta, mu, mass)
-        sim, a_sim = float(s[-1]), slide_acceleration(t, v)
-    except SoilDivergenceError as e:         # an unstable coupling is a failed check
-        t, s, sim, a_sim = np.zeros(0), np.zeros(0), math.nan, math.nan
-        case += f" [{str(e)[:60]}...]"
-    checks = [Check("sliding block", case, name,
-                    f"acceleration downhill, {BLOCK_SETTLE_SLIDE}-{BLOCK_TIME} s [m/s^2]", a_sim, acc,
-                    BLOCK_TOL, reference="interface Mohr-Coulomb: g (sin(theta) - mu cos(theta)) "
-                                         "- c_a A / M"),
-              Check("sliding block", case, name, "distance downhill [m]", sim, ref, BLOCK_TOL,
-                    reference="interface Mohr-Coulomb: 1/2 (g (sin(theta) - mu cos(theta)) "
-                              "- c_a A / M) T^2")]
+    checks, curves = [], []
     tr = np.linspace(0.0, BLOCK_TIME, 26)
-    curve = Curve(f"block_{name}", f"{name}: block sliding on a {theta:.0f} deg slope",
-                  "time since release [s]", "distance downhill [m]", "MuJoCo box on the soil",
-                  tuple(t), tuple(s), tuple(tr), tuple(0.5 * acc * tr ** 2), "1/2 a t^2")
-    return checks, [curve]
+    for depth in (0.3, 0.0):
+        where = f"{depth * 100:.0f} cm of soil" if depth > 0.0 else "bare rock, this soil's contact"
+        case = (f"box {mass:.0f} kg on {theta:.1f} deg, {where}, mu {mu:.3f}, c_a "
+                f"{p.cohesion / 1e3:.2f} kPa, sigma {sigma / 1e3:.1f} kPa, T {BLOCK_TIME} s "
+                f"(rigid-plastic 1/2 a T^2 {0.5 * acc * BLOCK_TIME ** 2:.4f} m)"
+                + (" (the slope is past this soil's infinite-slope limit: it flows too)"
+                   if flows and depth > 0.0 else ""))
+        try:
+            t, s, v = block_slide(p, theta, mu, mass, depth=depth)
+            sim, a_sim = float(s[-1]), slide_acceleration(t, v)
+        except SoilDivergenceError as e:         # an unstable coupling is a failed check
+            t, s, sim, a_sim = np.zeros(0), np.zeros(0), math.nan, math.nan
+            case += f" [{str(e)[:60]}...]"
+        checks += [Check("sliding block", case, name,
+                         f"acceleration downhill, {BLOCK_SETTLE_SLIDE}-{BLOCK_TIME} s [m/s^2]",
+                         a_sim, acc, BLOCK_TOL,
+                         reference="interface Mohr-Coulomb: g (sin(theta) - mu cos(theta)) "
+                                   "- c_a A / M"),
+                   Check("sliding block", case, name, "distance downhill [m]", sim, ref, BLOCK_TOL,
+                         reference="interface Mohr-Coulomb, elastic-plastic (the contact's "
+                                   "tangential spring, 1 DOF): block_distance")]
+        curves.append(Curve(f"block_{name}", f"{name}: block sliding on a {theta:.0f} deg slope",
+                            "time since release [s]", "distance downhill [m]",
+                            "on the soil" if depth > 0.0 else "on rock", tuple(t), tuple(s),
+                            tuple(tr), tuple(0.5 * acc * tr ** 2), "rigid-plastic 1/2 a t^2"))
+    return checks, curves
 
 
 _BALLS = """
