@@ -196,11 +196,13 @@ def _elastic_plastic_distance(preset, theta, mu, M, T):
 @pytest.mark.parametrize("preset, depth", [
     ("dry_sand", 0.0),
     pytest.param("lete_sand", 0.3, marks=pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-        "on compressible soil a sliding block's front edge digs in: fresh soil at its leading "
-        "edge, pushed by the front face into the box, passes to the bottom face with the "
-        "sinkage as penetration and is thrown down at pen / h (masses at 3-12 m/s under a "
-        "box at < 1 m/s); the box pitches nose-down and tumbles (dry sand 55 deg at 0.5 s); "
-        "and the soil under it shears with it elastically (k_horiz)"))),
+        "on 30 cm of lete sand the block slides 0.101 m, not the interface's 0.081 (+24 %), "
+        "a = 0.697 m/s^2 from 0.1 s, not 0.616 (+13 %): its friction is 0.60-0.62 of its "
+        "normal force against 0.624, as it stands on 73-79 nodes of the 82 under its face, "
+        "and the contact's adhesion counts per node touched (the soil under a box on "
+        "compressible soil is not all in contact); the anchors slip 1.3 mm. On softer soils "
+        "the front edge digs in (dry sand: masses at the leading edge thrown down at 3-12 "
+        "m/s, the box pitches nose-down to 55 deg in 0.5 s)"))),
 ])
 def test_block_beyond_its_friction_limit_slides_by_half_a_t_squared(preset, depth):
     """A block on a 35° slope, contact friction μ = 0.3 and adhesion c_a
