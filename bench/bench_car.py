@@ -11,7 +11,11 @@ steady speed in the 10 s it drives:
   400 kg in all (the size of the car the issue measured at 3.0x; not that
   car itself, whose MJCF is not in the project);
 - ``car045``: bigger, wider wheels, 0.45 m radius, 0.30 m wide, 1.8 m
-  wheelbase, 1.5 m track, 700 kg in all.
+  wheelbase, 1.5 m track, 700 kg in all;
+- ``car035`` (not in the default ``--cars``: a car no optimisation was
+  tuned on, to check a speed-up carries over): 0.35 m radius, 0.20 m wide,
+  1.6 m wheelbase, 1.3 m track, 800 kg in all (its wheel faces, y = ±0.55,
+  ±0.75 m, lie between the 2 cm grid's node rows).
 
 Each car drives on the soil (``attach``: preset ``--preset``, 2 cm cells
 (``--cell``), a soil from 1 m behind the rear axle to 15 m ahead of the
@@ -34,7 +38,7 @@ On a shared machine wall time is inflated by whatever else runs (the
 process waits for a core); the thread CPU time is not (it still feels the
 caches the others evict): read the CPU ratio there.
 
-    python bench/bench_car.py [--quick] [--repeat 3] [--preset dry_sand] [--cars car03,car045]
+    python bench/bench_car.py [--quick] [--repeat 3] [--preset dry_sand] [--cars car03,car045,car035]
                               [--cell 0.02] [--every 1,10] [--no-rover4]
     python bench/bench_car.py --breakdown [--quick] [--y-offset 0.01]
 
@@ -77,6 +81,7 @@ TARGET, GOAL = 2.0, 1.5
 CARS = {
     "car03": (0.30, 0.16, 1.5, 1.2, 340.0, 15.0, 200.0, 25.0),
     "car045": (0.45, 0.30, 1.8, 1.5, 580.0, 30.0, 350.0, 45.0),
+    "car035": (0.35, 0.20, 1.6, 1.3, 680.0, 30.0, 300.0, 35.0),
 }
 
 

@@ -236,8 +236,9 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 dx = x[i] + ux[j, i] - cx
                 dy = y[j] + uy[j, i] - cy
                 dz = rest_top[j, i] + uz[j, i] - cz
-                if dz <= -rb or dx * dx + dy * dy > rb2:
-                    continue                  # below the body, or beside it
+                rho2 = dx * dx + dy * dy
+                if dz <= -rb or rho2 > rb2 or (dz < 0.0 and rho2 + dz * dz >= rb2):
+                    continue                  # below the body (its bounding sphere), or beside it
                 zb = G.vertical_chord(t, s0, s1, s2, cx, cy, cz, m0, m1, m2, m3, m4, m5,
                                       m6, m7, m8, cx + dx, cy + dy)[0]
                 zm = cz + dz
@@ -557,17 +558,26 @@ def _pressed_face(t, s0, s1, s2, px, py, pz, d, l0, l1, l2, m0, m1, m2, m3, m4, 
 
 
 @njit(forceinline=True, **_PIPELINE)
-def _contact_reaction(grect, gbody, xipos, x, y, rest_top, ux, uy, uz,
+def _contact_reaction(grect, cbox, gbody, xipos, x, y, rest_top, ux, uy, uz,
                       cgeom, cn, fc, ft, dbest, wrench_body, wrench_geom, soil_force):
     """Sum, with opposite sign, every contact force applied to the soil into
     the wrench of its body about the body's centre of mass (and per geom
     about the same point); ``soil_force`` gets the plain sum on the soil.
     Contacts lie inside the footprints; ``dbest`` (1 = not yet summed, set
     by :func:`_contact_prepare`) keeps overlapping footprints from counting
-    a mass twice."""
+    a mass twice. Each footprint is visited only over the bounding box of
+    its parts in the contact boxes ``cbox`` (G, 4) (no mass outside them is
+    in contact): the same masses, summed in the same order."""
     for gg in range(grect.shape[0]):
-        for j in range(_U(grect[gg, 0]), _U(grect[gg, 1])):
-            for i in range(_U(grect[gg, 2]), _U(grect[gg, 3])):
+        bj0 = 1 << 60; bj1 = 0; bi0 = 1 << 60; bi1 = 0
+        for g in range(cbox.shape[0]):
+            a0 = max(grect[gg, 0], cbox[g, 0]); a1 = min(grect[gg, 1], cbox[g, 1])
+            b0 = max(grect[gg, 2], cbox[g, 2]); b1 = min(grect[gg, 3], cbox[g, 3])
+            if a1 > a0 and b1 > b0:
+                bj0 = min(bj0, a0); bj1 = max(bj1, a1)
+                bi0 = min(bi0, b0); bi1 = max(bi1, b1)
+        for j in range(_U(bj0), _U(bj1)):
+            for i in range(_U(bi0), _U(bi1)):
                 if dbest[j, i] != 1.0:
                     continue
                 dbest[j, i] = 2.0
@@ -1091,7 +1101,7 @@ def _soil_step(cs, x, y, rest_top, geo, mjd, work, par, ipar, acc, clock, ts):
             if b >= 0 and bad < 0:
                 bad = b
         t3 = _mjc.now(clock, ts)
-        _contact_reaction(grect, gbody, xipos, x, y, rest_top, ux, uy, uz,
+        _contact_reaction(grect, cbox, gbody, xipos, x, y, rest_top, ux, uy, uz,
                           cgeom, cn, fc, ft, dbest, wrench_body, wrench_geom, soil_force)
         _substratum_contact(grect, gtype, gsize, grb, gbody, gpos, gmat, gvel, gomg, xipos,
                             x, y, sub, par[P_SUBTOP], cgeom, uz, floor_top, area, kn, cn_visc,

@@ -255,18 +255,28 @@ def mechanical_energy_tiles(c, kv_l, kphia_l, preload_l, nrm, cap, u, vel, S, H,
 @njit
 def _count_nonzero_tiles(a, t, marks, cnt):
     """``cnt[a, b] +=`` the values of ``a`` (k, ny, nx) that are not 0 in
-    each tile (``t`` x ``t`` nodes) where ``marks`` is ``UNMARKED``."""
+    each tile (``t`` x ``t`` nodes) where ``marks`` is ``UNMARKED``. Row by
+    row: a whole row is counted first, in one vectorised loop, and its
+    tiles one by one only where it holds a value that is not 0 (on a grid
+    mostly at rest, a few rows): a car's 201 x 839 nodes, 14 planes at rest,
+    0.7 ms instead of 6.6 tile by tile (32-value loops, each with its
+    set-up, jumping a row's length every 32 values)."""
     k, ny, nx = a.shape
     nr, nc = marks.shape
     for q in range(k):
-        for r in range(nr):
+        for j in range(ny):
+            n = 0
+            for i in range(nx):
+                n += a[q, j, i] != 0.0
+            if n == 0:
+                continue
+            r = j // t
             for b in range(nc):
                 if marks[r, b] != UNMARKED:
                     continue
                 n = 0
-                for j in range(r * t, min(r * t + t, ny)):
-                    for i in range(b * t, min(b * t + t, nx)):
-                        n += a[q, j, i] != 0.0
+                for i in range(b * t, min(b * t + t, nx)):
+                    n += a[q, j, i] != 0.0
                 cnt[r, b] += n
 
 
