@@ -239,15 +239,22 @@ def _contact_prepare(grect, gtype, gsize, grb, gpos, gmat, gvel, gomg, x, y,
                 rho2 = dx * dx + dy * dy
                 if dz <= -rb or rho2 > rb2 or (dz < 0.0 and rho2 + dz * dz >= rb2):
                     continue                  # below the body (its bounding sphere), or beside it
+                lx = m0 * dx + m3 * dy + m6 * dz
+                ly = m1 * dx + m4 * dy + m7 * dz
+                lz = m2 * dx + m5 * dy + m8 * dz
+                if ((t == G.CYLINDER or t == G.CAPSULE) and lx * m6 + ly * m7 <= 0.0
+                        and lx * lx + ly * ly > s0 * s0 * _OUT):
+                    # outside the infinite cylinder of radius s0 about the axis, and not
+                    # above the axis (the up direction's part across it, (m6, m7), points
+                    # away): the vertical line down from the mass only leaves that cylinder,
+                    # which holds the body; the mass is not above the body (no chord needed)
+                    continue
                 zb = G.vertical_chord(t, s0, s1, s2, cx, cy, cz, m0, m1, m2, m3, m4, m5,
                                       m6, m7, m8, cx + dx, cy + dy)[0]
                 zm = cz + dz
                 if not (zm > zb):
                     continue                  # the mass under the body (or no body there)
                 d = zm - zb
-                lx = m0 * dx + m3 * dy + m6 * dz
-                ly = m1 * dx + m4 * dy + m7 * dz
-                lz = m2 * dx + m5 * dy + m8 * dz
                 if t == G.BOX or t == G.CYLINDER:
                     lx, ly, lz = _snap(t, s0, s1, s2, lx, ly, lz, on_tol)
                 if G.sdf_local(t, s0, s1, s2, lx, ly, lz)[0] <= on_tol:
