@@ -54,6 +54,18 @@ whole chord, and the contact box (hence the domain) is 17 columns long
 instead of 9 (``--y-offset 0.01`` moves the grid half a cell: 1368 -> 835
 masses integrated, 0.78x the cost, and the car drives 2.02 m in 3 s instead
 of 1.92, sinkage 69.8 mm instead of 75.7).
+
+Where car03's step goes (session 8, components timed alone on its state
+after 1.5 s, fastest of many, a loaded machine): the carpet's four domains
+~38 us (elastic soil at rest costs ~200 ns per row and ~7 ns per mass; the
+car's domain rows cost ~3x that: every row compacts, 4-10 plastic anchors
+a row through the scalar fix-up, whose hardening exp(n ln S) alone is
+~12 ns each, ~4-5 us a substep), the contact passes ~21 us (the pass over
+each footprint's 702 cells ~12 us, its tangential laws and bookkeeping ~9
+us, of which the laws 1.7 us), the reactions ~2 us. No mass of a domain is
+ever at an exact fixed point (bench/sleep_census.py), and the domains'
+margins cost little: ``margin_cells=(2, 2)`` instead of (2, 8) is 0.875x
+car03's cost (drove -0.03 %, sinkage unchanged), 1.0x car035's.
 """
 from __future__ import annotations
 
