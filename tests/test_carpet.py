@@ -945,3 +945,36 @@ def test_terrain_with_non_finite_surface_is_a_value_error(bad):
     terr = T.Terrain("broken", lambda x, y: np.where(x > 0.05, bad, 0.0))
     with pytest.raises(ValueError, match="finite"):
         Carpet("dry_sand", terr, extent=(-0.1, 0.1, -0.1, 0.1), cell=0.02)
+
+
+def test_mark_nonzero_marks_exactly_the_unmarked_tiles_holding_state():
+    """``Carpet.mark_nonzero`` (the passive-soil check's look for soil
+    written by hand) against a tile-by-tile numpy reference: on a 70 x 45
+    grid in 16-node tiles (the last ones cut), a few state values set in
+    different fields, tiles and rows, a -0.0 (equal to 0: no state), and a
+    value in a tile already marked: exactly the unmarked tiles holding a
+    value other than 0 become MARK_NEW, the marked ones keep their mark."""
+    from mjsoil.soil.carpet import MARK_NEW, MARK_SUMMED, UNMARKED
+    car = Carpet("dry_sand", extent=(0.0, 0.88, 0.0, 1.38), cell=0.02)
+    st = car.state
+    ny, nx = st.S.shape[1:]
+    assert (ny, nx) == (70, 45)
+    t = 16
+    st.vel[2, -1, 3, 44] = 1e-9           # the last column, in a tile cut to 13
+    st.S[-1, 69, 0] = 2e-3                # the last row, in a tile cut to 6
+    st.hx[-1, 20, 17] = -4e-7
+    st.u[0, -1, 33, 30] = -0.0            # equal to 0: no state
+    st.slip[-1, 5, 5] = 1.0               # in a tile marked already
+    marks = np.full((-(-ny // t), -(-nx // t)), UNMARKED, np.uint8)
+    marks[0, 0] = MARK_SUMMED
+    expect = marks.copy()
+    for a in range(marks.shape[0]):
+        for b in range(marks.shape[1]):
+            if marks[a, b] != UNMARKED:
+                continue
+            box = (slice(a * t, a * t + t), slice(b * t, b * t + t))
+            if any((getattr(st, f)[(..., *box)] != 0.0).any() for f in st.FIELDS):
+                expect[a, b] = MARK_NEW
+    assert (expect == MARK_NEW).sum() == 3
+    car.mark_nonzero(marks, t)
+    np.testing.assert_array_equal(marks, expect)
