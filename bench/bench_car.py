@@ -60,9 +60,10 @@ after 1.5 s, fastest of many, a loaded machine): the carpet's four domains
 ~38 us (elastic soil at rest costs ~200 ns per row and ~7 ns per mass; the
 car's domain rows cost ~3x that: every row compacts, 4-10 plastic anchors
 a row through the scalar fix-up, whose hardening exp(n ln S) alone is
-~12 ns each, ~4-5 us a substep), the contact passes ~21 us (the pass over
-each footprint's 702 cells ~12 us, its tangential laws and bookkeeping ~9
-us, of which the laws 1.7 us), the reactions ~2 us. No mass of a domain is
+~12 ns each, ~4-5 us a substep), the contacts ~32 us with their reactions
+(the pass over the footprints' 702 cells ~12 us, the shadow pass ~2-4 us,
+the tangential laws and their bookkeeping ~9 us, of which the laws 1.7
+us). No mass of a domain is
 ever at an exact fixed point (bench/sleep_census.py), and the domains'
 margins cost little: ``margin_cells=(2, 2)`` instead of (2, 8) is 0.875x
 car03's cost (drove -0.03 %, sinkage unchanged), 1.0x car035's.
