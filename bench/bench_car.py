@@ -11,7 +11,11 @@ steady speed in the 10 s it drives:
   400 kg in all (the size of the car the issue measured at 3.0x; not that
   car itself, whose MJCF is not in the project);
 - ``car045``: bigger, wider wheels, 0.45 m radius, 0.30 m wide, 1.8 m
-  wheelbase, 1.5 m track, 700 kg in all.
+  wheelbase, 1.5 m track, 700 kg in all;
+- ``car035`` (not in the default ``--cars``: a car no optimisation was
+  tuned on, to check a speed-up carries over): 0.35 m radius, 0.20 m wide,
+  1.6 m wheelbase, 1.3 m track, 800 kg in all (its wheel faces, y = ±0.55,
+  ±0.75 m, lie between the 2 cm grid's node rows).
 
 Each car drives on the soil (``attach``: preset ``--preset``, 2 cm cells
 (``--cell``), a soil from 1 m behind the rear axle to 15 m ahead of the
@@ -34,7 +38,7 @@ On a shared machine wall time is inflated by whatever else runs (the
 process waits for a core); the thread CPU time is not (it still feels the
 caches the others evict): read the CPU ratio there.
 
-    python bench/bench_car.py [--quick] [--repeat 3] [--preset dry_sand] [--cars car03,car045]
+    python bench/bench_car.py [--quick] [--repeat 3] [--preset dry_sand] [--cars car03,car045,car035]
                               [--cell 0.02] [--every 1,10] [--no-rover4]
     python bench/bench_car.py --breakdown [--quick] [--y-offset 0.01]
 
@@ -50,6 +54,19 @@ whole chord, and the contact box (hence the domain) is 17 columns long
 instead of 9 (``--y-offset 0.01`` moves the grid half a cell: 1368 -> 835
 masses integrated, 0.78x the cost, and the car drives 2.02 m in 3 s instead
 of 1.92, sinkage 69.8 mm instead of 75.7).
+
+Where car03's step goes (session 8, components timed alone on its state
+after 1.5 s, fastest of many, a loaded machine): the carpet's four domains
+~38 us (elastic soil at rest costs ~200 ns per row and ~7 ns per mass; the
+car's domain rows cost ~3x that: every row compacts, 4-10 plastic anchors
+a row through the scalar fix-up, whose hardening exp(n ln S) alone is
+~12 ns each, ~4-5 us a substep), the contacts ~32 us with their reactions
+(the pass over the footprints' 702 cells ~12 us, the shadow pass ~2-4 us,
+the tangential laws and their bookkeeping ~9 us, of which the laws 1.7
+us). No mass of a domain is
+ever at an exact fixed point (bench/sleep_census.py), and the domains'
+margins cost little: ``margin_cells=(2, 2)`` instead of (2, 8) is 0.875x
+car03's cost (drove -0.03 %, sinkage unchanged), 1.0x car035's.
 """
 from __future__ import annotations
 
@@ -77,6 +94,7 @@ TARGET, GOAL = 2.0, 1.5
 CARS = {
     "car03": (0.30, 0.16, 1.5, 1.2, 340.0, 15.0, 200.0, 25.0),
     "car045": (0.45, 0.30, 1.8, 1.5, 580.0, 30.0, 350.0, 45.0),
+    "car035": (0.35, 0.20, 1.6, 1.3, 680.0, 30.0, 300.0, 35.0),
 }
 
 
