@@ -33,6 +33,7 @@ import math
 import mujoco
 import numpy as np
 
+from .. import _validate as v
 from .. import terramechanics as tm
 from ..cosim.coupler import attach
 from ..soil import presets
@@ -77,14 +78,15 @@ def _law(soil):
     return soil.k_c, soil.k_phi, soil.n
 
 
-def bekker_sphere_sinkage(W, R, soil, *, nodes=4001):
+def bekker_sphere_sinkage(W, R, soil, *, nodes=4001, z_max=None):
     """Sinkage [m] of a sphere of radius ``R`` [m] under load ``W`` [N] on a
     Bekker soil (``soil`` a preset name or SoilParams with power hardening, see
     :func:`_law`):
     ``W = ∫ (k_c/a + k_φ) w(r)^n 2π r dr`` over the patch ``r < a``, with the
     sphere's true depth ``w(r) = z - R + sqrt(R² - r²)`` and ``a`` the patch
     radius (``sqrt(R² - (R - z)²)``, ``R`` once ``z > R``). ``inf`` if the
-    soil does not carry W within a sinkage of 10 R."""
+    soil does not carry W within a sinkage of ``z_max`` [m] (default 10 R;
+    the suite passes the soil's depth: beyond it the rock carries)."""
     k_c, k_phi, n = _law(soil)
 
     def load(z):
@@ -92,16 +94,16 @@ def bekker_sphere_sinkage(W, R, soil, *, nodes=4001):
         r = np.linspace(0.0, a, nodes)
         w = np.clip(z - R + np.sqrt(np.maximum(R * R - r * r, 0.0)), 0.0, None)
         return float(np.trapezoid(2 * math.pi * r * (k_c / a + k_phi) * w ** n, r))
-    return _solve(load, W, 10.0 * R)
+    return _solve(load, W, 10.0 * R if z_max is None else z_max)
 
 
-def bekker_capsule_sinkage(W, R, half, soil, *, nodes=401):
+def bekker_capsule_sinkage(W, R, half, soil, *, nodes=401, z_max=None):
     """Sinkage [m] of a capsule lying on its side (axis horizontal; radius
     ``R``, cylinder half-length ``half`` [m]) under load ``W`` [N]: the
     depth ``w = z - R + sqrt(R² - y²)`` over the cylinder (``|x| <= half``)
     and the spherical ends beyond, integrated on a fine grid, with
     ``b = 2 A / P`` of the patch (a stadium: ``A = 4 half a + π a²``,
-    ``P = 4 half + 2π a``)."""
+    ``P = 4 half + 2π a``). ``inf`` beyond ``z_max`` [m] (default 10 R)."""
     k_c, k_phi, n = _law(soil)
 
     def load(z):
@@ -115,16 +117,20 @@ def bekker_capsule_sinkage(W, R, half, soil, *, nodes=401):
         b = 2.0 * (4 * half * a + math.pi * a * a) / (4 * half + 2 * math.pi * a)
         f = (k_c / b + k_phi) * w ** n
         return 4.0 * float(np.trapezoid(np.trapezoid(f, ys, axis=1), xs))
-    return _solve(load, W, 10.0 * R)
+    return _solve(load, W, 10.0 * R if z_max is None else z_max)
 
 
-def bearing_capacity(R, soil):
-    """Terzaghi's ultimate load [N] of a circular surface footing of radius
-    ``R`` [m]: ``π R² (1.3 c N_c + 0.3 γ 2R N_γ)`` (factors from
-    :func:`mjsoil.terramechanics.terzaghi_factors`)."""
+def bearing_capacity(R, soil, depth=0.0):
+    """Terzaghi's ultimate load [N] of a circular footing of radius ``R`` [m]
+    at ``depth`` [m] below the surface (0: a surface footing):
+    ``π R² (1.3 c N_c + γ depth N_q + 0.3 γ 2R N_γ)`` (factors from
+    :func:`mjsoil.terramechanics.terzaghi_factors`; the overburden term
+    ``γ D N_q`` is the embedded footing's)."""
     p = presets.get(soil) if isinstance(soil, str) else soil
-    n_c, _, n_g = tm.terzaghi_factors(p.friction_angle)
-    q = 1.3 * p.cohesion * n_c + 0.3 * p.bulk_density * _G * 2.0 * R * n_g
+    depth = v.nonnegative("depth", depth, "m")
+    n_c, n_q, n_g = tm.terzaghi_factors(p.friction_angle)
+    gamma = p.bulk_density * _G
+    q = 1.3 * p.cohesion * n_c + gamma * depth * n_q + 0.3 * gamma * 2.0 * R * n_g
     return math.pi * R * R * q
 
 
@@ -318,12 +324,31 @@ def run(preset, *, quick=False, progress=None):
     if not quick:
         R, half, W = 0.02, 0.03, 40.0
         for kind in ("capsule_lying", "capsule_standing"):
-            ref = (bekker_capsule_sinkage(W, R, half, preset) if kind == "capsule_lying"
-                   else bekker_sphere_sinkage(W, R, preset))
+            # searched to the soil's depth: a capsule standing on end is a
+            # cylinder of radius R once z > R, and Bekker's columns under it
+            # carry 40 N on snow at 207 mm, past 10 R (the default bound,
+            # which gave inf)
+            ref = (bekker_capsule_sinkage(W, R, half, preset, z_max=DEPTH)
+                   if kind == "capsule_lying"
+                   else bekker_sphere_sinkage(W, R, preset, z_max=DEPTH))
             r = press_foot(p, kind, R, W, cell=min(cell, 0.005), half=half, extent=0.1)
             say(f"{preset} {kind}: {r['sinkage'] * 1e3:.1f} mm (Bekker {ref * 1e3:.1f})")
-            checks.append(Check("foot", f"{kind} R={R * 100:g} cm half {half * 100:g} cm, "
-                                f"{W:g} N, cell {min(cell, 0.005) * 100:g} cm", preset, "sinkage [mm]", r["sinkage"] * 1e3,
+            case = (f"{kind} R={R * 100:g} cm half {half * 100:g} cm, {W:g} N, "
+                    f"cell {min(cell, 0.005) * 100:g} cm")
+            # standing on end, past z = R, the capsule is a circular footing of
+            # radius R at depth z: where Terzaghi's capacity there is below W
+            # (snow: 35 N at Bekker's 207 mm), the footing fails and sinks,
+            # whatever Bekker's columns say; the check is then that it does
+            # not come to rest carrying W (1 = at rest, the soil's force
+            # within 5 % of W)
+            if kind == "capsule_standing" and W > bearing_capacity(R, p, min(ref, DEPTH)):
+                rest = float(abs(r["load"] - W) <= 0.05 * W)
+                checks.append(Check("foot", case, preset, "at rest carrying the load [1 = yes]",
+                                    rest, 0.0, 0.0, False,
+                                    "Terzaghi: beyond the bearing capacity at Bekker's depth, "
+                                    "it sinks"))
+                continue
+            checks.append(Check("foot", case, preset, "sinkage [mm]", r["sinkage"] * 1e3,
                                 ref * 1e3, SINKAGE_TOL, True, "Bekker over the capsule's cap"))
     # the quadruped where its feet stand in the soil (Bekker: a foot sinks less
     # than its diameter at a quarter of the weight); snow buries them (142 mm
