@@ -1,13 +1,15 @@
-"""Granular behaviour one can check against a formula (issue #13 item 3):
-a cohesive column that stands under its own weight and one that collapses
-past the height its bonds can carry; a ball dropped into the cohesionless
-sand against the granular impact law of Uehara et al. (2003)."""
+"""Granular behaviour one can check against a formula or a measured range
+(issue #13 item 3): a cohesive column that stands under its own weight and
+one that collapses past the height its bonds can carry; the cohesionless
+sand's heap at dry sand's angle of repose (30-35 deg); a ball dropped into
+that sand against the granular impact law of Uehara et al. (2003)."""
 import math
 
 import numpy as np
 import pytest
 
-from mjsoil.grains import Agglomerate, GrainParams, presets
+from mjsoil.grains import Agglomerate, GrainParams, pile, presets
+from mjsoil.grains.params import REPOSE_TABLE, repose_friction
 
 # --- the cohesive column ----------------------------------------------------------
 #
@@ -162,9 +164,98 @@ def uehara_depth(H, mu, rho_g, D=2 * BALL_R, rho_b=RHO_B):
     return 0.14 / mu * math.sqrt(rho_b / rho_g) * D ** (2.0 / 3.0) * H ** (1.0 / 3.0)
 
 
-#: angle of repose [deg] of the 'sand' preset as reported for issue #13 (its
-#: pile test lives on another branch; the grains' own friction angle is 32)
-REPOSE = 44.6
+# --- the sand's heap: dry sand's angle of repose ----------------------------------
+#
+# The lifted-cylinder test (mjsoil.grains.pile.lift_pile): about 4000 'sand'
+# grains settled in a cylinder of radius 4 cm, the cylinder lifted at 0.05 m/s,
+# the heap settled 0.5 s; the angle fitted to the flanks between 0.2 and 0.8
+# of the heap's height in 8 sectors. Dry sand stands at 30-35 deg (Terzaghi,
+# Peck & Mesri; the friction angle of loose dry sand). The preset's contact
+# friction comes from the measured REPOSE_TABLE, so this checks the table at
+# the preset's point on a fresh pour, and the heap's grains at rest.
+
+_PILE = {}
+
+
+def _sand_pile():
+    if not _PILE:
+        kinds, _ = presets.get("sand")
+        _PILE["ag"], _PILE["pile"] = pile.lift_pile(kinds)
+    return _PILE["ag"], _PILE["pile"]
+
+
+@pytest.mark.slow
+def test_sand_heap_stands_at_dry_sands_angle_of_repose():
+    ag, p = _sand_pile()
+    assert 30.0 <= p.angle <= 35.0, p
+    # a cone, not a lopsided slump: every sector within 4 deg of the mean
+    assert max(abs(a - p.angle) for a in p.sectors) < 4.0, p
+    # the column did slump (the heap's top well below the settled column's)
+    # and its foot stays clear of the box's walls
+    assert p.height < 0.8 * p.column_height and p.foot < ag.hi[0] - 0.01, p
+    # the soil at rest: no grain moving (speed << sqrt(g d) = 0.2 m/s), all on
+    # or above the floor, none at the walls
+    assert p.speed < 1e-4, p
+    assert np.all(ag.pos[:, 2] > 0.9 * ag.rad)
+    assert np.all(np.abs(ag.pos[:, :2]) < ag.hi[:2] - ag.rad[:, None] - 0.004)
+
+
+def test_repose_angle_fits_a_cone_exactly():
+    """Grains whose tops lie on an exact cone of angle a (and more grains
+    inside it): the fitted flank angle is a's (random positions, 2 mm
+    grains; the highest top per ring samples the surface at the ring's inner
+    edge, an offset that leaves the slope exact up to the sampling gap)."""
+    rng = np.random.default_rng(3)
+    r = 0.002
+    for a in (25.0, 33.0, 45.0):
+        t = math.tan(math.radians(a))
+        top, foot = 0.06, 0.06 / t
+        n = 40000
+        rho = foot * np.sqrt(rng.uniform(0.0, 1.0, n))
+        th = rng.uniform(0.0, 2 * math.pi, n)
+        z_top = top - rho * t
+        ok = z_top > 2 * r
+        inside = rng.uniform(0.0, 1.0, n) < 0.5           # half of them under the surface
+        z = np.where(inside, r + rng.uniform(0.0, 1.0, n) * np.maximum(z_top - 2 * r, 0.0),
+                     z_top - r)
+        pos = np.stack([rho * np.cos(th), rho * np.sin(th), z], axis=1)[ok]
+        mean, spread, secs, height, foot_fit = pile.repose_angle(pos, np.full(len(pos), r))
+        assert abs(mean - a) < 0.3 and spread < 0.5, (a, mean, spread)
+        assert abs(foot_fit - foot) < 2 * r, (foot, foot_fit)
+
+
+def test_repose_friction_is_the_measured_table():
+    mus = np.array([m for m, _ in REPOSE_TABLE])
+    angles = np.array([x for _, x in REPOSE_TABLE])
+    assert np.all(np.diff(mus) > 0) and np.all(np.diff(angles) > 0)
+    for m, x in REPOSE_TABLE:
+        assert repose_friction(x) == pytest.approx(m, rel=1e-12)
+    sand = presets.get("sand")[0][0]
+    assert sand.friction == pytest.approx(np.interp(presets.SAND_REPOSE, angles, mus))
+    # far below tan(32 deg): grains that cannot roll need less contact friction
+    assert sand.friction < 0.6 * math.tan(math.radians(presets.SAND_REPOSE))
+    assert GrainParams.from_material(0.002, 2650.0, 0.0, 32.0).friction == \
+        pytest.approx(math.tan(math.radians(32.0)))
+    with pytest.raises(ValueError, match="friction_angle = 50"):
+        GrainParams.from_material(0.002, 2650.0, 0.0, 50.0, friction="repose")
+    with pytest.raises(ValueError, match="unknown friction"):
+        GrainParams.from_material(0.002, 2650.0, 0.0, 32.0, friction="rolling")
+    kinds, _ = presets.get("sand")
+    with pytest.raises(ValueError, match="lift_speed"):
+        pile.lift_pile(kinds, lift_speed=0.0)
+    with pytest.raises(ValueError, match="dt = 0.001"):
+        pile.lift_pile(kinds, dt=1e-3)
+    with pytest.raises(ValueError, match="box"):
+        pile.lift_pile(kinds, box=0.03)
+    with pytest.raises(ValueError, match="orifice"):
+        pile.pour_pile(kinds, orifice=0.01)
+    with pytest.raises(ValueError, match="pos must"):
+        pile.repose_angle(np.zeros((4, 2)), np.ones(4))
+
+
+def _repose():
+    """The sand's angle of repose [deg], measured by the pile above."""
+    return _sand_pile()[1].angle
 
 
 _DROPS = {}
@@ -183,7 +274,8 @@ def test_ball_drop_stops_in_the_sand_at_the_impact_laws_depth():
     assert np.all(np.diff(pen) > 0)                       # deeper from higher
     assert np.all(pen < bed["surface"] - BALL_R)          # the floor is not reached
     assert np.all(slow < 0.1) and np.all(vgrain < 1.0)    # ball and grains come to rest
-    ratio = pen / np.array([uehara_depth(x, math.tan(math.radians(REPOSE)), bed["rho_g"])
+    mu = math.tan(math.radians(_repose()))
+    ratio = pen / np.array([uehara_depth(x, mu, bed["rho_g"])
                             for x in H])
     # the depth: the same order as the law's (soft grains, a ball 6 grains wide)
     assert np.all((ratio > 0.5) & (ratio < 2.5)), ratio

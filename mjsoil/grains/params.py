@@ -30,6 +30,19 @@ LAWS = ("collision", "one_minimum", "two_minima")
 N_BREAKPOINTS = 7
 #: acceleration of gravity [m/s^2] used by the parameter mapping
 G = 9.81
+#: friction mappings of :meth:`GrainParams.from_material`
+FRICTION_MAPPINGS = ("contact", "repose")
+#: measured angle of repose [deg] of a cohesionless heap against the grains'
+#: contact friction mu [-]: ``(mu, angle)`` rows, angle increasing. Grains are
+#: point masses: they slide but cannot roll, so a heap stands far steeper than
+#: tan(angle) = mu (mu = tan 32 deg stands as a near-vertical column). Measured
+#: by :func:`mjsoil.grains.pile.lift_pile` (a cylinder of radius 4 cm filled
+#: with a 9 cm loose lattice, about 4000 grains, lifted at 0.05 m/s; the flanks
+#: fitted between 0.2 and 0.8 of the heap's height, mean of 8 sectors; seed 0)
+#: on the 'sand' grains: 2 mm quartz, overlap 1 % of a diameter under 10 cm,
+#: restitution 0.3, tangential stiffness 2/7 of the normal. See
+#: docs/agglomerates.md, "A sand pile's angle of repose".
+REPOSE_TABLE = ((0.28, 28.05), (0.30, 32.11), (0.32, 35.72), (0.35, 39.59))
 
 
 @dataclass(frozen=True)
@@ -107,7 +120,8 @@ class GrainParams:
                       restitution: float = 0.3, break_ratio: float = 0.1,
                       solid_fraction: float = 0.6, compact_ratio: float = 0.15,
                       compact_cohesion: float = 3.0,
-                      stick_ratio: float = 0.0) -> "GrainParams":
+                      stick_ratio: float = 0.0,
+                      friction: str = "contact") -> "GrainParams":
         """Grains from the soil's measurable quantities.
 
         - ``radius`` [m], ``density`` [kg/m^3]: the grain itself;
@@ -123,10 +137,15 @@ class GrainParams:
           ``sigma ~ F_bond / d^2`` up to a packing factor of order one, gives
           the well depth ``cohesion_force = c (2r)^2``; 0 gives the
           cohesionless collision;
-        - ``friction_angle`` phi [deg]: the inter-grain Coulomb cap
-          ``mu = tan phi``; the tangential viscosity ``gt`` equals the
-          normal one ``z`` (sliding contacts reach the cap within a contact
-          time, and the time step is not shortened further);
+        - ``friction_angle`` phi [deg] and ``friction``: the inter-grain
+          Coulomb cap. ``"contact"``: ``mu = tan phi`` (phi the contact's
+          own friction angle); ``"repose"``: phi is the angle of repose the
+          heap must stand at, and mu is interpolated (piecewise-linear) in
+          the measured :data:`REPOSE_TABLE` (grains that cannot roll need a
+          far lower mu than tan phi); phi outside the table's angles is an
+          error. The tangential viscosity ``gt`` equals the normal one
+          ``z`` (sliding contacts reach the cap within a contact time, and
+          the time step is not shortened further);
         - ``stick_ratio``: ``kt = stick_ratio k`` (0: no tangential spring;
           2/7 is the usual elastic-sphere ratio of tangential to normal
           contact stiffness);
@@ -145,6 +164,8 @@ class GrainParams:
         v.positive("break_ratio", break_ratio)
         v.in_range("solid_fraction", solid_fraction, 0.0, 1.0, lo_open=True)
         v.in_range("stick_ratio", stick_ratio, 0.0, 1.0)
+        v.choice("friction", friction, FRICTION_MAPPINGS)
+        mu = math.tan(math.radians(phi)) if friction == "contact" else repose_friction(phi)
         d = 2.0 * radius
         mass = density * 4.0 / 3.0 * math.pi * radius ** 3
         k = solid_fraction * density * G * bed_depth * d * d / (max_overlap * d)
@@ -160,9 +181,20 @@ class GrainParams:
                                                 lo_open=True, hi_open=True) * d,
                          compact_force=v.positive("compact_cohesion", compact_cohesion) * f_c)
         return cls(radius=radius, density=density, stiffness=k, damping=z,
-                   friction=math.tan(math.radians(phi)), tangential_damping=z,
+                   friction=mu, tangential_damping=z,
                    tangential_stiffness=stick_ratio * k, law=law,
                    cohesion_force=f_c, break_gap=break_ratio * d, **extra)
+
+
+def repose_friction(angle: float) -> float:
+    """Contact friction mu [-] of grains whose heap stands at the angle of
+    repose ``angle`` [deg]: :data:`REPOSE_TABLE` interpolated
+    piecewise-linearly; outside its measured angles, an error."""
+    mus = [r[0] for r in REPOSE_TABLE]
+    angles = [r[1] for r in REPOSE_TABLE]
+    a = v.in_range("friction_angle", angle, angles[0], angles[-1], "deg (the angles of repose "
+                   "measured in REPOSE_TABLE)")
+    return float(np.interp(a, angles, mus))
 
 
 def pair_profile(a: GrainParams, b: GrainParams):

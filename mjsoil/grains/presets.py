@@ -7,8 +7,11 @@ density, cohesion and friction angle (quartz grains, 2650 kg/m^3, 2 mm
 radius: coarse sand scaled up so that a bed of a few hundred grains is a few
 centimetres deep):
 
-- ``sand``: cohesionless, friction angle 32 deg (dry sand), with the
-  tangential spring (stiction) that holds a slope;
+- ``sand``: cohesionless, its heap's angle of repose 32 deg (dry sand:
+  30-35 deg), with the tangential spring (stiction) that holds a slope; its
+  contact friction mu = 0.30 comes from the measured repose table
+  (``GrainParams.from_material(..., friction="repose")``), not tan 32 deg =
+  0.62, whose heap stands near vertical (the grains cannot roll);
 - ``agglomerate_2b`` (Fig. 2b): every pair the same one-minimum cohesion;
 - ``agglomerate_2c`` (Fig. 2c): two agglomerates mixed half and half, radii
   2 mm and 3 mm, thresholds S = 0.1 d and S' = 0.25 d, the joint between them
@@ -34,6 +37,8 @@ DENSITY = 2650.0        # [kg/m^3]
 COHESION = 2000.0
 #: tangential to normal contact stiffness of the sand (elastic spheres: 2/7)
 STICK = 2.0 / 7.0
+#: angle of repose [deg] the sand's heap is calibrated to (dry sand: 30-35)
+SAND_REPOSE = 32.0
 
 
 def _grain(cohesion, phi=30.0, radius=RADIUS, **kw):
@@ -49,7 +54,7 @@ def get(name: str, radius: float = RADIUS):
     v.choice("grain preset", name, names())
     r = v.positive("grain_radius", radius, "m")
     if name == "sand":
-        return (_grain(0.0, 32.0, r, stick_ratio=STICK),), (1.0,)
+        return (_grain(0.0, SAND_REPOSE, r, stick_ratio=STICK, friction="repose"),), (1.0,)
     if name == "agglomerate_2b":
         return (_grain(COHESION, radius=r),), (1.0,)
     if name == "agglomerate_2c":
