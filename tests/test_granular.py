@@ -99,8 +99,9 @@ def test_cohesive_column_stands_below_and_collapses_above_its_threshold():
 # here: a steel ball (7800 kg/m^3, D = 24 mm, 6 grain diameters) let go
 # 3 mm over the highest grain under it with the speed of a fall from h
 # (H counts from the mean surface), on a poured 'sand' bed (see ball_drop)
-# 8 cm x 8 cm, about 3.4 cm deep; d, below the mean surface, at 0.12 s
-# after release. Why the depth goes as H^0.5-0.6 and not H^(1/3) (measured, see
+# 8 cm x 8 cm, about 2.9 cm deep (solid fraction 0.56); d, below the mean
+# surface, at 0.12 s after release; mu = tan of the angle of repose measured on
+# the heap above. Why the depth goes as H^0.4-0.6 and not H^(1/3) (measured, see
 # the xfail's reason): these grains are soft for an impact (a contact lasts
 # 0.84 ms, 0.09-0.29 of the time the ball takes to cross a grain), so the bed
 # stops the ball as a linear spring would; stiffer grains jam this small,
@@ -283,14 +284,13 @@ def test_ball_drop_stops_in_the_sand_at_the_impact_laws_depth():
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
-    "measured: d ~ H^0.58 on this pour (0.43 on another, spacing 1.25, stir 0.2 m/s; 0.56 on a "
-    "bed 1.5x wider and 1.6x deeper, so not the walls or floor), not Uehara's H^(1/3) within "
-    "0.1: the soft grains stop the ball like a linear spring (d = (2 m g H / kappa)^(1/2), one "
-    "kappa ~ 700 N/m fits all four drops within 0.7 mm) with little of the rigid grains' v^2 "
-    "drag; a ball 9 grains wide instead of 6 gives 0.45, 12 wide 0.41 (still moving at 0.12 s); "
-    "10x stiffer grains hold the ball at "
-    "0.03-0.62 of the law's depth, the exponent scattering 0.35-1.24 over pours "
-    "(docs/agglomerates.md, 'Why the exponent is 0.43-0.58')"))
+    "measured on the calibrated sand (mu 0.2995, heap at 32 deg): d ~ H^0.50 on this pour, "
+    "0.39 and 0.46 on seeds 1 and 2 (mean 0.45: seed 1 alone is inside 1/3 +- 0.1, the mean "
+    "is not); 0.58 on the old mu = tan 32 sand. Not Uehara's H^(1/3) within 0.1: the soft grains stop the ball like a linear spring "
+    "(d = (2 m g H / kappa)^(1/2), kappa 470-550 N/m), with little of the rigid grains' v^2 "
+    "drag; 10x stiffer grains (max_overlap 0.001, their own time step) give 0.55, 0.56, 0.39 "
+    "on seeds 0-2 (mean 0.50), no nearer 1/3; a ball 9 or 12 grains wide gave 0.45 and 0.41 "
+    "on the old sand (docs/agglomerates.md, 'With the calibrated sand')"))
 def test_ball_drop_depth_scales_as_ueharas_cube_root():
     rows, _ = _drops()
     H = np.array([r[1] for r in rows])

@@ -38,11 +38,12 @@ FRICTION_MAPPINGS = ("contact", "repose")
 #: tan(angle) = mu (mu = tan 32 deg stands as a near-vertical column). Measured
 #: by :func:`mjsoil.grains.pile.lift_pile` (a cylinder of radius 4 cm filled
 #: with a 9 cm loose lattice, about 4000 grains, lifted at 0.05 m/s; the flanks
-#: fitted between 0.2 and 0.8 of the heap's height, mean of 8 sectors; seed 0)
+#: fitted between 0.2 and 0.8 of the heap's height, mean of 8 sectors; seed 0;
+#: mu = 0.30 on seeds 1, 2: 32.09, 31.91 deg)
 #: on the 'sand' grains: 2 mm quartz, overlap 1 % of a diameter under 10 cm,
 #: restitution 0.3, tangential stiffness 2/7 of the normal. See
 #: docs/agglomerates.md, "A sand pile's angle of repose".
-REPOSE_TABLE = ((0.28, 28.05), (0.30, 32.11), (0.32, 35.72), (0.35, 39.59))
+REPOSE_TABLE = ((0.25, 23.73), (0.28, 28.05), (0.30, 32.11), (0.32, 35.72), (0.35, 39.59))
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ centimetres deep):
 
 - ``sand``: cohesionless, its heap's angle of repose 32 deg (dry sand:
   30-35 deg), with the tangential spring (stiction) that holds a slope; its
-  contact friction mu = 0.30 comes from the measured repose table
+  contact friction mu = 0.2995 comes from the measured repose table
   (``GrainParams.from_material(..., friction="repose")``), not tan 32 deg =
   0.62, whose heap stands near vertical (the grains cannot roll);
 - ``agglomerate_2b`` (Fig. 2b): every pair the same one-minimum cohesion;
