@@ -7,11 +7,13 @@ collisions and cohesive profiles, variable topology.
   box with floor and walls, stepped by symplectic Euler;
 - :mod:`~mjsoil.grains.presets`: a cohesionless sand and the three
   agglomerates of §4.2 (``presets.names()``, ``presets.get(name)``);
+- :mod:`~mjsoil.grains.pile`: a cohesionless heap's angle of repose (the
+  lifted-cylinder and funnel tests, the flanks' fit);
 - :mod:`~mjsoil.grains._kernel`: the numba kernels on raw arrays.
 """
 from .agglomerate import Agglomerate
 from .params import GrainParams
-from . import presets
+from . import pile, presets
 
 
-__all__ = ["Agglomerate", "GrainParams", "presets"]
+__all__ = ["Agglomerate", "GrainParams", "pile", "presets"]

@@ -1,16 +1,20 @@
-"""A cohesionless pile's angle of repose, measured as DEM studies do it
-(the "lifted cylinder" test): grains settle in a vertical cylinder standing
-on the floor, the cylinder is lifted slowly, the grains run out under its rim
-and come to rest as a cone, and the angle is fitted to the cone's flanks.
+"""A cohesionless pile's angle of repose, measured as DEM studies do it.
 
-- :func:`pour_pile` runs the test on an :class:`~mjsoil.grains.Agglomerate`
-  (3D) and returns the settled grains and the :class:`Pile` measured on them;
-- :func:`repose_angle` measures the flanks of any settled heap.
+- :func:`lift_pile`, the "lifted cylinder" test (the one the 'sand' preset
+  is calibrated on, ``params.REPOSE_TABLE``): grains settle in a vertical
+  cylinder standing on the floor, the cylinder is lifted at a set speed, the
+  grains run out under its rim and come to rest as a cone;
+- :func:`pour_pile`, the funnel test: grains drain from a flat-bottomed
+  funnel through a hole onto the floor (the poured angle of repose);
+- :func:`repose_angle` fits the flanks of any settled heap.
 
-The cylinder is a smooth penalty wall acting on the grains through
-``Agglomerate.f_ext``, set once per step of ``dt`` from the grains' positions
-and velocities: an explicit wall, stable for ``omega dt < 2`` with
-``omega^2 = k_w / m`` (``k_w`` the grains' own stiffness, checked).
+Both run an :class:`~mjsoil.grains.Agglomerate` in 3D and return the settled
+grains and the :class:`Pile` measured on them. The cylinder and the funnel
+are smooth penalty walls acting on the grains through ``Agglomerate.f_ext``,
+set once per step of ``dt`` from the grains' positions and velocities: an
+explicit wall, stable for ``omega dt < 2`` with ``omega^2 = k_w / m``
+(``k_w`` the grains' own stiffness); ``dt`` is refused above
+``omega dt = 0.5``.
 """
 from __future__ import annotations
 
