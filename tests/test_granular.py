@@ -284,7 +284,7 @@ def test_ball_drop_stops_in_the_sand_at_the_impact_laws_depth():
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
-    "measured on the calibrated sand (mu 0.2995, heap at 32 deg): d ~ H^0.50 on this pour, "
+    "measured on the calibrated sand (mu 0.2995, heap at 31.6 deg): d ~ H^0.50 on this pour, "
     "0.39 and 0.46 on seeds 1 and 2 (mean 0.45: seed 1 alone is inside 1/3 +- 0.1, the mean "
     "is not); 0.58 on the old mu = tan 32 sand. Not Uehara's H^(1/3) within 0.1: the soft "
     "grains stop the ball like a linear spring "
