@@ -38,3 +38,32 @@ def test_update_doc_refuses_broken_markers(tmp_path):
     with pytest.raises(ValueError, match="markers of 'balltest 2D' are broken"):
         update_doc(md, "balltest 2D", "y")
     assert "no end" in md.read_text()
+
+
+@pytest.mark.slow
+def test_two_minimum_dent_is_pairs_left_in_the_compressed_well():
+    """§4.1-4.2 on Fig. 3: the settled bed is all in the loose state; a light
+    ball compresses no pair and leaves no dent; a heavier one pushes pairs
+    under it over the barrier into the deeper, more cohesive well, and they
+    stay there after unloading: the dent is permanent."""
+    import numpy as np
+    from mjsoil.tools import balltest
+    ag = balltest.settled_bed("agglomerate_3")
+    g = ag.kinds[0]
+    assert balltest.compacted_pairs(ag) == 0
+    light = balltest.load_test(ag, 0.0242)
+    assert light["regime"] == "elastic" and light["compacted"] == (0, 0, 0)
+    assert abs(light["residual"]) < 0.05 * light["penetration"]
+    heavy = balltest.load_test(ag, 0.342)
+    before, hold, after = heavy["compacted"]
+    assert before == 0 and hold > 0 and after >= hold
+    assert heavy["regime"] == "plastic" and heavy["recovery"] < 0.5
+    # the compressed pairs, found here from the positions alone, lie under the ball
+    p = ag.pairs
+    d = np.linalg.norm(ag.pos[p[:, 1]] - ag.pos[p[:, 0]], axis=1)
+    close = p[d < 2.0 * g.radius - 0.5 * g.compact_gap]
+    assert len(close) == after
+    mid = 0.5 * (ag.pos[close[:, 0]] + ag.pos[close[:, 1]])
+    x0 = 0.5 * (ag.lo[0] + ag.hi[0])
+    assert np.all(np.abs(mid[:, 0] - x0) < 3.0 * balltest.BALL_RADIUS)
+    assert np.all(mid[:, -1] < ag.height(mid[:, 0]))

@@ -313,7 +313,9 @@ def test_settled_bed_rests_on_the_floor_and_is_deterministic():
     runs = []
     for _ in range(2):
         ag = Agglomerate.bed(kinds, fractions=fr, dims=2, extent=(0.0, 0.06), depth=0.02, seed=4)
-        ag.settle(0.15)
+        # 0.3 s: the mixed preset's contacts are 5x softer than the others' (it rings
+        # sqrt(5) x longer); measured floor/weight 1.0068 at 0.15 s, 1.00004 at 0.3 s
+        ag.settle(0.3)
         runs.append(ag)
     a, b = runs
     assert a.pos.tobytes() == b.pos.tobytes() and a.vel.tobytes() == b.vel.tobytes()

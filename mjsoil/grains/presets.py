@@ -10,15 +10,33 @@ centimetres deep):
 - ``sand``: cohesionless, friction angle 32 deg (dry sand), with the
   tangential spring (stiction) that holds a slope;
 - ``agglomerate_2b`` (Fig. 2b): every pair the same one-minimum cohesion;
-- ``agglomerate_2c`` (Fig. 2c): two agglomerates mixed half and half, radii
-  2 mm and 3 mm, thresholds S = 0.1 d and S' = 0.25 d, the joint between them
-  the weaker law;
+- ``agglomerate_2c`` (Fig. 2c, the paper's "sandy soil"): two agglomerates
+  mixed half and half, radii 2 mm and 3 mm, thresholds S = 0.25 d and
+  S' = 0.5 d, the joint between them the weaker law (S). The mixed sizes pack
+  as a random, loose bed, with none of the crystal's rigid network of bonds;
+  what lets it spring back under a light ball is what holds sand: the
+  tangential spring (stiction, 2/7 of the normal stiffness, as ``sand``) at
+  its compressed contacts, contacts five times softer than the other
+  presets' (0.05 d of overlap at the bottom of a 0.1 m bed instead of 0.01 d:
+  a light ball's penetration is stored in the contacts, not in grains
+  slipping) and bonds that fade out over a quarter of a diameter (the same
+  well, a gentler fall to the threshold). Measured in the ball test (2D, 4
+  pours): mean plasticity 0.19 (0.08-0.47), against 0.69 (0.24-1.17) with
+  S = 0.1 d, S' = 0.25 d, no stiction and the stiff contacts;
 - ``agglomerate_3`` (Fig. 3): the two-minimum profile, a loose state at
-  contact with a weak, soft outer well and a compressed state 0.15 d inside
-  contact with a well six times deeper.
+  contact with a weak outer well (half the cohesion) and a compressed state
+  0.05 d inside contact with a well six times deeper ("once compressed, the
+  grains offer a higher cohesion"). The barrier between the two states,
+  k gap/4 = 0.031 N for gap = 0.05 d, sets the fragility: above the bed's own
+  weight on its bottom contacts (the settled bed has no compressed pair),
+  below what a light ball puts on the grains under it (0.06 N in the 2D ball
+  test compresses pairs, and they stay: a permanent dent). With gap = 0.15 d
+  (0.094 N) the first pairs were compressed at 0.342 N, a quarter of the
+  sinking load, and every lighter load was elastic.
 
-The agglomerates use the history-free tangential law (their cohesion holds
-them; the ball test in ``docs/agglomerates.md`` was measured so).
+``agglomerate_2b`` and ``agglomerate_3`` use the history-free tangential law
+(their cohesion holds them; the ball test in ``docs/agglomerates.md`` was
+measured so).
 """
 from __future__ import annotations
 
@@ -34,6 +52,16 @@ DENSITY = 2650.0        # [kg/m^3]
 COHESION = 2000.0
 #: tangential to normal contact stiffness of the sand (elastic spheres: 2/7)
 STICK = 2.0 / 7.0
+#: the mixed agglomerate (Fig. 2c; tangential spring STICK, as the sand's):
+#: thresholds S, S' [fraction of each kind's diameter] of its two kinds (the
+#: joint between them the weaker, S), and the overlap [fraction of a diameter]
+#: its contacts reach at the bottom of a 0.1 m bed
+#: (:meth:`GrainParams.from_material`; the other presets: 0.01)
+MIX_BREAK = (0.25, 0.5)
+MIX_OVERLAP = 0.05
+#: the two-minimum agglomerate (Fig. 3): its compressed state's distance
+#: inside contact [fraction of a diameter]
+COMPACT_RATIO = 0.05
 
 
 def _grain(cohesion, phi=30.0, radius=RADIUS, **kw):
@@ -53,10 +81,11 @@ def get(name: str, radius: float = RADIUS):
     if name == "agglomerate_2b":
         return (_grain(COHESION, radius=r),), (1.0,)
     if name == "agglomerate_2c":
-        return (_grain(COHESION, radius=r, break_ratio=0.1),
-                _grain(COHESION, radius=r, break_ratio=0.25, scale=1.5)), (0.5, 0.5)
+        mix = dict(max_overlap=MIX_OVERLAP, stick_ratio=STICK)
+        return (_grain(COHESION, radius=r, break_ratio=MIX_BREAK[0], **mix),
+                _grain(COHESION, radius=r, break_ratio=MIX_BREAK[1], scale=1.5, **mix)), (0.5, 0.5)
     return (_grain(0.5 * COHESION, radius=r, law="two_minima", break_ratio=0.25,
-                   compact_ratio=0.15, compact_cohesion=6.0),), (1.0,)
+                   compact_ratio=COMPACT_RATIO, compact_cohesion=6.0),), (1.0,)
 
 
 def names() -> list[str]:

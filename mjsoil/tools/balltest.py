@@ -15,7 +15,12 @@ Measured:
   off for a while [m]: how much lower than at first the ball would rest if
   put down there again (the ball, weightless then, may stay in the dent or
   be thrown off by the bed's spring-back);
-- ``recovery`` = 1 - residual/penetration: 1 elastic, 0 fully plastic.
+- ``recovery`` = 1 - residual/penetration: 1 elastic, 0 fully plastic;
+- ``compacted``: the bed's pairs in the compressed state of the
+  two-minimum law (:func:`compacted_pairs`) before the load, at the end of
+  the hold and at the end (0 for the one-minimum beds): a pair the ball
+  pushed over the barrier into the deeper well stays there, the permanent
+  part of the dent.
 
 Regimes: *sinking* if the ball went in deeper than its own diameter (it goes
 through; the run stops there), else *elastic* if the recovery is at least :data:`ELASTIC_RECOVERY`,
@@ -30,6 +35,7 @@ import numpy as np
 
 from ..cosim.grain_coupler import GrainCoupling
 from ..grains import Agglomerate
+from ..grains import presets as _presets
 from ..grains.presets import get as _get
 
 #: the agglomerates of §4.2, with the paper's labels (its "3b", "3c", "4")
@@ -113,6 +119,23 @@ def _ball_model(ag: Agglomerate, x: float, y: float, z: float, size=(480, 360)):
     return model, mujoco.MjData(model)
 
 
+def compacted_pairs(ag: Agglomerate) -> int:
+    """How many pairs of the bed sit in the compressed state of the
+    two-minimum law (Fig. 3): closer than the top of the barrier between its
+    two wells, ``r0 - compact_gap / 2`` [m] (the pair's weaker kind's gap, as
+    in :func:`mjsoil.grains.params.pair_profile`). 0 for beds of other laws."""
+    two = np.array([k.law == "two_minima" for k in ag.kinds])
+    if not two.any():
+        return 0
+    p = ag.pairs
+    i, j = p[:, 0], p[:, 1]
+    ok = two[ag.typ[i]] & two[ag.typ[j]]
+    i, j = i[ok], j[ok]
+    gap = np.array([k.compact_gap for k in ag.kinds])
+    barrier = ag.rad[i] + ag.rad[j] - 0.5 * np.minimum(gap[ag.typ[i]], gap[ag.typ[j]])
+    return int(np.count_nonzero(np.linalg.norm(ag.pos[j] - ag.pos[i], axis=1) < barrier))
+
+
 def load_test(ag: Agglomerate, load: float, *, record: bool = False, frames=None) -> dict:
     """One loading cycle of the ball under ``load`` [N] on the settled bed
     ``ag`` (restored to its settled state first). ``frames``: a callable
@@ -130,6 +153,7 @@ def load_test(ag: Agglomerate, load: float, *, record: bool = False, frames=None
     n = int(round(times[-1] / dt))
     trace_t, trace_f, trace_p = [], [], []
     pen_load = None
+    compact0, compact_load = compacted_pairs(ag), None
     every = max(1, n // 200)
     for k in range(n):
         t = k * dt
@@ -152,6 +176,7 @@ def load_test(ag: Agglomerate, load: float, *, record: bool = False, frames=None
             break                           # sunk: the ball goes through
         if pen_load is None and t + dt >= times[2]:
             pen_load = pen
+            compact_load = compacted_pairs(ag)
     sinking = pen > 2.0 * BALL_RADIUS
     if sinking:                 # never unloaded: no dent, no recovery to speak of
         pen_load, residual, recovery = pen, float("nan"), float("nan")
@@ -161,7 +186,9 @@ def load_test(ag: Agglomerate, load: float, *, record: bool = False, frames=None
         recovery = 1.0 - residual / pen_load if pen_load > 0 else 1.0
     regime = "sinking" if sinking else ("elastic" if recovery >= ELASTIC_RECOVERY else "plastic")
     out = dict(load=load, penetration=float(pen_load), residual=float(residual),
-               recovery=float(recovery), regime=regime)
+               recovery=float(recovery), regime=regime,
+               compacted=(compact0, compact_load if compact_load is not None
+                          else compacted_pairs(ag), compacted_pairs(ag)))
     if record:
         out["trace"] = dict(t=trace_t, load=trace_f, penetration=trace_p)
     return out
@@ -301,24 +328,33 @@ def markdown(res: dict, summary: dict, dims: int = 2) -> str:
          f"else plastic.", "",
          "Presets (`mjsoil.grains.presets`): 2 mm quartz grains, `agglomerate_2b` one "
          "cohesion for every pair, `agglomerate_2c` two kinds (2 mm and 3 mm, thresholds "
-         "S = 0.1 d and S′ = 0.25 d) mixed half and half, joined by the weaker law, "
-         "`agglomerate_3` the two-minimum profile.", ""]
+         f"S = {_presets.MIX_BREAK[0]:g} d and S′ = {_presets.MIX_BREAK[1]:g} d) mixed half "
+         "and half, joined by the weaker law, with the sand's tangential spring (stiction) "
+         f"and contacts {_presets.MIX_OVERLAP / 0.01:g}× softer, `agglomerate_3` the "
+         f"two-minimum profile (compressed state {_presets.COMPACT_RATIO:g} d inside "
+         "contact). *Compressed pairs* (two-minimum bed only): pairs past the barrier into "
+         "the deeper, compressed well, before loading / at the end of the hold / after "
+         "unloading.", ""]
     for p, r in res.items():
+        two = any(q.get("compacted", (0, 0, 0))[1] for q in r["rows"]) or p == "agglomerate_3"
         L += [f"### {p} — {AGGLOMERATES[p]}, {r['n_grains']} grains ({dims}D)", "",
-              "| load [N] | penetration [mm] | dent after unloading [mm] | recovery | regime |",
-              "|---:|---:|---:|---:|---|"]
+              "| load [N] | penetration [mm] | dent after unloading [mm] | recovery | regime |"
+              + (" compressed pairs |" if two else ""),
+              "|---:|---:|---:|---:|---|" + ("---:|" if two else "")]
         for q in r["rows"]:
             dent = "—" if q["regime"] == "sinking" else f"{q['residual'] * 1e3:.2f}"
             rec = "—" if q["regime"] == "sinking" else f"{q['recovery']:.2f}"
+            cp = " {0} / {1} / {2} |".format(*q["compacted"]) if two else ""
             L.append(f"| {q['load']:.3g} | {q['penetration'] * 1e3:.2f} | {dent} | {rec} | "
-                     f"{q['regime']} |")
+                     f"{q['regime']} |{cp}")
         L.append("")
     ref = next(iter(summary.values()))["ref_load"]
     L += [f"### The paper's table, measured ({dims}D)", "",
           f"Penetrability: the smallest load that sinks the ball, and the penetration at "
           f"{ref:.3g} N (the largest load that sinks none). Plasticity: dent/penetration "
           f"at the heaviest load each bed carries without sinking, and its mean over all "
-          f"loads that do not sink (ranked; an elastic load counts 0). Ranks are within "
+          f"loads that do not sink (ranked; a negative dent, the bed sprung back above its "
+          f"start, counts 0). Ranks are within "
           f"these three agglomerates.", "",
           "| model | sinking load [N] | penetration at ref. [mm] | plasticity (mean) | "
           "penetrability: measured / paper | plasticity: measured / paper |",
@@ -348,18 +384,58 @@ def markdown(res: dict, summary: dict, dims: int = 2) -> str:
           "so the table above reads plasticity the usual way: the share of the "
           "penetration that stays as a dent. Read literally (plasticity = recovery) the "
           "ranks of the mean recovery would be the reverse of the plasticity ranks.",
-          "- The mixed agglomerate (Fig. 2c) is the one the model gets differently if "
-          "its measured plasticity is not low: its two grain sizes pack loosely (larger "
-          "interstices, the joint between the kinds the weaker law), so every load "
-          "rearranges grains for good and no load is elastic — the bed even settles a "
-          "little further around the ball after unloading (dent > penetration at the "
-          "smallest loads). That is the paper's own mechanism (\"the cohesion is low which "
-          "makes the reorganization of the grains easier\"), but reorganised grains do "
-          "not return: the footprint stays. The presets were not tuned to the table.",
+          *_reading(res, summary),
           ""]
     L += ["![penetration vs load](balltest_penetration.png)", "",
           "![loading and unloading](balltest_unloading.png)", ""]
     return "\n".join(L)
+
+
+def _reading(res: dict, summary: dict) -> list:
+    """The generated reading of a run's table: the mechanism behind each
+    bed's plasticity, with this run's numbers."""
+    words = ["low", "average", "high"]
+    L = []
+    r3 = res.get("agglomerate_3")
+    if r3 is not None:
+        held = [q for q in r3["rows"] if q["regime"] != "sinking"]
+        el = [q for q in held if q["regime"] == "elastic"]
+        pl = [q for q in held if q["regime"] == "plastic"]
+        none0 = all(q["compacted"][0] == 0 for q in r3["rows"])
+        line = ("- The two-minimum bed (Fig. 3) settles in its loose state "
+                + ("(no pair compressed before loading: its own weight stays below the "
+                   "barrier between the wells)" if none0 else "(some pairs compressed "
+                   "already by its own weight)") + ". ")
+        if el:
+            m = max(q["compacted"][1] for q in el)
+            line += (f"At its {len(el)} elastic loads the ball compresses "
+                     + ("no pair. " if m == 0 else f"{m} pairs at most. "))
+        if pl:
+            line += (f"At its {len(pl)} plastic loads it pushes {min(q['compacted'][1] for q in pl)}"
+                     f"–{max(q['compacted'][1] for q in pl)} pairs over the barrier into the "
+                     f"deeper well, and {min(q['compacted'][2] for q in pl)}–"
+                     f"{max(q['compacted'][2] for q in pl)} are still there after unloading: "
+                     "the compressed grains are the more cohesive, so the dent stays (the "
+                     "paper's \"once compressed, the grains offer a higher cohesion\"). The "
+                     "barrier is k·gap/4 (gap the distance between the two states): the "
+                     "smaller the gap, the more fragile the agglomerate.")
+        L.append(line)
+    if "agglomerate_2b" in summary and "agglomerate_2c" in summary:
+        b, c = summary["agglomerate_2b"], summary["agglomerate_2c"]
+        held = [q for q in res["agglomerate_2c"]["rows"] if q["regime"] != "sinking"]
+        n_el = sum(q["regime"] == "elastic" for q in held)
+        L.append(
+            "- The one-cohesion bed (Fig. 2b) is a crystal (the paper's \"like atoms in a "
+            "crystal\"): a rigid network of bonds, elastic until it breaks, then plastic over "
+            f"one narrow band of loads before the ball goes through (mean plasticity "
+            f"{b['plasticity_mean']:.2f}). The mixed bed (Fig. 2c) is a random packing of "
+            "two sizes; with the sand's stiction at its contacts, soft contacts and long "
+            f"bonds it springs back at {n_el} of the {len(held)} loads it carries (mean "
+            f"plasticity {c['plasticity_mean']:.2f},"
+            f" measured {words[c['plasticity_rank']]}, paper low), but every random "
+            "packing keeps some small dents where grains slipped, and its numbers depend "
+            "on the pour (the seed), where the crystal's do not.")
+    return L
 
 
 def _markers(block: str):
