@@ -67,3 +67,30 @@ def test_two_minimum_dent_is_pairs_left_in_the_compressed_well():
     x0 = 0.5 * (ag.lo[0] + ag.hi[0])
     assert np.all(np.abs(mid[:, 0] - x0) < 3.0 * balltest.BALL_RADIUS)
     assert np.all(mid[:, -1] < ag.height(mid[:, 0]))
+
+
+def test_settled_bed_rejects_a_vacancy_fraction_out_of_range():
+    from mjsoil.tools import balltest
+    for bad in (-0.01, 0.6, float("nan")):
+        with pytest.raises(ValueError, match="vacancies"):
+            balltest.settled_bed("agglomerate_2b", vacancies=bad)
+
+
+@pytest.mark.slow
+def test_vacancies_make_the_one_cohesion_crystal_yield_earlier():
+    """Point defects in Fig. 2b's crystal: 3 % of the lattice's grains taken
+    out (seeded) before settling. The perfect crystal carries 0.532 N
+    elastically; with the vacancies the same load leaves a dent (dislocations
+    start at the defects), and the bed still carries it without sinking."""
+    import numpy as np
+    from mjsoil.tools import balltest
+    perfect = balltest.settled_bed("agglomerate_2b")
+    holed = balltest.settled_bed("agglomerate_2b", vacancies=0.03)
+    assert holed.n == perfect.n - round(0.03 * perfect.n)
+    again = balltest.settled_bed("agglomerate_2b", vacancies=0.03)
+    assert np.array_equal(again.pos, holed.pos)          # seeded: same bits
+    a = balltest.load_test(perfect, 0.532)
+    b = balltest.load_test(holed, 0.532)
+    assert a["regime"] == "elastic" and abs(a["residual"]) < 0.05 * a["penetration"]
+    assert b["regime"] == "plastic" and b["residual"] > 0.2 * b["penetration"]
+    assert b["penetration"] < 2.0 * balltest.BALL_RADIUS

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import _validate as v
 from ..cosim.grain_coupler import GrainCoupling
 from ..grains import Agglomerate
 from ..grains import presets as _presets
@@ -78,11 +79,21 @@ _JOINTS = {2: """<joint name="bx" type="slide" axis="1 0 0"/>
       <joint name="by" type="hinge" axis="0 1 0"/>""", 3: """<freejoint name="ball"/>"""}
 
 
-def settled_bed(preset: str, seed: int = 0, dims: int = 2) -> Agglomerate:
+def settled_bed(preset: str, seed: int = 0, dims: int = 2, vacancies: float = 0.0) -> Agglomerate:
+    """The ball test's bed of ``preset``: grains on the hexagonal lattice of
+    :meth:`Agglomerate.bed` (kinds drawn with ``seed``), settled
+    :data:`SETTLE` s. ``vacancies`` in [0, 0.5]: the fraction of the
+    lattice's grains taken out at random before settling (seeded by
+    ``1000 + seed``), point defects in the one-size beds' crystal (default
+    0: the lattice as laid, the table's beds)."""
+    f = v.in_range("vacancies", vacancies, 0.0, 0.5)
     kinds, fr = _get(preset)
     ext = (0.0, WIDTH) if dims == 2 else (0.0, WIDTH3, 0.0, WIDTH3)
     ag = Agglomerate.bed(kinds, fractions=fr, dims=dims, extent=ext,
                          depth=DEPTH if dims == 2 else DEPTH3, seed=seed)
+    if f > 0.0:
+        keep = np.sort(np.random.default_rng(1000 + seed).permutation(ag.n)[int(round(f * ag.n)):])
+        ag = Agglomerate(kinds, ag.pos[keep], ag.lo, ag.hi, typ=ag.typ[keep])
     ag.settle(SETTLE)
     return ag
 
