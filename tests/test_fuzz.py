@@ -225,7 +225,8 @@ BODY = """
 """
 
 
-@pytest.mark.xfail(strict=True, raises=pytest.fail.Exception, reason=(
+@pytest.mark.xfail(strict=False, raises=pytest.fail.Exception, reason=(
+    "not strict: the derandomised example set depends on what else pytest collected (measured, session 8, hypothesis 6.155.2: alone, the 37th example fails; with the whole suite collected the 400 drawn examples differ (21 invalid against 1) and all pass; cause not found), so its known failure is pinned as the strict test_light_sphere_on_a_stiffened_rigid_soil_at_2_ms. "
     "the normal contact is explicit for the bodies: a light body on stiff soil past its "
     "explicit bound (dt^2 K / M >> 1) can still take energy from the soil before the soil-side "
     "check stops it. Found (session 6, derandomised examples): a 0.2 kg, 7.4 cm sphere thrown "
@@ -318,6 +319,29 @@ def _drop(params, gtype, r, mass, dt, height, cell, v, w, quat, seconds, log=eve
         assert np.isfinite(d.qpos).all() and _finite_soil(carpet), \
             "the error came after the state went non-finite"
         log(f"stopped: {type(err).__name__}")
+
+
+# The coupled fuzz's failing example when test_fuzz.py runs alone (session 8): the rigid preset
+# 30x stiffer (k_vert 6e9 Pa/m), frictionless, under a 0.25 kg, 3 cm sphere thrown down at
+# 5.3 m/s, 2 ms step, 3.75 cm cells: 7.13 J at t = 0.010 s against 3.64 J + 0.014 J exchanged + the
+# 2 J limit (soil kinetic 3.85 J), and the coupler did not stop at the next step. Pinned here
+# because the fuzz's own example set is not the same in every pytest session (see its mark).
+@pytest.mark.xfail(strict=True, raises=pytest.fail.Exception, reason=(
+    "the normal contact is explicit for the bodies: a 0.25 kg sphere on a 6e9 Pa/m soil at 2 ms is "
+    "far past its explicit bound (dt^2 K A / M >> 1) and takes 3.5 J from the soil before the "
+    "soil-side check stops it. Remove this mark when the normal contact is bounded or implicit"))
+def test_light_sphere_on_a_stiffened_rigid_soil_at_2_ms():
+    params = presets.SoilParams(
+        name="rigid", bulk_density=2200.0, layer_thickness=0.05, k_vert=6000000000.0,
+        hardening="power", k_phi=209302325.5813958, n=1.0000000000000004, p0=10000.0, s0=0.02,
+        k_c=0.0, g_shear=0.0, tension=50000.0, k_horiz=675866504.5818597, cohesion=50000.0,
+        friction_angle=0.0, janosi_k=0.002, k_plane=0.0, dig=0.0, zeta_vert=0.7,
+        zeta_horiz=0.7, zeta_link=0.2, contact_friction=1.0069195574127359)
+    v = (0.3246914077738223, 1.1833288217144088e-107, -5.295137149996341)
+    _drop(params, "sphere", 0.03, 0.24872473473666823, 0.002, 0.028460085779728368,
+          0.037501452733830674, v, v,
+          (0.9920765873220945, 0.32848022799671317, 0.7238117636818098, -0.7192067380343925),
+          0.21415057481610134, log=lambda what: None)
 
 
 # Found by a random run of the coupled fuzz on session 6's merged tree (a frictionless, stiff
