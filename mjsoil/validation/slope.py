@@ -166,7 +166,7 @@ def block_distance(p, theta=BLOCK_THETA, mu=BLOCK_MU, mass=BLOCK_MASS, T=BLOCK_T
     ah = BLOCK_AREA * math.cos(th)
     k, c = kt * ah, ct * ah
     fd = mass * 9.81 * math.sin(th)
-    fcap = mu * mass * 9.81 * math.cos(th) + CONTACT_ADHESION_RATIO * p.cohesion * BLOCK_AREA
+    fcap = fd - mass * block_acceleration(p, theta, mu, mass)   # c_a A + mu M g cos(theta)
     x = v = xs = 0.0
     for _ in range(int(round(T / dt))):
         xs += v * dt

@@ -30,16 +30,9 @@ motion resistance against the compaction resistance at the simulation's own
 sinkage; the driven wheel's DP/W, torque, sinkage, slip at DP = 0 and slip
 sinkage against Wong–Reece with the peak of the normal stress at
 ``θ_m = (c1 + c2 s) θ1``, ``c1 = 0`` and Wong's measured ``c2 = 0.32``
-(:func:`wong_reece_coefficients`). Why ``c1 = 0``: the issue holds the same
-soil to Bekker's closed form (static and rolling wheels within 10 %, item 1)
-and to Wong–Reece (DP/W within ±0.05, item 2). With the textbook
-``c1 = 0.43`` (sand; clay 0.18) Wong–Reece's zero-slip wheel sinks 28 %
-deeper than the closed form (dry sand 31.9 against 25.0 mm), so no soil
-could meet both; Bekker's rolling wheel is the ``c1 = 0`` member of
-Wong–Reece's family (the peak under the axle at zero slip: dry sand 24.7
-mm, Bekker's exact front arc 24.9), and Wong's ``c2``, the peak's measured
-forward shift with slip, is kept. The textbook pair is reported beside it
-(info rows, dashed lines on the plots), not checked. Each preset's load is
+(:func:`wong_reece_coefficients` says why ``c1 = 0``). The textbook pair
+is reported beside it (info rows, dashed lines on the plots), not checked.
+Each preset's load is
 the one that sinks Bekker's rolling wheel by :data:`Z_TARGET` (dry sand
 282 N, LETE sand 4008 N, snow 4.8 N).
 
@@ -364,11 +357,11 @@ def wong_reece_coefficients(preset) -> tuple:
     Why not the textbook ``c1`` (0.43 sand, 0.18 clay,
     :func:`wong_reece_textbook`): the issue holds the same soil to Bekker's
     closed form for the rolling wheel (item 1, within 10 %) and to
-    Wong-Reece (item 2). With ``c1 = 0.43`` the zero-slip wheel of dry sand
-    sinks 31.0 mm against the closed form's 24.0 (+28 %): no soil meets
+    Wong-Reece (item 2). With ``c1 = 0.43`` the rig's zero-slip wheel on dry
+    sand sinks 31.9 mm against the closed form's 25.0 (+28 %): no soil meets
     both. Bekker's rolling wheel is the ``c1 = 0`` member of Wong-Reece's
     family (the peak under the axle at zero slip, Bekker's pressure over the
-    front arc), so ``c1 = 0`` keeps item 2 consistent with item 1 at zero
+    front arc: dry sand 24.7 mm, Bekker's exact front arc 24.9), so ``c1 = 0`` keeps item 2 consistent with item 1 at zero
     slip; Wong's ``c2`` is kept, not set to 0, as the one measured part of
     the peak's place that item 1 does not fix. The pair is the same for
     every ``preset``."""
