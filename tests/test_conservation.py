@@ -202,10 +202,11 @@ def _elastic_plastic_distance(preset, theta, mu, M, T):
         "and the contact's adhesion counts per node touched (the soil under a box on "
         "compressible soil is not all in contact); the anchors slip 1.3 mm. On softer soils "
         "the front edge digs in (dry sand: the box pitches nose-down to 55 deg in 0.5 s): the "
-        "masses the front face pushes slip on their anchors, whose plastic return moves their "
-        "position back to the yield surface each substep but keeps their velocity "
-        "(carpet_region), so their stored speed grows to 1-12 m/s while they move at 0.1-0.4 "
-        "m/s, and the contact, reading that speed, holds them with 2-3 N at 4 mm penetration"))),
+        "masses the front face pushes slip on their anchors and the material flows past them "
+        "at 1-12 m/s (stored speed = node motion 0.1-0.4 m/s + plastic slip rate: measured "
+        "session 8, helper plasticv; removing it adds a drag rho_A v / dt, so it is real flow), "
+        "faster than the block, and the contact, reading that speed, holds them with 2-3 N at "
+        "4 mm penetration"))),
 ])
 def test_block_beyond_its_friction_limit_slides_by_half_a_t_squared(preset, depth):
     """A block on a 35° slope, contact friction μ = 0.3 and adhesion c_a
